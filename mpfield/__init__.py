@@ -1,0 +1,25 @@
+"""mpfield: multi-phase-field simulator of epithelial monolayers with fluctuating junctional adhesion.
+
+Public API::
+
+    from mpfield import Config, Simulation, SimulationError, ConfigError, open_trajectory
+"""
+
+__version__ = "0.1.0"
+
+from .errors import ConfigError, MpfieldError, SchemaError, SimulationError
+from .config import Config
+
+__all__ = ["__version__", "Config", "Simulation", "SimulationError", "ConfigError", "MpfieldError",
+           "SchemaError", "open_trajectory"]
+
+
+def __getattr__(name):
+    # Lazy: importing mpfield must not compile kernels or import h5py.
+    if name == "Simulation":
+        from .simulation import Simulation
+        return Simulation
+    if name == "open_trajectory":
+        from .io.trajectory import open_trajectory
+        return open_trajectory
+    raise AttributeError(f"module 'mpfield' has no attribute {name!r}")
