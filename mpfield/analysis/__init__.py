@@ -1,0 +1,21 @@
+"""Observables of a trajectory (MODEL §7): MSD, D_diff, power-law fit, ΔN_i, hexatic order.
+
+Plain NumPy on arrays (the datasets of an HDF5 trajectory, STYLE H9); never imports the engine,
+h5py or matplotlib. Every observable is a function and a compute object (STYLE H7)::
+
+    from mpfield.analysis import msd, d_diff, power_law_fit, neighbour_changes, hexatic
+    m = msd(com)                                   # (n_frames,), from the first frame
+    fit = power_law_fit(t, m)                      # alpha, beta, beta_stderr_lsq
+    dN = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
+    order, psi6 = hexatic(com, offsets, pairs, Lx, Ly)
+"""
+
+from ._util import check_array
+from .fit import PowerLawFit, PowerLawFitRuns, power_law_fit, power_law_fit_runs
+from .hexatic import Hexatic, HexaticResult, hexatic, minimum_image
+from .msd import MSD, d_diff, msd
+from .neighbours import NeighbourChanges, check_graph, neighbour_changes
+
+__all__ = ["msd", "d_diff", "MSD", "power_law_fit", "power_law_fit_runs", "PowerLawFit",
+           "PowerLawFitRuns", "neighbour_changes", "check_graph", "NeighbourChanges", "hexatic",
+           "minimum_image", "HexaticResult", "Hexatic", "check_array"]

@@ -1,0 +1,93 @@
+"""Interacting box pairs and the geometric neighbour graph (MODEL §4).
+
+Cells ``i != j`` are neighbours when ``n_ij = sum_x phi_i phi_j >= neighbours.overlap``. Only
+pairs whose boxes interact (boxes within the adhesion halo of each other) are examined; the
+candidate search bins box origins, so its cost is linear in the number of cells.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import boxmaps, fields
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Directed interaction edges (i, j) in CSR order by i, with their periodic site maps.
+
+    start : (n_cells + 1,) int64; nbr : (n_edges,) int64; xp, yp : (n_edges, MAX_PIECES, 3) int64;
+    nxp, nyp : (n_edges,) int64 (see :func:`mpfield.kernels.boxmaps.axis_pieces`).
+    """
+    start: np.ndarray
+    nbr: np.ndarray
+    xp: np.ndarray
+    nxp: np.ndarray
+    yp: np.ndarray
+    nyp: np.ndarray
+
+    @property
+    def src(self) -> np.ndarray:
+        """(n_edges,) int64: cell i of each edge."""
+        return np.repeat(np.arange(len(self.start) - 1), np.diff(self.start))
+
+    def args(self):
+        return self.start, self.nbr
+
+
+def interaction_edges(origin: np.ndarray, B: int, halo: int, Lx: int, Ly: int) -> Edges:
+    """All directed pairs whose boxes interact (i's box grown by ``halo`` meets j's box)."""
+    start, nbr, xp, yp, nxp, nyp = boxmaps.interaction_edges(
+        np.ascontiguousarray(origin, dtype=np.int64), B, halo, Lx, Ly)
+    return Edges(start, nbr, xp, nxp, yp, nyp)
+
+
+def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int) -> tuple[np.ndarray, np.ndarray]:
+    """Overlaps n_ij of all interacting pairs i < j.
+
+    Returns
+    -------
+    pairs : (n_pairs, 2) int64, i < j, sorted lexicographically.
+    overlap : (n_pairs,) float64, sum_x phi_i phi_j [sites].
+    """
+    out = np.empty(len(edges.nbr))
+    fields.pair_overlaps(phi, edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp, edges.nyp,
+                         halo, out)
+    src = edges.src
+    keep = edges.nbr > src
+    pairs = np.stack([src[keep], edges.nbr[keep]], axis=1).astype(np.int64)
+    return pairs, out[keep]
+
+
+def neighbour_pairs(phi: np.ndarray, edges: Edges, halo: int, threshold: float) -> np.ndarray:
+    """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
+    pairs, ov = pair_overlaps(phi, edges, halo)
+    return pairs[ov >= threshold]
+
+
+def pair_keys(pairs: np.ndarray, n_cells: int) -> np.ndarray:
+    """Sortable int64 key i * n_cells + j of each pair (i < j)."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return pairs[:, 0] * n_cells + pairs[:, 1]
+
+
+def edge_omega(edges: Edges, pairs: np.ndarray, omega: np.ndarray, n_cells: int) -> np.ndarray:
+    """omega_ij of each directed edge from a sorted pair list (0 for pairs not in the list).
+
+    pairs : (M, 2) int64 sorted, i < j; omega : (M,) float64 -> (n_edges,) float64.
+    """
+    out = np.zeros(len(edges.nbr))
+    if len(pairs) == 0 or len(out) == 0:
+        return out
+    src = edges.src
+    lo = np.minimum(src, edges.nbr)
+    hi = np.maximum(src, edges.nbr)
+    ek = lo * n_cells + hi
+    keys = pair_keys(pairs, n_cells)
+    pos = np.searchsorted(keys, ek)
+    pos_c = np.minimum(pos, len(keys) - 1)
+    hit = keys[pos_c] == ek
+    out[hit] = omega[pos_c[hit]]
+    return out

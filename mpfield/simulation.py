@@ -1,0 +1,203 @@
+"""The Python API of the engine: ``Simulation(Config)``.
+
+    sim = Simulation(Config.from_dict({...}))   # hexagonal tissue at t = -equilibrate
+    sim.advance(nsteps)
+    sim.fields(), sim.centres(), sim.areas(), sim.neighbour_pairs(), sim.omega()
+    sim.free_energy(), sim.chemical_potential()
+    state = sim.state(); Simulation.from_state(cfg, state)
+
+``free_energy()``, ``chemical_potential()`` and ``omega()`` use the neighbour set, omega and pins of
+the most recent step (before the first step: the set from the initial fields, omega0 and the pins
+active at the current step) (MODEL §5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import adhesion, boxes, energy, initial, neighbours
+from .errors import ConfigError
+from .integrator import Stepper
+from .state import TissueState, rng_from_array, rng_to_array
+
+STATE_KEYS = ("phi", "origin", "pairs", "omega", "step", "rng")
+
+
+class Simulation:
+    """A tissue and its time stepper.
+
+    Parameters
+    ----------
+    config : mpfield.Config
+        Validated configuration.
+    state : TissueState, optional
+        Start from this state instead of the hexagonal lattice (see :meth:`from_state`).
+    """
+
+    def __init__(self, config, state: TissueState | None = None):
+        self.config = config
+        self._stepper = Stepper(config)
+        if state is None:
+            phi, origin = initial.hexagonal_tissue(config)
+            state = TissueState(phi, origin, np.zeros((0, 2), np.int64), np.zeros(0), 0,
+                                np.random.default_rng(config.run.seed))
+            self._state = state
+            self._reset_pairs()
+        else:
+            self._state = state
+
+    # ---- construction from saved state -------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue bitwise, as a dict of numpy arrays (copies).
+
+        phi (n_cells, B, B) float64, origin (n_cells, 2) int64, pairs (n_pairs, 2) int64,
+        omega (n_pairs,) float64 (OU values, pins not applied), step () int64, t () float64,
+        rng (6,) uint64 (PCG64 state).
+        """
+        s = self._state
+        return {"phi": s.phi.copy(), "origin": s.origin.copy(), "pairs": s.pairs.copy(),
+                "omega": s.omega.copy(), "step": np.int64(s.step), "t": np.float64(self.t),
+                "rng": rng_to_array(s.rng)}
+
+    @classmethod
+    def from_state(cls, config, state) -> "Simulation":
+        """Rebuild a Simulation from :meth:`state` output (and the same config)."""
+        missing = [k for k in STATE_KEYS if k not in state]
+        if missing:
+            raise ConfigError(f"state is missing {', '.join(missing)}")
+        n, B = config.n_cells, config.box.size
+        phi = np.array(state["phi"], dtype=np.float64, order="C")
+        if phi.shape != (n, B, B):
+            raise ConfigError(f"state phi has shape {phi.shape}, config needs {(n, B, B)}")
+        st = TissueState(phi, np.array(state["origin"], dtype=np.int64).reshape(n, 2),
+                         np.array(state["pairs"], dtype=np.int64).reshape(-1, 2),
+                         np.array(state["omega"], dtype=np.float64).reshape(-1),
+                         int(state["step"]), rng_from_array(state["rng"]))
+        return cls(config, st)
+
+    # ---- time ---------------------------------------------------------------------------------
+    @property
+    def step_index(self) -> int:
+        """Number of time steps taken since t = -equilibrate."""
+        return self._state.step
+
+    @property
+    def t(self) -> float:
+        """Time on the run clock: t = -equilibrate + step dt (t = 0: start of measurement)."""
+        return self._stepper.time_of(self._state.step)
+
+    def advance(self, nsteps: int, on_step=None) -> None:
+        """Take ``nsteps`` time steps of dt; ``on_step(k)`` is called after each step if given.
+
+        Raises SimulationError when a health check fails (the state is then the failed one).
+        """
+        nsteps = int(nsteps)
+        if nsteps < 0:
+            raise ValueError(f"nsteps must be >= 0, got {nsteps}")
+        step = self._stepper.step
+        for _ in range(nsteps):
+            step(self._state)
+            if on_step is not None:
+                on_step(1)
+
+    # ---- observers ----------------------------------------------------------------------------
+    def _last_step(self) -> int:
+        return max(self._state.step - 1, 0)
+
+    def _interaction(self):
+        s = self._state
+        used, all_pairs, all_omega = self._stepper.partners(s.pairs, s.omega, self._last_step())
+        edges = self._stepper.edges(s.origin)
+        eomega = neighbours.edge_omega(edges, all_pairs, all_omega, self.config.n_cells)
+        return used, edges, eomega
+
+    def origins(self) -> np.ndarray:
+        """(n_cells, 2) int64 unwrapped box origins."""
+        return self._state.origin.copy()
+
+    def boxes(self) -> np.ndarray:
+        """(n_cells, B, B) float64 copy of the box fields."""
+        return self._state.phi.copy()
+
+    def fields(self) -> np.ndarray:
+        """(n_cells, Lx, Ly) float64, x-major: every cell's field on the full lattice."""
+        d = self.config.domain
+        return boxes.to_lattice(self._state.phi, self._state.origin, d.Lx, d.Ly)
+
+    def set_fields(self, phi) -> None:
+        """Replace the fields: (n_cells, Lx, Ly) -> boxes centred on each cell's circular-mean centre.
+
+        Each new origin is the periodic image nearest the old one, so centres stay continuous. The
+        neighbour set is recomputed from the new fields (pairs kept keep their omega, new pairs
+        start at the mean). Raises ValueError if the box would cut off phi above ``box.leak``.
+        """
+        cfg = self.config
+        d, B, n = cfg.domain, cfg.box.size, cfg.n_cells
+        phi = np.asarray(phi, dtype=np.float64)
+        if phi.shape != (n, d.Lx, d.Ly):
+            raise ValueError(f"set_fields: phi must have shape {(n, d.Lx, d.Ly)}, got {phi.shape}")
+        if not np.all(np.isfinite(phi)):
+            raise ValueError("set_fields: phi has NaN or Inf values")
+        origin = boxes.origin_for_centre(boxes.circular_centres(phi), B)
+        L = np.array([d.Lx, d.Ly])
+        origin = origin + L * np.round((self._state.origin - origin) / L).astype(np.int64)
+        cut = boxes.border_mass_outside(phi, origin, B)
+        if np.any(cut > cfg.box.leak):
+            i = int(np.argmax(cut))
+            raise ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {B} x {B} box "
+                             f"(more than box.leak = {cfg.box.leak:g}); use a larger box.size")
+        self._state.phi = np.ascontiguousarray(boxes.from_lattice(phi, origin, B))
+        self._state.origin = origin
+        self._reset_pairs()
+
+    def _reset_pairs(self) -> None:
+        s, cfg = self._state, self.config
+        edges = self._stepper.edges(s.origin)
+        pairs = neighbours.neighbour_pairs(s.phi, edges, cfg.halo, cfg.neighbours.overlap)
+        s.omega = adhesion.carry_over(s.pairs, s.omega, pairs, cfg.n_cells, cfg.adhesion.mean)
+        s.pairs = pairs
+
+    def set_omega(self, pairs, omega) -> None:
+        """Set the OU value of current neighbour pairs ((M, 2) i < j, (M,)); others keep theirs."""
+        s, n = self._state, self.config.n_cells
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        omega = np.broadcast_to(np.asarray(omega, dtype=float), (len(pairs),))
+        keys = neighbours.pair_keys(s.pairs, n)
+        new = neighbours.pair_keys(np.sort(pairs, axis=1), n)
+        pos = np.searchsorted(keys, new)
+        ok = (pos < len(keys)) & (keys[np.minimum(pos, len(keys) - 1)] == new) if len(keys) else np.zeros(len(new), bool)
+        if not np.all(ok):
+            raise ValueError(f"set_omega: pairs {pairs[~ok].tolist()} are not current neighbour pairs")
+        s.omega = s.omega.copy()
+        s.omega[pos] = omega
+
+    def centres(self) -> np.ndarray:
+        """(n_cells, 2) float64 unwrapped centres of mass [sites]."""
+        return boxes.box_centres(self._state.phi, self._state.origin)
+
+    def areas(self) -> np.ndarray:
+        """(n_cells,) float64, A_i = sum_x phi_i^2 [sites^2]."""
+        return np.einsum("iab,iab->i", self._state.phi, self._state.phi)
+
+    def neighbour_pairs(self) -> np.ndarray:
+        """(n_pairs, 2) int64, i < j, sorted: the geometric neighbours of the last step."""
+        return self._state.pairs.copy()
+
+    def omega(self) -> np.ndarray:
+        """(n_pairs,) float64: omega of :meth:`neighbour_pairs` as used by the last step (pins applied)."""
+        used, _, _ = self._stepper.partners(self._state.pairs, self._state.omega, self._last_step())
+        return used.copy()
+
+    def free_energy(self) -> dict[str, float]:
+        """F terms ``ch``, ``area``, ``rep``, ``adh`` and ``total`` of the current state (MODEL §2)."""
+        _, edges, eomega = self._interaction()
+        st = self._stepper
+        return energy.free_energy(self._state.phi, edges, eomega, st.params, st.work)
+
+    def chemical_potential(self) -> np.ndarray:
+        """(n_cells, Lx, Ly) float64: mu_i = dF/dphi_i on cell i's box, 0 elsewhere (MODEL §3)."""
+        _, edges, eomega = self._interaction()
+        st = self._stepper
+        mu = energy.chemical_potential(self._state.phi, edges, eomega, st.params, st.work)
+        d = self.config.domain
+        return boxes.to_lattice(mu, self._state.origin, d.Lx, d.Ly)
