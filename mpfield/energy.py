@@ -39,39 +39,60 @@ def kernel_params(cfg) -> np.ndarray:
 
 
 class Workspace:
-    """Preallocated work arrays for one tissue: (n_cells, B, B) and (n_cells, Be, Be) float64."""
+    """Preallocated work arrays for one tissue (float64): (n_cells, B, B), (n_cells, Be, Be),
+    the zero-ringed (n_cells, B + 2, B + 2) copy of phi, and the (Lx, Ly) lattice sum of phi^2."""
 
-    def __init__(self, n_cells: int, B: int, halo: int):
+    def __init__(self, n_cells: int, B: int, halo: int, Lx: int, Ly: int):
         Be = B + 2 * halo
         self.u = np.zeros((n_cells, B, B))
         self.area = np.zeros(n_cells)
         self.P2 = np.zeros((n_cells, B, B))
         self.Y = np.zeros((n_cells, Be, Be))
         self.T = np.zeros((n_cells, Be, Be))
+        self.pad = np.zeros((n_cells, B + 2, B + 2))
+        self.sum2 = np.zeros((Lx, Ly))
         self.mu = np.zeros((n_cells, B, B))
         self.terms = np.zeros((n_cells, 4))
 
+    @property
+    def arrays(self):
+        return (self.P2, self.Y, self.T, self.pad)
 
-def _edge_args(edges: Edges, eomega: np.ndarray):
-    return (edges.start, edges.nbr, eomega, edges.xp, edges.nxp, edges.yp, edges.nyp)
+
+def partner_edges(edges: Edges, eomega: np.ndarray):
+    """The directed edges with omega_ij != 0 (the adhesion partners P_i), as the kernels' tuple."""
+    keep = eomega != 0.0
+    counts = np.add.reduceat(keep.astype(np.int64), edges.start[:-1]) if len(keep) else \
+        np.zeros(len(edges.start) - 1, np.int64)
+    counts[np.diff(edges.start) == 0] = 0   # reduceat quirk on empty segments
+    start = np.zeros(len(edges.start), np.int64)
+    np.cumsum(counts, out=start[1:])
+    return (start, edges.nbr[keep], eomega[keep], edges.xp[keep], edges.nxp[keep],
+            edges.yp[keep], edges.nyp[keep])
 
 
-def chemical_potential(phi, edges: Edges, eomega, params, work: Workspace) -> np.ndarray:
+def _prepare(phi, origin, params, work):
+    fields.prepare(phi, params, work.u, work.area)
+    Lx, Ly = work.sum2.shape
+    fields.scatter_squares(phi, origin, Lx, Ly, work.sum2)
+
+
+def chemical_potential(phi, origin, pedges, params, work: Workspace) -> np.ndarray:
     """mu_i on every box: (n_cells, B, B) float64 [energy per site], a view of ``work.mu``.
 
-    eomega : (n_edges,) float64, omega_ij of each directed edge (0 if j not in P_i).
+    pedges : partner edges from :func:`partner_edges`.
     """
-    fields.prepare(phi, params, work.u, work.area)
-    fields.chemical_potential(phi, work.u, work.area, *_edge_args(edges, eomega), params,
-                              work.P2, work.Y, work.T, work.mu)
+    _prepare(phi, origin, params, work)
+    fields.chemical_potential(phi, work.u, work.area, origin, work.sum2, pedges, params,
+                              work.arrays, work.mu)
     return work.mu
 
 
-def free_energy(phi, edges: Edges, eomega, params, work: Workspace) -> dict[str, float]:
+def free_energy(phi, origin, pedges, params, work: Workspace) -> dict[str, float]:
     """The four terms of F and their total; per-cell terms summed in cell order (deterministic)."""
-    fields.prepare(phi, params, work.u, work.area)
-    fields.energy_terms(phi, work.u, work.area, *_edge_args(edges, eomega), params,
-                        work.P2, work.Y, work.T, work.terms)
+    _prepare(phi, origin, params, work)
+    fields.energy_terms(phi, work.u, work.area, origin, work.sum2, pedges, params, work.arrays,
+                        work.terms)
     out = {}
     for k, name in enumerate(("ch", "area", "rep", "adh")):
         s = 0.0
@@ -82,9 +103,8 @@ def free_energy(phi, edges: Edges, eomega, params, work: Workspace) -> dict[str,
     return out
 
 
-def rhs(phi, edges: Edges, eomega, params, work: Workspace, out: np.ndarray) -> np.ndarray:
+def rhs(phi, origin, pedges, params, work: Workspace, out: np.ndarray) -> np.ndarray:
     """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, B, B) (MODEL §3)."""
-    fields.prepare(phi, params, work.u, work.area)
-    fields.rhs(phi, work.u, work.area, *_edge_args(edges, eomega), params,
-               work.P2, work.Y, work.T, work.mu, out)
+    _prepare(phi, origin, params, work)
+    fields.rhs(phi, work.u, work.area, origin, work.sum2, pedges, params, work.arrays, work.mu, out)
     return out

@@ -24,7 +24,7 @@ class Stepper:
         n, B = cfg.n_cells, cfg.box.size
         self.n_cells, self.B, self.halo = n, B, cfg.halo
         self.params = energy.kernel_params(cfg)
-        self.work = energy.Workspace(n, B, cfg.halo)
+        self.work = energy.Workspace(n, B, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
         self.k1 = np.zeros((n, B, B))
         self.k2 = np.zeros((n, B, B))
         self.phi_star = np.zeros((n, B, B))
@@ -35,6 +35,9 @@ class Stepper:
                                                      cfg.time.substeps)
         self.area0 = math.pi * cfg.cells.R ** 2
         self._warned_squared = False
+        self._edges_origin = None
+        self._edges = None
+        self.tables = np.zeros((n, B + 1, B + 1))
 
     # ---- pieces shared with Simulation's observers ------------------------------------------
     def time_of(self, step: int) -> float:
@@ -42,8 +45,12 @@ class Stepper:
         return (step - self.cfg.time.n_equilibrate) / self.cfg.time.substeps
 
     def edges(self, origin) -> neighbours.Edges:
-        d = self.cfg.domain
-        return neighbours.interaction_edges(origin, self.B, self.halo, d.Lx, d.Ly)
+        """Interaction edges of these origins (cached: re-centring moves boxes only now and then)."""
+        if self._edges_origin is None or not np.array_equal(origin, self._edges_origin):
+            d = self.cfg.domain
+            self._edges = neighbours.interaction_edges(origin, self.B, self.halo, d.Lx, d.Ly)
+            self._edges_origin = origin.copy()
+        return self._edges
 
     def partners(self, pairs, omega, step):
         """omega as used (pins applied) and the adhesion partner set P for ``step``."""
@@ -57,7 +64,8 @@ class Stepper:
         dt = cfg.dt
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
         edges = self.edges(st.origin)
-        pairs = neighbours.neighbour_pairs(st.phi, edges, self.halo, cfg.neighbours.overlap)
+        pairs = neighbours.neighbour_pairs(st.phi, edges, self.halo, cfg.neighbours.overlap,
+                                           self.tables)
         omega = adhesion.carry_over(st.pairs, st.omega, pairs, n, a.mean)
         # 2. OU increment for every current pair
         zeta = st.rng.standard_normal(len(pairs)) if a.sigma > 0 else None
@@ -71,15 +79,15 @@ class Stepper:
             warnings.warn(f"adhesion.form = 'squared' with |omega| = {np.abs(all_omega).max():.3g} > 0.6: "
                           "the paper's literal adhesion is ill-posed above omega ~ 0.65 (docs/model.md); "
                           "use form = 'regularised'", RuntimeWarning, stacklevel=3)
-        eomega = neighbours.edge_omega(edges, all_pairs, all_omega, n)
+        pedges = energy.partner_edges(edges, neighbours.edge_omega(edges, all_pairs, all_omega, n))
         # noise w = D_phi sqrt(dt) g(phi(t)) zeta, one draw per site per step
         if cfg.model.D_phi > 0:
             zeta_f = st.rng.standard_normal(st.phi.shape)
             fields.interface_noise(st.phi, zeta_f, cfg.model.D_phi * math.sqrt(dt), self.w)
         # 4. Heun predictor-corrector
-        energy.rhs(st.phi, edges, eomega, self.params, self.work, self.k1)
+        energy.rhs(st.phi, st.origin, pedges, self.params, self.work, self.k1)
         fields.heun_predict(st.phi, self.k1, self.w, dt, self.phi_star)
-        energy.rhs(self.phi_star, edges, eomega, self.params, self.work, self.k2)
+        energy.rhs(self.phi_star, st.origin, pedges, self.params, self.work, self.k2)
         fields.heun_correct(st.phi, self.k1, self.k2, self.w, dt)
         # 5. re-centring, then health checks
         fields.recentre(st.phi, self.shift, self.diag)

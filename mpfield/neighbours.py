@@ -44,26 +44,35 @@ def interaction_edges(origin: np.ndarray, B: int, halo: int, Lx: int, Ly: int) -
     return Edges(start, nbr, xp, nxp, yp, nyp)
 
 
-def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int) -> tuple[np.ndarray, np.ndarray]:
+def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int, threshold: float = 0.0,
+                  tables: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Overlaps n_ij of all interacting pairs i < j.
+
+    With ``threshold > 0`` only pairs that may reach it are summed exactly; the others report an
+    upper bound below the threshold (see :func:`mpfield.kernels.fields.pair_overlaps`).
 
     Returns
     -------
     pairs : (n_pairs, 2) int64, i < j, sorted lexicographically.
     overlap : (n_pairs,) float64, sum_x phi_i phi_j [sites].
     """
+    n, B, _ = phi.shape
+    if tables is None:
+        tables = np.empty((n, B + 1, B + 1))
+    fields.square_tables(phi, tables)
     out = np.empty(len(edges.nbr))
-    fields.pair_overlaps(phi, edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp, edges.nyp,
-                         halo, out)
+    fields.pair_overlaps(phi, tables, edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
+                         edges.nyp, halo, threshold, out)
     src = edges.src
     keep = edges.nbr > src
     pairs = np.stack([src[keep], edges.nbr[keep]], axis=1).astype(np.int64)
     return pairs, out[keep]
 
 
-def neighbour_pairs(phi: np.ndarray, edges: Edges, halo: int, threshold: float) -> np.ndarray:
+def neighbour_pairs(phi: np.ndarray, edges: Edges, halo: int, threshold: float,
+                    tables: np.ndarray | None = None) -> np.ndarray:
     """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
-    pairs, ov = pair_overlaps(phi, edges, halo)
+    pairs, ov = pair_overlaps(phi, edges, halo, threshold, tables)
     return pairs[ov >= threshold]
 
 

@@ -109,7 +109,7 @@ class Simulation:
         used, all_pairs, all_omega = self._stepper.partners(s.pairs, s.omega, self._last_step())
         edges = self._stepper.edges(s.origin)
         eomega = neighbours.edge_omega(edges, all_pairs, all_omega, self.config.n_cells)
-        return used, edges, eomega
+        return used, energy.partner_edges(edges, eomega)
 
     def origins(self) -> np.ndarray:
         """(n_cells, 2) int64 unwrapped box origins."""
@@ -190,14 +190,14 @@ class Simulation:
 
     def free_energy(self) -> dict[str, float]:
         """F terms ``ch``, ``area``, ``rep``, ``adh`` and ``total`` of the current state (MODEL §2)."""
-        _, edges, eomega = self._interaction()
+        _, pedges = self._interaction()
         st = self._stepper
-        return energy.free_energy(self._state.phi, edges, eomega, st.params, st.work)
+        return energy.free_energy(self._state.phi, self._state.origin, pedges, st.params, st.work)
 
     def chemical_potential(self) -> np.ndarray:
         """(n_cells, Lx, Ly) float64: mu_i = dF/dphi_i on cell i's box, 0 elsewhere (MODEL §3)."""
-        _, edges, eomega = self._interaction()
+        _, pedges = self._interaction()
         st = self._stepper
-        mu = energy.chemical_potential(self._state.phi, edges, eomega, st.params, st.work)
+        mu = energy.chemical_potential(self._state.phi, self._state.origin, pedges, st.params, st.work)
         d = self.config.domain
         return boxes.to_lattice(mu, self._state.origin, d.Lx, d.Ly)

@@ -99,7 +99,7 @@ def interaction_edges(origin, B, h, Lx, Ly):
 
     tmpx = np.empty((MAX_PIECES, 3), np.int64)
     tmpy = np.empty((MAX_PIECES, 3), np.int64)
-    cap = 16 * n + 16
+    cap = 48 * n + 16
     nbr = np.empty(cap, np.int64)
     xp = np.empty((cap, MAX_PIECES, 3), np.int64)
     yp = np.empty((cap, MAX_PIECES, 3), np.int64)
