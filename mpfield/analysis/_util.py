@@ -53,23 +53,26 @@ def check_array(a, *, ndim=None, shape=None, dtype=None, name="array", finite=Fa
     if shape is not None:
         ndim = len(shape)
     if ndim is not None and arr.ndim != ndim:
-        want = _fmt_shape(shape) if shape is not None else f"{ndim} dimensions"
-        raise ValueError(f"{name} must have shape {want}, got shape {arr.shape}")
+        want = f"shape {_fmt_shape(shape)}" if shape is not None else f"{ndim} dimension(s)"
+        raise ValueError(f"{name} must have {want}, got shape {arr.shape}")
     if shape is not None:
         for want, got in zip(shape, arr.shape):
             if want is not None and want != got:
-                raise ValueError(f"{name} must have shape {_fmt_shape(shape)}, got shape {arr.shape}")
+                raise ValueError(f"{name} must have shape {_fmt_shape(shape)}, "
+                                 f"got shape {arr.shape}")
     if finite and arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinite values")
     return arr
 
 
 def _fmt_shape(shape):
-    return "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    """(None, 3) -> '(*, 3)'; (5,) -> '(5,)'."""
+    inner = ", ".join("*" if s is None else str(s) for s in shape)
+    return f"({inner},)" if len(shape) == 1 else f"({inner})"
 
 
 def check_compute_done(value, owner, attr):
-    """Return ``value``; raise a RuntimeError naming ``owner.attr`` when it is None (not computed)."""
+    """Return ``value``; raise RuntimeError naming ``owner.attr`` when it is None (not computed)."""
     if value is None:
         raise RuntimeError(f"{owner}.{attr} read before compute()")
     return value

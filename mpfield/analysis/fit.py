@@ -143,7 +143,8 @@ def power_law_fit(t, msd, t_min=None, t_max=None, *, n_boot=0, block=None, rng=N
     Raises
     ------
     ValueError
-        Fewer than 2 points in range, ``t <= 0`` or ``MSD <= 0`` inside the range.
+        Fewer than 2 points in range, ``t <= 0`` or ``MSD <= 0`` inside the range, ``t`` not
+        strictly increasing.
 
     Notes
     -----
@@ -155,6 +156,8 @@ def power_law_fit(t, msd, t_min=None, t_max=None, *, n_boot=0, block=None, rng=N
     """
     t = check_array(t, ndim=1, dtype=np.float64, name="t", finite=True)
     m = check_array(msd, shape=(t.shape[0],), dtype=np.float64, name="msd", finite=True)
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
     sel = _select(t, m, t_min, t_max)
     x, y = np.log(t[sel]), np.log(m[sel])
     b, a, b_err, a_err, resid = _lsq(x, y)
@@ -180,7 +183,7 @@ def power_law_fit(t, msd, t_min=None, t_max=None, *, n_boot=0, block=None, rng=N
                        beta_stderr_boot=boot_err, block=used_block, n_boot=n_boot)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PowerLawFitRuns:
     """Result of :func:`power_law_fit_runs`: one fit per run and their spread over seeds.
 

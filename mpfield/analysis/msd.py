@@ -52,7 +52,7 @@ def msd(com, origin="first", drift=False):
     ``|r(k)|²`` and ``S2`` the position autocorrelation from a zero-padded FFT. Each cell's
     trajectory is first shifted by its time-averaged position (the window MSD is invariant under a
     constant shift per cell); this keeps the cancellation in ``S1 − 2 S2`` small. Round-off is of
-    order ``1e-16 · max_i var(r_i)`` in absolute terms.
+    order ``1e-16 · n_frames · max_i var(r_i)`` in absolute terms.
     """
     if origin not in _ORIGINS:
         raise ValueError(f"origin must be one of {_ORIGINS}, got {origin!r}")

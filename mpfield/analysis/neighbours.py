@@ -39,6 +39,11 @@ def check_graph(offsets, pairs, n_cells):
     ValueError
         Any of the conditions above violated (the message says which).
     """
+    return _check_graph(offsets, pairs, n_cells)[:3]
+
+
+def _check_graph(offsets, pairs, n_cells):
+    """check_graph, plus the pair codes (frame * N + i) * N + j unsorted and sorted."""
     n_cells = int(n_cells)
     if n_cells < 1:
         raise ValueError(f"n_cells must be >= 1, got {n_cells}")
@@ -57,8 +62,18 @@ def check_graph(offsets, pairs, n_cells):
         if pairs.min() < 0 or pairs.max() >= n_cells:
             raise ValueError(f"pairs must index cells in [0, {n_cells}), got range "
                              f"[{pairs.min()}, {pairs.max()}]")
-    frame = np.repeat(np.arange(offsets.shape[0] - 1, dtype=np.int64), np.diff(offsets))
-    return offsets, pairs, frame
+    n_frames = offsets.shape[0] - 1
+    frame = np.repeat(np.arange(n_frames, dtype=np.int64), np.diff(offsets))
+    per_frame = np.int64(n_cells) * n_cells
+    if (n_frames + 1) * float(per_frame) >= np.iinfo(np.int64).max:
+        raise ValueError("too many frames x cells^2 to encode pairs in int64")
+    code = frame * per_frame + pairs[:, 0] * n_cells + pairs[:, 1]
+    sorted_code = np.sort(code)
+    same = sorted_code[1:] == sorted_code[:-1]
+    if np.any(same):
+        f, rest = divmod(int(sorted_code[1:][same][0]), int(per_frame))
+        raise ValueError(f"pair {divmod(rest, n_cells)} appears twice in frame {f}")
+    return offsets, pairs, frame, code, sorted_code
 
 
 def neighbour_changes(offsets, pairs, n_cells):
@@ -91,21 +106,13 @@ def neighbour_changes(offsets, pairs, n_cells):
     frame ``f − 1`` is *lost* when it is absent from frame ``f`` (membership by binary search in
     the sorted codes). Cost O(n_pairs log n_pairs).
     """
-    offsets, pairs, frame = check_graph(offsets, pairs, n_cells)
     n_cells = int(n_cells)
+    offsets, pairs, frame, code, sorted_code = _check_graph(offsets, pairs, n_cells)
     n_frames = offsets.shape[0] - 1
     out = np.zeros((n_frames, n_cells), dtype=np.int64)
     if n_frames < 2 or pairs.shape[0] == 0:
         return out
     per_frame = np.int64(n_cells) * n_cells
-    if (n_frames + 1) * per_frame >= np.iinfo(np.int64).max:
-        raise ValueError("too many frames x cells^2 to encode pairs in int64")
-    code = frame * per_frame + pairs[:, 0] * n_cells + pairs[:, 1]
-    sorted_code = np.sort(code)
-    if sorted_code.shape[0] > 1 and np.any(sorted_code[1:] == sorted_code[:-1]):
-        dup = sorted_code[1:][sorted_code[1:] == sorted_code[:-1]][0]
-        f, rest = divmod(int(dup), int(per_frame))
-        raise ValueError(f"pair {divmod(rest, n_cells)} appears twice in frame {f}")
 
     def present(c):
         k = np.searchsorted(sorted_code, c)
