@@ -1,0 +1,11 @@
+"""Input/output: the HDF5 trajectory (schema, writer, reader), checkpoints and the run lock.
+
+Only :mod:`mpfield.io.schema` spells dataset names; see docs/output.md for the layout.
+"""
+
+from .schema import SCHEMA_VERSION
+from .trajectory import Frame, Trajectory, TrajectoryWriter, open_trajectory
+from .checkpoint import Checkpoint, latest_checkpoint, read_checkpoint, write_checkpoint
+
+__all__ = ["SCHEMA_VERSION", "Frame", "Trajectory", "TrajectoryWriter", "open_trajectory",
+           "Checkpoint", "latest_checkpoint", "read_checkpoint", "write_checkpoint"]

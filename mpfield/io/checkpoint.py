@@ -1,0 +1,124 @@
+"""Checkpoints ``<out stem>.ckpt.h5``: ``Simulation.state()``, the output's row counts and the resolved
+config, written atomically (temp file, fsync, rename; the previous one kept as ``.prev``).
+
+Setting the environment variable ``MPFIELD_TEST_PAUSE_IN_CHECKPOINT=<seconds>`` sleeps inside every
+write, after the data is in the temp file and before it is renamed, so that tests can kill a run there.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import SchemaError
+from . import schema as S
+
+logger = logging.getLogger(__name__)
+
+PAUSE_ENV = "MPFIELD_TEST_PAUSE_IN_CHECKPOINT"
+
+
+def checkpoint_path(out) -> Path:
+    """``run.h5`` -> ``run.ckpt.h5`` (beside the output)."""
+    out = Path(out)
+    return out.with_name(out.stem + ".ckpt.h5")
+
+
+def previous_path(out) -> Path:
+    c = checkpoint_path(out)
+    return c.with_name(c.name + ".prev")
+
+
+def temp_path(out) -> Path:
+    c = checkpoint_path(out)
+    return c.with_name(c.name + ".tmp")
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: ``state`` (the dict of :meth:`Simulation.state`), ``counts`` (output rows
+    per group and counter), ``config_text`` (resolved TOML), ``attrs`` (versions, CPU, ...), ``path``."""
+    state: dict
+    counts: dict
+    config_text: str
+    attrs: dict
+    path: Path
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_checkpoint(out, state: dict, *, counts: dict, config_text: str, attrs: dict) -> Path:
+    """Atomically write the checkpoint of output ``out``; returns its path."""
+    final, prev, tmp = checkpoint_path(out), previous_path(out), temp_path(out)
+    with h5py.File(tmp, "w") as f:
+        f.attrs[S.A_FORMAT] = S.CHECKPOINT_FORMAT
+        f.attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
+        f.attrs[S.A_CONFIG] = config_text
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        for k, v in counts.items():
+            f.attrs[S.CKPT_COUNT_PREFIX + k] = int(v)
+        for k in S.CKPT_STATE:
+            f.create_dataset(k, data=np.asarray(state[k]))
+        pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
+        if pause > 0:
+            f.flush()
+            time.sleep(pause)
+    _fsync(tmp)
+    if final.exists():
+        os.replace(final, prev)
+    os.replace(tmp, final)
+    _fsync(final.parent, directory=True)
+    logger.debug("checkpoint written: %s (step %d)", final, int(state["step"]))
+    return final
+
+
+def read_checkpoint(path) -> Checkpoint:
+    """Read one checkpoint file; SchemaError if it is not a complete mpfield checkpoint."""
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get(S.A_FORMAT) != S.CHECKPOINT_FORMAT:
+                raise SchemaError(f"{path}: not an mpfield checkpoint")
+            if int(f.attrs.get(S.A_SCHEMA, -1)) != S.SCHEMA_VERSION:
+                raise SchemaError(f"{path}: checkpoint schema_version {f.attrs.get(S.A_SCHEMA)!r}, "
+                                  f"this mpfield reads {S.SCHEMA_VERSION}")
+            state = {k: f[k][()] for k in S.CKPT_STATE}
+            counts, attrs = {}, {}
+            for k, v in f.attrs.items():
+                if k.startswith(S.CKPT_COUNT_PREFIX):
+                    counts[k[len(S.CKPT_COUNT_PREFIX):]] = int(v)
+                else:
+                    attrs[k] = v.decode() if isinstance(v, bytes) else v
+            text = str(attrs.pop(S.A_CONFIG))
+    except (OSError, KeyError) as e:
+        raise SchemaError(f"{path}: unreadable checkpoint ({e})") from None
+    return Checkpoint(state, counts, text, attrs, path)
+
+
+def latest_checkpoint(out) -> Checkpoint | None:
+    """The newest readable checkpoint of ``out`` (falls back to ``.prev``), or None."""
+    for p in (checkpoint_path(out), previous_path(out)):
+        if p.exists():
+            try:
+                return read_checkpoint(p)
+            except SchemaError as e:
+                logger.warning("ignoring checkpoint %s: %s", p, e)
+    return None
+
+
+def remove_checkpoints(out) -> None:
+    for p in (checkpoint_path(out), previous_path(out), temp_path(out)):
+        p.unlink(missing_ok=True)

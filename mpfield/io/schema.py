@@ -1,0 +1,139 @@
+"""The HDF5 layout of trajectories and checkpoints: the one place that spells names, units and axes.
+
+Everything else in mpfield refers to the constants and :data:`FRAME_DATASETS` defined here; change
+the layout only here, bump :data:`SCHEMA_VERSION` and update ``docs/output.md``.
+
+A trajectory has one *frame group* at the root (the measurement, t >= 0) and optionally a second
+one under ``equilibration/`` (frames at negative times, ``[output] equilibration_frames = true``).
+Both hold the same datasets (:data:`FRAME_DATASETS`), each growing along axis 0 with one of four
+counters (:data:`COUNTERS`):
+
+- ``frames``  F: one row per frame (``offsets`` datasets have F + 1 rows),
+- ``pairs``   P: one row per geometric neighbour pair, summed over frames (CSR),
+- ``pins``    Q: one row per active pin, summed over frames (CSR),
+- ``fields``  K: one row per frame with stored fields.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+SCHEMA_VERSION = 1
+TRAJECTORY_FORMAT = "mpfield-trajectory"
+CHECKPOINT_FORMAT = "mpfield-checkpoint"
+
+# ---- root of a trajectory ---------------------------------------------------------------------
+STATUS = "status"                 # fixed-size string dataset, updated in place (SWMR-safe)
+STATUS_LEN = 1024                 # bytes; longer messages are cut
+STATUS_RUNNING = "running"
+STATUS_COMPLETE = "complete"
+STATUS_FAILED = "failed"          # written as "failed: <reason>"
+RUN_INTERRUPTED = "interrupted"   # reported by readers for "running" with no live lock holder
+
+EQUILIBRATION = "equilibration"   # name of the optional frame group of negative-time frames
+MAIN = ""                         # the measurement frame group is the root
+
+# root attributes
+A_FORMAT = "format"
+A_SCHEMA = "schema_version"
+A_VERSION = "mpfield_version"
+A_CONFIG = "config"               # resolved TOML text without output.path
+A_CONFIG_SHA = "config_sha256"
+A_SEED = "seed"
+A_COMMAND = "command"
+A_CREATED = "created"
+A_CPU = "cpu_model"
+A_N_CELLS = "n_cells"
+A_BOX = "box_size"
+A_LX = "Lx"
+A_LY = "Ly"
+A_DT = "dt"
+A_EQ_FRAMES = "equilibration_frames"
+A_RESUMED = "resumed"             # ISO timestamps of every resume, oldest first
+A_INIT_FROM = "init_from"         # absolute path of the [init] from source ("" when none)
+A_INIT_KIND = "init_kind"         # "trajectory" / "checkpoint" / ""
+A_INIT_FRAME = "init_frame"       # frame index of the source (-1 for a checkpoint or none)
+A_INIT_SHA = "init_config_sha256"  # sha256 of the source's config text ("" when none)
+VERSION_ATTRS = ("python_version", "numpy_version", "numba_version", "h5py_version", "hdf5_version")
+STACK_ATTRS = (A_VERSION, A_CPU) + VERSION_ATTRS   # a resume on a different stack warns
+
+ENERGY_TERMS = ("ch", "area", "rep", "adh", "total")
+COUNTERS = ("frames", "pairs", "pins", "fields")
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """One resizable dataset of a frame group.
+
+    name: path inside the group; counter: which of :data:`COUNTERS` sizes axis 0 (``offsets``
+    datasets have counter + 1 rows); dtype; inner: shape after axis 0, with ``"N"`` (cells) and
+    ``"B"`` (box side) as symbols; units and axes: the attributes written on the dataset.
+    """
+    name: str
+    counter: str
+    dtype: str
+    inner: tuple
+    units: str
+    axes: str
+    compress: bool = False
+    plus_one: bool = False
+
+    def shape_after_0(self, n_cells: int, box: int) -> tuple[int, ...]:
+        return tuple({"N": n_cells, "B": box}.get(s, s) for s in self.inner)
+
+
+def _energy(term: str) -> DatasetSpec:
+    return DatasetSpec(f"energy/{term}", "frames", "float64", (), "energy",
+                       f"frame; free-energy term F_{term} (MODEL §2)" if term != "total" else "frame; F total")
+
+
+FRAME_DATASETS: tuple[DatasetSpec, ...] = (
+    DatasetSpec("time", "frames", "float64", (), "time", "frame; t = (step - n_equilibrate) dt"),
+    DatasetSpec("step", "frames", "int64", (), "steps", "frame; step index since t = -equilibrate"),
+    DatasetSpec("com", "frames", "float64", ("N", 2), "sites", "frame, cell, (x, y); unwrapped centre of mass"),
+    DatasetSpec("area", "frames", "float64", ("N",), "sites^2", "frame, cell; A_i = sum phi_i^2"),
+    *(_energy(t) for t in ENERGY_TERMS),
+    DatasetSpec("neighbours/offsets", "frames", "int64", (), "rows",
+                "frame boundary; frame f's pairs are rows offsets[f]:offsets[f+1]", plus_one=True),
+    DatasetSpec("neighbours/pairs", "pairs", "int32", (2,), "cell index",
+                "pair, (i, j) with i < j; geometric neighbours (MODEL §4), sorted per frame"),
+    DatasetSpec("neighbours/omega", "pairs", "float64", (), "energy",
+                "pair; omega_ij as used by the last step (pins applied), aligned with pairs"),
+    DatasetSpec("pins/offsets", "frames", "int64", (), "rows",
+                "frame boundary; frame f's active pins are rows offsets[f]:offsets[f+1]", plus_one=True),
+    DatasetSpec("pins/pairs", "pins", "int32", (2,), "cell index", "pin, (i, j) with i < j"),
+    DatasetSpec("pins/omega", "pins", "float64", (), "energy", "pin; pinned omega_ij"),
+    DatasetSpec("fields/frame", "fields", "int64", (), "frame index", "field frame; index into this group's frames"),
+    DatasetSpec("fields/origin", "fields", "int64", ("N", 2), "sites",
+                "field frame, cell, (x, y); unwrapped box origin o_i (MODEL §1)"),
+    DatasetSpec("fields/phi", "fields", "float32", ("N", "B", "B"), "1",
+                "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1)", compress=True),
+)
+
+COMPRESSION = "gzip"
+COMPRESSION_OPTS = 4
+
+
+def chunk_rows(spec: DatasetSpec, n_cells: int, box: int) -> int:
+    """Rows per chunk along axis 0: one field frame per chunk; ~32 kB for the rest."""
+    if spec.compress:
+        return 1
+    n = 1
+    for s in spec.shape_after_0(n_cells, box):
+        n *= s
+    return max(1, min(1024, 4096 // n))
+
+
+def group_path(group: str, name: str) -> str:
+    """Path of dataset ``name`` in frame group ``group`` ("" = root)."""
+    return f"{group}/{name}" if group else name
+
+
+def count_key(group: str, counter: str) -> str:
+    """Key of a counter in a counts dict / checkpoint attribute, e.g. ``equilibration/frames``."""
+    return f"{group}/{counter}" if group else counter
+
+
+# ---- checkpoint --------------------------------------------------------------------------------
+CKPT_STATE = ("phi", "origin", "pairs", "omega", "step", "t", "rng")   # datasets = Simulation.state()
+CKPT_COUNT_PREFIX = "count:"        # attrs "count:frames", "count:equilibration/pairs", ...

@@ -1,0 +1,486 @@
+"""Self-describing HDF5 trajectories: :class:`TrajectoryWriter` and :func:`open_trajectory`.
+
+The writer creates every dataset before the first frame, switches the file to SWMR mode and flushes
+after every frame, so a killed run leaves a readable file holding every frame written so far, and a
+reader (``open_trajectory``, ``mpfield analyse``) can follow a run while it is going. The run status
+is a fixed-size string dataset rewritten in place. Layout: :mod:`mpfield.io.schema`, docs/output.md.
+
+A file left by a killed writer keeps HDF5's "open for writing" flag: open it with
+``h5py.File(path, "r", swmr=True)`` (which :func:`open_trajectory` does) or resume the run, which
+rebuilds the file (:meth:`TrajectoryWriter.resume`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import SchemaError
+from . import schema as S
+from .lock import holder as lock_holder
+
+logger = logging.getLogger(__name__)
+
+
+def sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass
+class Frame:
+    """One output frame, as arrays.
+
+    time [time], step; com (n_cells, 2) float64 [sites]; area (n_cells,) float64 [sites^2];
+    energy: dict of the :data:`~mpfield.io.schema.ENERGY_TERMS` [energy];
+    pairs (n_pairs, 2) int, i < j; omega (n_pairs,) float64 [energy];
+    pin_pairs (n_pins, 2) int, i < j; pin_omega (n_pins,) float64 [energy];
+    phi (n_cells, B, B) (stored as float32) and origin (n_cells, 2) int64, or None when the frame
+    stores no fields.
+    """
+    time: float
+    step: int
+    com: np.ndarray
+    area: np.ndarray
+    energy: dict
+    pairs: np.ndarray
+    omega: np.ndarray
+    pin_pairs: np.ndarray
+    pin_omega: np.ndarray
+    phi: np.ndarray | None = None
+    origin: np.ndarray | None = None
+
+
+def _empty_counts(groups) -> dict[str, int]:
+    return {S.count_key(g, c): 0 for g in groups for c in S.COUNTERS}
+
+
+class TrajectoryWriter:
+    """Appends frames to a trajectory file in SWMR mode.
+
+    Build with :meth:`create` (new file) or :meth:`resume` (existing file truncated to given
+    counts); then :meth:`write_frame`, :meth:`set_status`, :meth:`close`.
+    """
+
+    def __init__(self, f: h5py.File, groups: tuple[str, ...], counts: dict[str, int]):
+        self.f = f
+        self.path = Path(f.filename)
+        self.groups = groups
+        self._counts = dict(counts)
+        self._status = f[S.STATUS]
+
+    # ---- construction -------------------------------------------------------------------------
+    @staticmethod
+    def _layout(f: h5py.File, groups, n_cells: int, box: int, attrs: dict) -> None:
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        f.create_dataset(S.STATUS, shape=(), dtype=f"S{S.STATUS_LEN}")
+        f[S.STATUS].attrs["units"] = "-"
+        f[S.STATUS].attrs["axes"] = "scalar; running / complete / failed: <reason>"
+        for g in groups:
+            for spec in S.FRAME_DATASETS:
+                inner = spec.shape_after_0(n_cells, box)
+                rows = 1 if spec.plus_one else 0
+                kw = dict(shape=(rows, *inner), maxshape=(None, *inner), dtype=spec.dtype,
+                          chunks=(S.chunk_rows(spec, n_cells, box), *inner))
+                if spec.compress:
+                    kw.update(compression=S.COMPRESSION, compression_opts=S.COMPRESSION_OPTS, shuffle=True)
+                ds = f.create_dataset(S.group_path(g, spec.name), **kw)
+                ds.attrs["units"] = spec.units
+                ds.attrs["axes"] = spec.axes
+            if g:
+                f[g].attrs["units"] = "-"
+                f[g].attrs["axes"] = "frame group: frames at negative times (equilibration)"
+
+    @classmethod
+    def create(cls, path, *, n_cells: int, box: int, equilibration: bool, attrs: dict) -> "TrajectoryWriter":
+        """Create ``path`` (overwriting), write ``attrs`` and every dataset, status ``running``,
+        and switch to SWMR mode."""
+        groups = (S.MAIN, S.EQUILIBRATION) if equilibration else (S.MAIN,)
+        f = h5py.File(path, "w", libver="latest")
+        try:
+            cls._layout(f, groups, n_cells, box, attrs)
+            f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
+            f.swmr_mode = True
+            f.flush()
+        except BaseException:
+            f.close()
+            raise
+        return cls(f, groups, _empty_counts(groups))
+
+    @classmethod
+    def resume(cls, path, counts: dict[str, int], *, attrs_update: dict | None = None) -> "TrajectoryWriter":
+        """Reopen ``path`` keeping only the rows given by ``counts`` (a checkpoint's counts).
+
+        The file is rebuilt: a copy holding the kept rows is written beside it and renamed over it
+        (a file whose writer was killed cannot be reopened for writing by HDF5 without clearing its
+        consistency flags). Root attributes are kept, updated with ``attrs_update``.
+        """
+        path = Path(path)
+        tmp = path.with_name(path.name + ".resume.tmp")
+        with h5py.File(path, "r", swmr=True) as old:
+            attrs = {k: old.attrs[k] for k in old.attrs}
+            attrs.update(attrs_update or {})
+            n_cells, box = int(attrs[S.A_N_CELLS]), int(attrs[S.A_BOX])
+            groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in old else (S.MAIN,)
+            missing = [S.count_key(g, c) for g in groups for c in S.COUNTERS if S.count_key(g, c) not in counts]
+            if missing:
+                raise SchemaError(f"{path}: the checkpoint has no counts for {', '.join(missing)}; "
+                                  "the output does not belong to this checkpoint")
+            with h5py.File(tmp, "w", libver="latest") as new:
+                cls._layout(new, groups, n_cells, box, attrs)
+                for g in groups:
+                    for spec in S.FRAME_DATASETS:
+                        n = counts[S.count_key(g, spec.counter)] + (1 if spec.plus_one else 0)
+                        name = S.group_path(g, spec.name)
+                        src, dst = old[name], new[name]
+                        if src.shape[0] < n:
+                            raise SchemaError(f"{path}: dataset {name} has {src.shape[0]} rows, the checkpoint "
+                                              f"needs {n}; the output does not belong to this checkpoint")
+                        dst.resize(n, axis=0)
+                        step = max(1, 64 * S.chunk_rows(spec, n_cells, box))
+                        for a in range(0, n, step):
+                            dst[a:min(n, a + step)] = src[a:min(n, a + step)]
+                new[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
+        os.replace(tmp, path)
+        f = h5py.File(path, "a", libver="latest")
+        f.swmr_mode = True
+        f.flush()
+        return cls(f, groups, counts)
+
+    # ---- writing ------------------------------------------------------------------------------
+    def counts(self) -> dict[str, int]:
+        """Rows written per group and counter (keys as :func:`mpfield.io.schema.count_key`)."""
+        return dict(self._counts)
+
+    def _append(self, g: str, name: str, data, at: int) -> h5py.Dataset:
+        ds = self.f[S.group_path(g, name)]
+        data = np.asarray(data)
+        ds.resize(at + len(data), axis=0)
+        if len(data):
+            ds[at:at + len(data)] = data
+        return ds
+
+    def write_frame(self, frame: Frame, group: str = S.MAIN) -> int:
+        """Append one frame to ``group``; returns its frame index. Flushed before returning.
+
+        Datasets are written and flushed in an order that keeps ``time`` last, so a reader that sizes
+        frames by ``time`` sees complete rows in every other dataset.
+        """
+        g = group
+        if g not in self.groups:
+            raise ValueError(f"frame group {g!r} was not created (equilibration_frames = false?)")
+        c = self._counts
+        k = c[S.count_key(g, "frames")]
+        touched = []
+        if frame.phi is not None:
+            kf = c[S.count_key(g, "fields")]
+            touched.append(self._append(g, "fields/phi", np.asarray(frame.phi, np.float32)[None], kf))
+            touched.append(self._append(g, "fields/origin", np.asarray(frame.origin, np.int64)[None], kf))
+            touched.append(self._append(g, "fields/frame", [k], kf))
+            c[S.count_key(g, "fields")] = kf + 1
+        for csr, pairs, omega in (("neighbours", frame.pairs, frame.omega), ("pins", frame.pin_pairs, frame.pin_omega)):
+            counter = "pairs" if csr == "neighbours" else "pins"
+            p = c[S.count_key(g, counter)]
+            pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+            touched.append(self._append(g, f"{csr}/pairs", pairs.astype(np.int32), p))
+            touched.append(self._append(g, f"{csr}/omega", np.asarray(omega, np.float64).reshape(-1), p))
+            touched.append(self._append(g, f"{csr}/offsets", [p + len(pairs)], k + 1))
+            c[S.count_key(g, counter)] = p + len(pairs)
+        touched.append(self._append(g, "com", np.asarray(frame.com, np.float64)[None], k))
+        touched.append(self._append(g, "area", np.asarray(frame.area, np.float64)[None], k))
+        for term in S.ENERGY_TERMS:
+            touched.append(self._append(g, f"energy/{term}", [float(frame.energy[term])], k))
+        touched.append(self._append(g, "step", [int(frame.step)], k))
+        touched.append(self._append(g, "time", [float(frame.time)], k))
+        c[S.count_key(g, "frames")] = k + 1
+        for ds in touched:
+            ds.flush()
+        self.f.flush()
+        return k
+
+    def set_status(self, status: str) -> None:
+        """Rewrite the status dataset in place (``running``, ``complete``, ``failed: ...``)."""
+        b = status.encode("utf-8", "replace")[:S.STATUS_LEN]
+        self._status[()] = np.bytes_(b)
+        self._status.flush()
+        self.f.flush()
+
+    def close(self) -> None:
+        if self.f.id.valid:
+            self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ---- reader ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CSR:
+    """A per-frame list of pairs: rows ``offsets[f]:offsets[f+1]`` of ``pairs`` and ``omega``.
+
+    offsets (n_frames + 1,) int64; pairs (n_rows, 2) int32, i < j; omega (n_rows,) float64 [energy].
+    """
+    offsets: np.ndarray
+    pairs: np.ndarray
+    omega: np.ndarray
+
+    def __getitem__(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        a, b = int(self.offsets[frame]), int(self.offsets[frame + 1])
+        return self.pairs[a:b], self.omega[a:b]
+
+
+class Trajectory:
+    """Read access to one frame group of a trajectory file (see :func:`open_trajectory`).
+
+    Every property reads the file afresh (after an SWMR refresh), sized by the number of frames in
+    ``time``, so it is consistent while a run is still writing. Use as a context manager or call
+    :meth:`close`.
+    """
+
+    def __init__(self, f: h5py.File, group: str = S.MAIN, *, owner: bool = True):
+        self.f, self.group, self._owner = f, group, owner
+        self.path = Path(f.filename)
+        a = f.attrs
+        self.n_cells, self.box_size = int(a[S.A_N_CELLS]), int(a[S.A_BOX])
+        self.Lx, self.Ly = int(a[S.A_LX]), int(a[S.A_LY])
+
+    # ---- plumbing -----------------------------------------------------------------------------
+    def _ds(self, name: str) -> h5py.Dataset:
+        ds = self.f[S.group_path(self.group, name)]
+        ds.refresh()
+        return ds
+
+    def _rows(self, name: str, n: int) -> np.ndarray:
+        return self._ds(name)[:n]
+
+    def close(self) -> None:
+        if self._owner and self.f.id.valid:
+            self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return f"<Trajectory {str(self.path)!r}{' ' + self.group if self.group else ''}: " \
+               f"{self.n_frames} frames, {self.status}>"
+
+    # ---- metadata -----------------------------------------------------------------------------
+    @property
+    def attrs(self) -> dict:
+        """Root attributes (schema_version, config, versions, init source, ...)."""
+        return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in self.f.attrs.items()}
+
+    @property
+    def config_text(self) -> str:
+        """The resolved TOML the run was made with (without output.path)."""
+        return str(self.f.attrs[S.A_CONFIG])
+
+    @property
+    def config(self):
+        """The run's :class:`mpfield.Config`."""
+        from ..config import Config
+        return Config.from_toml_text(self.config_text, source=f"{self.path}:config")
+
+    @property
+    def status(self) -> str:
+        """``running``, ``complete`` or ``failed: <reason>`` as stored."""
+        ds = self.f[S.STATUS]
+        ds.refresh()
+        return bytes(ds[()]).rstrip(b"\0").decode("utf-8", "replace")
+
+    @property
+    def run_state(self) -> str:
+        """``complete``, ``failed``, ``running`` (a live process holds the lock) or ``interrupted``."""
+        st = self.status
+        if st == S.STATUS_COMPLETE:
+            return S.STATUS_COMPLETE
+        if st.startswith(S.STATUS_FAILED):
+            return S.STATUS_FAILED
+        return S.STATUS_RUNNING if lock_holder(self.path) is not None else S.RUN_INTERRUPTED
+
+    def describe(self) -> str:
+        """A human-readable summary (``mpfield info``): run state, frames, time range, versions, config."""
+        a = self.attrs
+        st = self.run_state
+        lines = [f"file:        {self.path}",
+                 f"state:       {st}" + (f" ({self.status})" if st == S.STATUS_FAILED else "")]
+        n, t = self.n_frames, self.time
+        rng = f"t = {t[0]:.6g} .. {t[-1]:.6g}" if n else "no frames yet"
+        lines += [f"frames:      {n} ({rng}), {len(self.field_frames)} with fields",
+                  f"cells:       {self.n_cells} in {self.Lx} x {self.Ly}, box {self.box_size}, dt = {a.get(S.A_DT)}"]
+        eq = self.equilibration
+        if eq is not None:
+            te = eq.time
+            lines.append(f"equilibration frames: {eq.n_frames}"
+                         + (f" (t = {te[0]:.6g} .. {te[-1]:.6g})" if eq.n_frames else ""))
+        lines += [f"seed:        {a.get(S.A_SEED)}",
+                  f"created:     {a.get(S.A_CREATED)}",
+                  f"command:     {a.get(S.A_COMMAND)}"]
+        if a.get(S.A_RESUMED):
+            lines.append(f"resumed:     {', '.join(str(a[S.A_RESUMED]).splitlines())}")
+        if a.get(S.A_INIT_FROM):
+            lines.append(f"init from:   {a[S.A_INIT_FROM]} ({a.get(S.A_INIT_KIND)}, frame {a.get(S.A_INIT_FRAME)}, "
+                         f"config sha256 {str(a.get(S.A_INIT_SHA))[:12]})")
+        lines += [f"schema:      {a.get(S.A_SCHEMA)}",
+                  f"versions:    mpfield {a.get(S.A_VERSION)}, " + ", ".join(
+                      f"{k.replace('_version', '')} {a.get(k)}" for k in S.VERSION_ATTRS),
+                  f"cpu:         {a.get(S.A_CPU)}",
+                  f"config sha256: {a.get(S.A_CONFIG_SHA)}",
+                  "config:"]
+        lines += ["    " + line for line in self.config_text.rstrip().splitlines()]
+        return "\n".join(lines)
+
+    @property
+    def equilibration(self) -> "Trajectory | None":
+        """The frames at negative times (``[output] equilibration_frames``), or None."""
+        if self.group or S.EQUILIBRATION not in self.f:
+            return None
+        return Trajectory(self.f, S.EQUILIBRATION, owner=False)
+
+    # ---- per-frame data -----------------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return int(self._ds("time").shape[0])
+
+    @property
+    def time(self) -> np.ndarray:
+        """(n_frames,) float64 [time]."""
+        return self._ds("time")[:]
+
+    @property
+    def step(self) -> np.ndarray:
+        """(n_frames,) int64 step indices."""
+        return self._rows("step", self.n_frames)
+
+    @property
+    def com(self) -> np.ndarray:
+        """(n_frames, n_cells, 2) float64 [sites], unwrapped centres of mass."""
+        return self._rows("com", self.n_frames)
+
+    @property
+    def area(self) -> np.ndarray:
+        """(n_frames, n_cells) float64 [sites^2]."""
+        return self._rows("area", self.n_frames)
+
+    @property
+    def energy(self) -> dict[str, np.ndarray]:
+        """Free-energy terms ch, area, rep, adh, total: each (n_frames,) float64 [energy]."""
+        n = self.n_frames
+        return {t: self._rows(f"energy/{t}", n) for t in S.ENERGY_TERMS}
+
+    def _csr(self, name: str) -> CSR:
+        n = self.n_frames
+        off = self._rows(f"{name}/offsets", n + 1)
+        m = int(off[-1])
+        return CSR(off, self._rows(f"{name}/pairs", m), self._rows(f"{name}/omega", m))
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(n_frames + 1,) int64 CSR offsets into :attr:`pairs` / :attr:`omega`."""
+        return self._rows("neighbours/offsets", self.n_frames + 1)
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """(n_pairs_total, 2) int32 geometric neighbour pairs of every frame (CSR rows)."""
+        return self._csr("neighbours").pairs
+
+    @property
+    def omega(self) -> np.ndarray:
+        """(n_pairs_total,) float64 [energy], aligned with :attr:`pairs`."""
+        return self._csr("neighbours").omega
+
+    @property
+    def neighbour_graph(self) -> CSR:
+        """offsets, pairs, omega of the neighbour graph in one consistent read."""
+        return self._csr("neighbours")
+
+    @property
+    def pins(self) -> CSR:
+        """Active pins per frame: offsets (n_frames + 1,), pairs (n_rows, 2), omega (n_rows,)."""
+        return self._csr("pins")
+
+    def neighbours(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """pairs (n_pairs, 2) int32 and omega (n_pairs,) float64 of one frame."""
+        frame = self._frame_index(frame)
+        off = self._ds("neighbours/offsets")[frame:frame + 2]
+        a, b = int(off[0]), int(off[1])
+        return self._ds("neighbours/pairs")[a:b], self._ds("neighbours/omega")[a:b]
+
+    def pins_at(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Active pins of one frame: pairs (n_pins, 2) int32, omega (n_pins,) float64."""
+        frame = self._frame_index(frame)
+        off = self._ds("pins/offsets")[frame:frame + 2]
+        a, b = int(off[0]), int(off[1])
+        return self._ds("pins/pairs")[a:b], self._ds("pins/omega")[a:b]
+
+    def _frame_index(self, frame: int) -> int:
+        n = self.n_frames
+        f = int(frame)
+        if f < 0:
+            f += n
+        if not 0 <= f < n:
+            raise IndexError(f"frame {frame} out of range: the trajectory has {n} frames")
+        return f
+
+    # ---- fields -------------------------------------------------------------------------------
+    @property
+    def field_frames(self) -> np.ndarray:
+        """(n_field_frames,) int64: indices of the frames that store fields."""
+        fr = self._ds("fields/frame")[:]
+        return fr[fr < self.n_frames]
+
+    def boxes(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Box fields phi (n_cells, B, B) float32 and origins (n_cells, 2) int64 of one frame."""
+        frame = self._frame_index(frame)
+        ff = self.field_frames
+        hit = np.flatnonzero(ff == frame)
+        if not len(hit):
+            raise KeyError(f"frame {frame} has no stored fields (output.fields_every); "
+                           f"frames with fields: {ff.tolist()[:20]}{' ...' if len(ff) > 20 else ''}")
+        k = int(hit[0])
+        return self._ds("fields/phi")[k], self._ds("fields/origin")[k]
+
+    def fields(self, frame: int) -> np.ndarray:
+        """(n_cells, Lx, Ly) float64 fields of one frame on the full lattice, x-major (float32 values)."""
+        from ..boxes import to_lattice
+        phi, origin = self.boxes(frame)
+        return to_lattice(phi.astype(np.float64), origin, self.Lx, self.Ly)
+
+
+def open_trajectory(path) -> Trajectory:
+    """Open a trajectory for reading (also while its run is going, or after it was killed).
+
+    Raises SchemaError when the file is not an mpfield trajectory of this schema version, and
+    FileNotFoundError when it does not exist.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such trajectory: {path}")
+    try:
+        f = h5py.File(path, "r", swmr=True)
+    except OSError as e:
+        raise SchemaError(f"{path}: not a readable HDF5 file ({e})") from None
+    try:
+        fmt = f.attrs.get(S.A_FORMAT)
+        ver = f.attrs.get(S.A_SCHEMA)
+        if fmt != S.TRAJECTORY_FORMAT:
+            raise SchemaError(f"{path}: not an mpfield trajectory (format attribute {fmt!r}, "
+                              f"expected {S.TRAJECTORY_FORMAT!r})")
+        if ver is None or int(ver) != S.SCHEMA_VERSION:
+            raise SchemaError(f"{path}: schema_version {ver!r}, this mpfield reads {S.SCHEMA_VERSION}")
+        return Trajectory(f)
+    except BaseException:
+        f.close()
+        raise

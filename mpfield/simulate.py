@@ -1,0 +1,476 @@
+"""The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.simulation.Simulation` +
+:class:`~mpfield.io.TrajectoryWriter` + checkpoints. Used by ``mpfield run`` and the sweep layer.
+
+Schedule (all integer step indices, MODEL §5): with ``n_eq = time.n_equilibrate`` and
+``n_out = steps(output_every)``, measurement frame k is written at step ``n_eq + k n_out`` for
+``k = 0 .. steps(duration) // n_out`` (t = 0, output_every, ... up to duration); with
+``[output] equilibration_frames`` also at ``n_eq - k n_out >= 0`` (k >= 1) into ``equilibration/``.
+Fields are stored for every ``fields_every``-th frame of each group (0 = never), frame 0 included.
+
+Checkpoints (:mod:`mpfield.io.checkpoint`) hold ``Simulation.state()`` and the output's row counts,
+taken between steps after the frames of that step are written: every ``output.checkpoint_seconds``
+of wall time, on SIGTERM / SIGINT (then :class:`RunInterrupted`) and at the end. ``resume=True``
+truncates the output to the checkpoint's counts and continues, so the result is bitwise equal to an
+uninterrupted run's (same machine and software stack).
+"""
+
+from __future__ import annotations
+
+import datetime
+import logging
+import platform
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .adhesion import PinSchedule
+from .config import Config
+from .errors import ConfigError, MpfieldError, SchemaError, SimulationError
+from .io import schema as S
+from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
+from .io.lock import acquire, release
+from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
+from .simulation import Simulation
+from .state import rng_to_array
+
+logger = logging.getLogger(__name__)
+
+# keys that may differ on --resume: run control that does not change any dataset
+RESUME_FREE_KEYS = ("output.checkpoint_seconds",)
+
+
+class RunInterrupted(MpfieldError):
+    """The run stopped on a signal after writing its checkpoint; ``exit_code`` is 128 + signum."""
+
+    def __init__(self, signum: int, out: Path):
+        self.signum, self.out = signum, out
+        self.exit_code = 128 + signum
+        name = signal.Signals(signum).name
+        super().__init__(f"interrupted by {name} at a checkpoint; continue with: mpfield run CONFIG "
+                         f"-o {out} --resume")
+
+
+@dataclass(frozen=True)
+class Event:
+    """A frame to write: at ``step``, into frame group ``group`` as its frame ``index``."""
+    step: int
+    group: str
+    index: int
+    fields: bool
+
+
+def schedule(cfg: Config) -> list[Event]:
+    """Every frame of a run, in step order (see the module docstring)."""
+    tm, fe = cfg.time, cfg.output.fields_every
+    n_eq, n_out, n_meas = tm.n_equilibrate, tm.steps(tm.output_every), tm.steps(tm.duration)
+    events = []
+    if cfg.output.equilibration_frames:
+        ks = range(n_eq // n_out, 0, -1)
+        events += [Event(n_eq - k * n_out, S.EQUILIBRATION, j, fe > 0 and j % fe == 0) for j, k in enumerate(ks)]
+    events += [Event(n_eq + k * n_out, S.MAIN, k, fe > 0 and k % fe == 0) for k in range(n_meas // n_out + 1)]
+    return events
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Passed to ``on_progress`` once after JIT warm-up and after every step."""
+    step: int
+    start_step: int
+    n_total: int
+    n_equilibrate: int
+    t: float
+    t_start: float
+    t_end: float
+    wall: float          # seconds since the loop started (after warm-up)
+
+    @property
+    def phase(self) -> str:
+        return "equilibration" if self.step < self.n_equilibrate else "measurement"
+
+    @property
+    def steps_per_second(self) -> float:
+        return (self.step - self.start_step) / self.wall if self.wall > 0 else float("nan")
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a finished run did."""
+    path: Path
+    status: str
+    n_frames: int
+    n_field_frames: int
+    start_step: int
+    end_step: int
+    wall_seconds: float
+
+    @property
+    def steps_per_second(self) -> float:
+        n = self.end_step - self.start_step
+        return n / self.wall_seconds if self.wall_seconds > 0 else float("nan")
+
+    def summary(self) -> str:
+        return (f"{self.status}: {self.n_frames} frames ({self.n_field_frames} with fields), "
+                f"{self.end_step - self.start_step} steps in {self.wall_seconds:.1f} s "
+                f"({self.steps_per_second:.1f} steps/s) -> {self.path}")
+
+
+# ---- provenance --------------------------------------------------------------------------------
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def stack_attrs() -> dict[str, str]:
+    """mpfield version, CPU model and library versions (a resume on a different stack warns)."""
+    import h5py
+    import numba
+    return {S.A_VERSION: __version__, S.A_CPU: cpu_model(), "python_version": platform.python_version(),
+            "numpy_version": np.__version__, "numba_version": numba.__version__,
+            "h5py_version": h5py.__version__, "hdf5_version": h5py.version.hdf5_version}
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _root_attrs(cfg: Config, text: str, command: str | None, init_attrs: dict) -> dict:
+    a = {S.A_FORMAT: S.TRAJECTORY_FORMAT, S.A_SCHEMA: S.SCHEMA_VERSION, S.A_CONFIG: text,
+         S.A_CONFIG_SHA: sha256(text), S.A_SEED: cfg.run.seed,
+         S.A_COMMAND: command if command is not None else "python: mpfield.simulate.run",
+         S.A_CREATED: _now(), S.A_N_CELLS: cfg.n_cells, S.A_BOX: cfg.box.size, S.A_LX: cfg.domain.Lx,
+         S.A_LY: cfg.domain.Ly, S.A_DT: cfg.dt, S.A_EQ_FRAMES: cfg.output.equilibration_frames,
+         S.A_RESUMED: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: ""}
+    a.update(stack_attrs())
+    a.update(init_attrs)
+    return a
+
+
+# ---- config comparison -------------------------------------------------------------------------
+def _flat(cfg: Config) -> dict:
+    return {f"{t}.{k}": v for t, d in cfg.to_dict(include_output_path=False).items() for k, v in d.items()}
+
+
+def config_differences(old: Config, new: Config) -> list[str]:
+    """Dotted keys whose values differ between two configs (output.path ignored)."""
+    a, b = _flat(old), _flat(new)
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def check_resumable(old: Config, new: Config, out) -> None:
+    """ConfigError unless ``new`` continues ``old``: only time.duration extended (and run-control
+    keys such as output.checkpoint_seconds) may differ."""
+    diff = [k for k in config_differences(old, new) if k not in RESUME_FREE_KEYS]
+    bad = [k for k in diff if k != "time.duration"]
+    if "time.duration" in diff and new.time.duration < old.time.duration:
+        bad.append("time.duration")
+    if bad:
+        fa, fb = _flat(old), _flat(new)
+        detail = "; ".join(f"{k}: {fa.get(k)!r} -> {fb.get(k)!r}" for k in sorted(bad))
+        raise ConfigError(f"--resume of '{out}' refused: the config differs from the run's in "
+                          f"{', '.join(sorted(bad))} ({detail}); only time.duration may be extended")
+
+
+# ---- [init] from -------------------------------------------------------------------------------
+def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
+    """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
+
+    From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
+    stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
+    The clock restarts at step 0 and the generator at ``run.seed``.
+    """
+    src = Path(cfg.init.from_).expanduser()
+    if not src.is_absolute():
+        src = base_dir / src
+    src = src.resolve()
+    key = f"[init] from = {cfg.init.from_!r}"
+    if not src.exists():
+        raise ConfigError(f"{key} is invalid: file not found ({src})")
+    import h5py
+    try:
+        with h5py.File(src, "r", swmr=True) as f:
+            fmt = f.attrs.get(S.A_FORMAT)
+    except OSError:
+        try:
+            with h5py.File(src, "r") as f:
+                fmt = f.attrs.get(S.A_FORMAT)
+        except OSError as e:
+            raise ConfigError(f"{key} is invalid: not a readable HDF5 file ({e})") from None
+    n, B, d = cfg.n_cells, cfg.box.size, cfg.domain
+    if fmt == S.CHECKPOINT_FORMAT:
+        if cfg.init.frame is not None:
+            raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} is a checkpoint "
+                              "(one state, no frames); remove [init] frame")
+        ck = read_checkpoint(src)
+        st = ck.state
+        phi, origin, pairs, omega = st["phi"], st["origin"], st["pairs"], st["omega"]
+        src_text, frame, kind = ck.config_text, -1, "checkpoint"
+        src_cfg = Config.from_toml_text(src_text, source=str(src))
+        L = (src_cfg.domain.Lx, src_cfg.domain.Ly)
+    elif fmt == S.TRAJECTORY_FORMAT:
+        try:
+            tr = open_trajectory(src)
+        except SchemaError as e:
+            raise ConfigError(f"{key} is invalid: {e}") from None
+        with tr:
+            ff = tr.field_frames
+            if not len(ff):
+                raise ConfigError(f"{key} is invalid: {src.name} stores no fields (output.fields_every = 0)")
+            frame = int(ff[-1]) if cfg.init.frame is None else int(cfg.init.frame)
+            if frame < 0:
+                frame += tr.n_frames
+            if frame not in set(ff.tolist()):
+                raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} has fields at "
+                                  f"frames {ff.tolist()[:12]}{' ...' if len(ff) > 12 else ''}")
+            phi, origin = tr.boxes(frame)
+            pairs, omega = tr.neighbours(frame)
+            pin_pairs, _ = tr.pins_at(frame)
+            if len(pin_pairs):
+                logger.warning("[init] from %s frame %d: %d pins were active there; their pairs carry the "
+                               "pinned omega as their starting value", src.name, frame, len(pin_pairs))
+            src_text, kind = tr.config_text, "trajectory"
+            L = (tr.Lx, tr.Ly)
+    else:
+        raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
+    if phi.shape != (n, B, B) or L != (d.Lx, d.Ly):
+        raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells in {phi.shape[1]}-site boxes "
+                          f"on {L[0]} x {L[1]}; this config needs {n} cells, box.size = {B}, "
+                          f"{d.Lx} x {d.Ly}")
+    state = {"phi": np.asarray(phi, np.float64), "origin": np.asarray(origin, np.int64),
+             "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
+             "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
+             "rng": rng_to_array(np.random.default_rng(cfg.run.seed))}
+    attrs = {S.A_INIT_FROM: str(src), S.A_INIT_KIND: kind, S.A_INIT_FRAME: frame,
+             S.A_INIT_SHA: sha256(src_text)}
+    return state, attrs
+
+
+# ---- frames ------------------------------------------------------------------------------------
+def capture(sim: Simulation, pins: PinSchedule, with_fields: bool) -> Frame:
+    """The output frame of the current state (neighbours, omega and pins of the last step)."""
+    pin_pairs, pin_omega = pins.active(max(sim.step_index - 1, 0))
+    return Frame(time=sim.t, step=sim.step_index, com=sim.centres(), area=sim.areas(),
+                 energy=sim.free_energy(), pairs=sim.neighbour_pairs(), omega=sim.omega(),
+                 pin_pairs=pin_pairs, pin_omega=pin_omega,
+                 phi=sim.boxes() if with_fields else None, origin=sim.origins() if with_fields else None)
+
+
+class _Signals:
+    """Turns SIGTERM / SIGINT into a flag checked between steps (main thread only)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and threading.current_thread() is threading.main_thread()
+        self.signum: int | None = None
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+
+    def __enter__(self):
+        if self.enabled:
+            for s in (signal.SIGTERM, signal.SIGINT):
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _warm_up(cfg: Config, sim: Simulation) -> None:
+    """Compile (or load) every kernel on a throw-away copy, so progress starts after JIT."""
+    try:
+        w = Simulation.from_state(cfg, sim.state())
+        w.advance(1)
+        w.free_energy()
+        w.centres()
+    except SimulationError:
+        pass
+
+
+def _stack_warning(ck_attrs: dict) -> None:
+    now = stack_attrs()
+    diff = [f"{k}: {ck_attrs.get(k)!r} -> {now[k]!r}" for k in S.STACK_ATTRS if str(ck_attrs.get(k)) != now[k]]
+    if diff:
+        logger.warning("resuming on a different machine or software stack (%s): the result need not be "
+                       "bitwise equal to an uninterrupted run", "; ".join(diff))
+
+
+# ---- the run -----------------------------------------------------------------------------------
+def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
+        command: str | None = None, base_dir=None, handle_signals: bool = True) -> RunResult:
+    """Run ``cfg`` and write its trajectory to ``out`` (HDF5, docs/output.md).
+
+    Parameters
+    ----------
+    cfg : Config
+    out : path of the trajectory; its checkpoint is ``<stem>.ckpt.h5`` and its lock ``<out>.lock``.
+    resume : continue from the checkpoint (refused if the config differs other than time.duration
+        extended); without a checkpoint the run starts afresh. A complete run is left untouched.
+    force : overwrite an existing output.
+    on_progress : callable(Progress), called after JIT warm-up and after every step.
+    command : recorded in the file's ``command`` attribute.
+    base_dir : directory that a relative ``[init] from`` is relative to (default: cwd).
+    handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
+        (only in the main thread).
+
+    Raises ConfigError before anything is written; SimulationError after writing status
+    ``failed: ...`` and a checkpoint of the state before the failing step; RunInterrupted.
+    """
+    out = Path(out)
+    base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+    if resume and force:
+        raise ConfigError("--resume and --force exclude each other")
+    if not out.parent.is_dir():
+        raise ConfigError(f"output.path = '{out}' is invalid: directory {out.parent} does not exist")
+    if out.exists() and not (resume or force):
+        raise ConfigError(f"output.path = '{out}' exists; use --resume to continue it or --force to overwrite it")
+    if cfg.init.frame is not None and cfg.init.from_ is None:
+        raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
+    text = cfg.to_toml(include_output_path=False)
+    ck = None
+    if resume and out.exists():
+        ck = latest_checkpoint(out)
+        old_text = ck.config_text if ck is not None else _file_config(out)
+        if old_text is not None:
+            check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
+        if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
+                and old_text == text:
+            logger.info("%s is already complete; nothing to do", out)
+            return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
+                             int(ck.state["step"]), int(ck.state["step"]), 0.0)
+        if ck is None:
+            logger.warning("%s has no checkpoint: starting it again from the beginning", out)
+    init_state, init_attrs = (None, {})
+    if ck is None and cfg.init.from_ is not None:
+        init_state, init_attrs = initial_state(cfg, base_dir)
+
+    acquire(out)
+    try:
+        if ck is not None:
+            _stack_warning(ck.attrs)
+            resumed = (_file_attr(out, S.A_RESUMED) or "")
+            upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
+                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
+            writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
+            sim = Simulation.from_state(cfg, ck.state)
+            logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
+                        ck.counts["frames"])
+        else:
+            remove_checkpoints(out)
+            writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.box.size,
+                                             equilibration=cfg.output.equilibration_frames,
+                                             attrs=_root_attrs(cfg, text, command, init_attrs))
+            sim = Simulation(cfg) if init_state is None else Simulation.from_state(cfg, init_state)
+        return _loop(cfg, text, sim, writer, out, on_progress, handle_signals)
+    finally:
+        release(out)
+
+
+def _file_config(out: Path) -> str | None:
+    return _file_attr(out, S.A_CONFIG)
+
+
+def _file_attr(out: Path, name: str):
+    try:
+        with open_trajectory(out) as tr:
+            return tr.attrs.get(name)
+    except (SchemaError, OSError, KeyError):
+        return None
+
+
+def _file_status(out: Path) -> str | None:
+    try:
+        with open_trajectory(out) as tr:
+            return tr.status
+    except (SchemaError, OSError, KeyError):
+        return None
+
+
+def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out: Path,
+          on_progress, handle_signals: bool) -> RunResult:
+    events = schedule(cfg)
+    pins = PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate, cfg.time.substeps)
+    n_total, n_eq = cfg.time.n_total, cfg.time.n_equilibrate
+    counts = writer.counts()
+    ev = counts["frames"] + counts.get(S.count_key(S.EQUILIBRATION, "frames"), 0)
+    stack = stack_attrs()
+    ckpt_step = -1
+
+    def checkpoint(state):
+        nonlocal ckpt_step
+        write_checkpoint(out, state, counts=writer.counts(), config_text=text, attrs=stack)
+        ckpt_step = int(state["step"])
+
+    _warm_up(cfg, sim)
+    start_step = sim.step_index
+    t_start, t_end = -cfg.time.equilibrate, cfg.time.duration
+    wall0 = time.monotonic()
+    last_ckpt = wall0
+    every = cfg.output.checkpoint_seconds
+
+    def progress():
+        if on_progress is not None:
+            on_progress(Progress(sim.step_index, start_step, n_total, n_eq, sim.t, t_start, t_end,
+                                 time.monotonic() - wall0))
+
+    progress()
+    before = None
+    try:
+        with _Signals(handle_signals) as sig:
+            while True:
+                while ev < len(events) and events[ev].step == sim.step_index:
+                    e = events[ev]
+                    writer.write_frame(capture(sim, pins, e.fields), e.group)
+                    ev += 1
+                if ev < len(events) and events[ev].step < sim.step_index:
+                    raise RuntimeError(f"frame schedule out of step: frame {events[ev]} is due before "
+                                       f"step {sim.step_index} (checkpoint counts do not match)")
+                if sig.signum is not None:
+                    if ckpt_step != sim.step_index:
+                        checkpoint(sim.state())
+                    raise RunInterrupted(sig.signum, out)
+                if sim.step_index >= n_total:
+                    break
+                if time.monotonic() - last_ckpt >= every:
+                    checkpoint(sim.state())
+                    last_ckpt = time.monotonic()
+                before = sim.state()
+                sim.advance(1)
+                progress()
+    except SimulationError as e:
+        if before is not None:
+            checkpoint(before)
+        writer.set_status(f"{S.STATUS_FAILED}: {e}")
+        writer.close()
+        logger.error("run failed: %s", e)
+        raise
+    except (RunInterrupted, KeyboardInterrupt):
+        writer.close()
+        raise
+    except BaseException as e:
+        try:
+            writer.set_status(f"{S.STATUS_FAILED}: {type(e).__name__}: {e}")
+        finally:
+            writer.close()
+        raise
+    if ckpt_step != sim.step_index:
+        checkpoint(sim.state())
+    writer.set_status(S.STATUS_COMPLETE)
+    c = writer.counts()
+    writer.close()
+    res = RunResult(out, S.STATUS_COMPLETE, c["frames"], c["fields"], start_step, sim.step_index,
+                    time.monotonic() - wall0)
+    logger.debug("%s", res.summary())
+    return res

@@ -1,0 +1,259 @@
+"""simulate.run: frame schedule, layout, checkpoints, kill/resume bitwise, failure, [init] from.
+
+Runs use the tiny 4 x 4 tissue of runhelpers.TINY; the kill tests run ``mpfield run`` in a subprocess
+and kill it at points chosen by what the run has written (frames, checkpoint files), not by wall
+time, so they do not depend on the machine's speed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from mpfield import Config, ConfigError, SimulationError, open_trajectory
+from mpfield import simulate
+from mpfield.io import checkpoint as C
+from mpfield.io import schema as S
+from mpfield.io.lock import lock_path
+
+from runhelpers import assert_same_datasets, datasets, mpfield_cmd, popen, tiny, write_toml
+
+KILL = tiny(time={"duration": 600.0, "output_every": 6.0}, output={"fields_every": 5}, box={"size": 40})
+
+
+def test_schedule_is_integer_steps():
+    cfg = Config.from_dict(tiny(time={"substeps": 5, "equilibrate": 5.0, "duration": 9.0, "output_every": 2.0}))
+    ev = simulate.schedule(cfg)
+    eq = [e for e in ev if e.group == S.EQUILIBRATION]
+    main = [e for e in ev if e.group == S.MAIN]
+    assert [e.step for e in eq] == [5, 15]                      # t = -4, -2 (multiples of output_every)
+    assert [e.step for e in main] == [25, 35, 45, 55, 65]        # t = 0 .. 8 <= duration
+    assert [e.fields for e in main] == [True, False, False, True, False]   # fields_every = 3
+    assert [e.index for e in main] == list(range(5))
+    steps = [e.step for e in ev]
+    assert steps == sorted(steps) and all(isinstance(s, int) for s in steps)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tiny")
+    cfg = Config.from_dict(tiny())
+    seen = []
+    res = simulate.run(cfg, d / "tiny.h5", on_progress=seen.append, command="test")
+    return cfg, d / "tiny.h5", res, seen
+
+
+def test_run_writes_the_layout(tiny_run):
+    cfg, out, res, seen = tiny_run
+    assert res.status == "complete" and res.n_frames == 21 and res.n_field_frames == 7
+    assert seen[0].step == 0 and seen[-1].step == cfg.time.n_total
+    assert {p.phase for p in seen} == {"equilibration", "measurement"}
+    with open_trajectory(out) as tr:
+        np.testing.assert_array_equal(tr.step, cfg.time.n_equilibrate + 10 * np.arange(21))
+        np.testing.assert_array_equal(tr.time, 2.0 * np.arange(21))
+        np.testing.assert_array_equal(tr.field_frames, [0, 3, 6, 9, 12, 15, 18])
+        assert tr.equilibration.n_frames == 2 and list(tr.equilibration.time) == [-4.0, -2.0]
+        assert tr.status == "complete" and tr.run_state == "complete"
+        a = tr.attrs
+        assert a[S.A_CONFIG] == cfg.to_toml() and a[S.A_SEED] == 0 and a[S.A_COMMAND] == "test"
+        for k in S.STACK_ATTRS + (S.A_CREATED, S.A_CONFIG_SHA):
+            assert a[k], k
+        # pins: active in the frames whose last step started in [2, 20); the graph stays geometric
+        for k, t in enumerate(tr.time):
+            pp, po = tr.pins_at(k)
+            active = 2.0 <= t - cfg.dt < 20.0
+            assert (len(pp) == 1) == active, t
+            if active:
+                assert pp.tolist() == [[5, 6]] and po.tolist() == [2.0]
+        for k in range(tr.n_frames):
+            pairs, omega = tr.neighbours(k)
+            assert np.all(pairs[:, 0] < pairs[:, 1]) and len(pairs) == len(omega)
+        assert np.all(np.isfinite(tr.energy["total"]))
+        np.testing.assert_allclose(sum(tr.energy[t] for t in S.ENERGY_TERMS[:-1]), tr.energy["total"],
+                                   rtol=1e-12)  # the terms add up to the total (float64 rounding)
+    assert not lock_path(out).exists()
+    ck = C.read_checkpoint(C.checkpoint_path(out))
+    assert int(ck.state["step"]) == cfg.time.n_total and ck.counts["frames"] == 21
+
+
+def test_frame_zero_matches_the_engine(tiny_run):
+    """Frame 0 of the file is the engine's state at t = 0 (fields stored as float32)."""
+    cfg, out, _, _ = tiny_run
+    from mpfield import Simulation
+    sim = Simulation(cfg)
+    sim.advance(cfg.time.n_equilibrate)
+    with open_trajectory(out) as tr:
+        phi, origin = tr.boxes(0)
+        np.testing.assert_array_equal(phi, sim.boxes().astype(np.float32))
+        np.testing.assert_array_equal(origin, sim.origins())
+        np.testing.assert_array_equal(tr.com[0], sim.centres())
+        pairs, omega = tr.neighbours(0)
+        np.testing.assert_array_equal(pairs, sim.neighbour_pairs())
+        np.testing.assert_array_equal(omega, sim.omega())
+        assert tr.energy["total"][0] == sim.free_energy()["total"]
+
+
+def test_output_exists_is_refused_and_nothing_changes(tiny_run):
+    cfg, out, _, _ = tiny_run
+    before = out.stat().st_mtime_ns
+    with pytest.raises(ConfigError, match="exists"):
+        simulate.run(cfg, out)
+    assert out.stat().st_mtime_ns == before
+
+
+def test_resume_refuses_a_different_config(tiny_run):
+    cfg, out, _, _ = tiny_run
+    with pytest.raises(ConfigError, match=r"adhesion\.sigma.*model\.kappa|model\.kappa"):
+        simulate.run(cfg.replace({"adhesion.sigma": 0.7, "model.kappa": 2.0}), out, resume=True)
+    with pytest.raises(ConfigError, match="time.duration"):
+        simulate.run(cfg.replace({"time.duration": 20.0}), out, resume=True)
+
+
+def test_resume_of_a_complete_run_does_nothing(tiny_run):
+    cfg, out, _, _ = tiny_run
+    before = out.stat().st_mtime_ns
+    res = simulate.run(cfg, out, resume=True)
+    assert res.status == "complete" and out.stat().st_mtime_ns == before
+
+
+def test_extending_duration_equals_the_longer_run(tmp_path):
+    cfg = Config.from_dict(tiny(output={"equilibration_frames": False}))
+    longer = cfg.replace({"time.duration": 60.0})
+    simulate.run(cfg, tmp_path / "a.h5")
+    simulate.run(longer, tmp_path / "a.h5", resume=True)
+    simulate.run(longer, tmp_path / "b.h5")
+    assert_same_datasets(tmp_path / "a.h5", tmp_path / "b.h5")
+    with open_trajectory(tmp_path / "a.h5") as tr:
+        assert tr.config.time.duration == 60.0 and tr.attrs[S.A_RESUMED]
+
+
+def test_failure_keeps_frames_and_a_checkpoint(tmp_path):
+    # the literal squared adhesion with omega = 1 is ill-posed (MODEL §2): it blows up at t ~ 9
+    cfg = Config.from_dict(tiny(adhesion={"form": "squared", "mean": 1.0, "sigma": 0.0, "pins": []},
+                                time={"equilibrate": 0.0, "duration": 100.0}))
+    out = tmp_path / "f.h5"
+    with pytest.warns(RuntimeWarning, match="squared"), pytest.raises(SimulationError) as ei:
+        simulate.run(cfg, out)
+    with open_trajectory(out) as tr:
+        assert tr.status.startswith("failed: ") and str(ei.value) in tr.status
+        assert tr.run_state == "failed" and tr.n_frames >= 1
+        n = tr.n_frames
+        assert tr.step[-1] <= ei.value.step
+    ck = C.latest_checkpoint(out)
+    assert int(ck.state["step"]) == ei.value.step - 1 and ck.counts["frames"] == n
+    assert not lock_path(out).exists()
+
+
+def test_init_from_trajectory_and_checkpoint(tiny_run, tmp_path):
+    cfg0, src, _, _ = tiny_run
+    with open_trajectory(src) as tr:
+        phi, origin = tr.boxes(18)
+        pairs, omega = tr.neighbours(18)
+        src_sha = tr.attrs[S.A_CONFIG_SHA]
+    cfg = Config.from_dict(tiny(init={"from": str(src)}, adhesion={"sigma": 1.1},
+                                time={"equilibrate": 0.0, "duration": 4.0},
+                                output={"fields_every": 1, "equilibration_frames": False}))
+    simulate.run(cfg, tmp_path / "b.h5")
+    with open_trajectory(tmp_path / "b.h5") as tr:
+        assert tr.time[0] == 0.0 and tr.step[0] == 0
+        p0, o0 = tr.boxes(0)
+        np.testing.assert_array_equal(p0, phi)            # same fields and origins at t = 0
+        np.testing.assert_array_equal(o0, origin)
+        p, o = tr.neighbours(0)
+        np.testing.assert_array_equal(p, pairs)
+        np.testing.assert_array_equal(o, omega)            # omega carried over
+        a = tr.attrs
+        assert a[S.A_INIT_FROM] == str(src.resolve()) and a[S.A_INIT_KIND] == "trajectory"
+        assert a[S.A_INIT_FRAME] == 18 and a[S.A_INIT_SHA] == src_sha
+    # from a checkpoint: exact float64 state
+    ck = C.read_checkpoint(C.checkpoint_path(src))
+    cfg2 = cfg.replace({"init.from": str(C.checkpoint_path(src))})
+    simulate.run(cfg2, tmp_path / "c.h5")
+    with open_trajectory(tmp_path / "c.h5") as tr:
+        p0, o0 = tr.boxes(0)
+        np.testing.assert_array_equal(p0, ck.state["phi"].astype(np.float32))
+        np.testing.assert_array_equal(o0, ck.state["origin"])
+        assert tr.attrs[S.A_INIT_KIND] == "checkpoint"
+    # bad sources: nothing written
+    for over, msg in (({"init.from": str(tmp_path / "nope.h5")}, "not found"),
+                      ({"init.frame": 1}, r"init\] frame = 1"),
+                      ({"cells.nx": 2}, "cells")):
+        target = tmp_path / "x.h5"
+        with pytest.raises(ConfigError, match=msg):
+            simulate.run(cfg.replace(over), target)
+        assert not target.exists()
+
+
+# ---- kill / resume ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ref")
+    simulate.run(Config.from_dict(KILL), d / "ref.h5")
+    return d / "ref.h5"
+
+
+def _frames(out) -> int:
+    try:
+        with open_trajectory(out) as tr:
+            return tr.n_frames
+    except Exception:
+        return 0
+
+
+def _wait(p, cond, timeout=180.0):
+    t0 = time.monotonic()
+    while not cond():
+        assert p.poll() is None, f"run ended before the kill point: {p.communicate()}"
+        assert time.monotonic() - t0 < timeout, "kill point not reached"
+        time.sleep(0.01)
+
+
+def _kill_points():
+    n = int(KILL["time"]["duration"] / KILL["time"]["output_every"]) + 1
+    return [("kill9-early", signal.SIGKILL, n // 5, None), ("kill9-late", signal.SIGKILL, 3 * n // 4, None),
+            ("kill9-in-checkpoint", signal.SIGKILL, None, "2"), ("sigterm", signal.SIGTERM, n // 2, None),
+            ("sigint", signal.SIGINT, n // 3, None)]
+
+
+@pytest.mark.parametrize("name,sig,at_frame,pause", _kill_points(), ids=[k[0] for k in _kill_points()])
+def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pause):
+    cfg_path = write_toml(tmp_path / "kill.toml", KILL)
+    out = tmp_path / "kill.h5"
+    env = {"NUMBA_NUM_THREADS": "1"}
+    if pause:
+        env[C.PAUSE_ENV] = pause
+    p = popen("run", cfg_path, "--quiet", env=env)
+    ckpt, tmp = C.checkpoint_path(out), C.temp_path(out)
+    if pause:   # first checkpoint complete, the next one caught while its temp file is open
+        _wait(p, lambda: ckpt.exists())
+        _wait(p, lambda: tmp.exists())
+    else:
+        _wait(p, lambda: ckpt.exists() and _frames(out) >= at_frame)
+    os.kill(p.pid, sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == {signal.SIGKILL: -9, signal.SIGTERM: 143, signal.SIGINT: 130}[sig], err
+    if sig != signal.SIGKILL:
+        assert "--resume" in err.splitlines()[-1]
+        ck = C.read_checkpoint(ckpt)
+        assert ck.counts["frames"] == _frames(out)         # the checkpoint is of the last state
+    # the interrupted file opens with h5py and holds a prefix of the uninterrupted run
+    part, ref = datasets(out), datasets(reference)
+    n = len(part["time"])
+    assert 0 < n < len(ref["time"])
+    np.testing.assert_array_equal(part["com"], ref["com"][:n])
+    np.testing.assert_array_equal(part["fields/phi"], ref["fields/phi"][:len(part["fields/phi"])])
+    info = subprocess.run(mpfield_cmd("info", out), capture_output=True, text=True)
+    assert info.returncode == 0 and "state:       interrupted" in info.stdout
+    r = subprocess.run(mpfield_cmd("run", cfg_path, "--resume", "--quiet"), capture_output=True, text=True,
+                       env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr
+    assert_same_datasets(out, reference)
+    with open_trajectory(out) as tr:
+        assert tr.run_state == "complete"
+    assert not tmp.exists() or pause   # a temp file of the killed write may remain; it is ignored
