@@ -203,7 +203,7 @@ def main(argv=None):
 # ---- registration point: further command groups --------------------------------------------------
 # from .analysis.cli import analyse; cli.add_command(analyse)     (and plot, movie, sweep)
 from .sweep import sweep_cli; cli.add_command(sweep_cli)  # noqa: E402,E702
-from .analysis.cli import analyse          # noqa: E402  (bodies in their own modules)
+from .cli_analysis import analyse          # noqa: E402  (bodies in their own modules)
 from .plotting.cli import movie, plot      # noqa: E402  (matplotlib imported only when they run)
 
 for _cmd in (analyse, plot, movie):

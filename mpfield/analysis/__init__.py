@@ -8,6 +8,10 @@ h5py or matplotlib. Every observable is a function and a compute object (STYLE H
     fit = power_law_fit(t, m)                      # alpha, beta, beta_stderr_lsq
     dN = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
     order, psi6 = hexatic(com, offsets, pairs, Lx, Ly)
+
+A whole trajectory at once (what ``mpfield analyse`` prints; takes an open Trajectory)::
+
+    summary = summarise(traj, fit_range=None, window=False, drift=False)   # JSON-ready dict
 """
 
 from ._util import check_array
@@ -15,7 +19,8 @@ from .fit import PowerLawFit, PowerLawFitRuns, power_law_fit, power_law_fit_runs
 from .hexatic import Hexatic, HexaticResult, hexatic, minimum_image
 from .msd import MSD, d_diff, msd
 from .neighbours import NeighbourChanges, check_graph, neighbour_changes
+from .report import Analysis, analyse, summarise
 
 __all__ = ["msd", "d_diff", "MSD", "power_law_fit", "power_law_fit_runs", "PowerLawFit",
            "PowerLawFitRuns", "neighbour_changes", "check_graph", "NeighbourChanges", "hexatic",
-           "minimum_image", "HexaticResult", "Hexatic", "check_array"]
+           "minimum_image", "HexaticResult", "Hexatic", "check_array", "analyse", "summarise", "Analysis"]

@@ -36,7 +36,8 @@ def test_check_array_messages():
 
 
 def test_analysis_imports_only_numpy_and_itself():
-    allowed = {"numpy", "math", "dataclasses", "typing", "__future__"}
+    allowed = {"numpy", "math", "dataclasses", "typing", "__future__",
+               "hashlib"}   # report.py: sha256 of the config text in the summary (stdlib)
     for path in sorted(ANALYSIS.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):

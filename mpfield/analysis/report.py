@@ -1,0 +1,266 @@
+"""One trajectory's observables in one call: what ``mpfield analyse`` prints and writes.
+
+:func:`analyse` reads the datasets of a trajectory (any object with the attributes of
+:class:`mpfield.io.Trajectory`: ``time, com, offsets, pairs, n_cells, Lx, Ly, n_frames,
+config_text, attrs, run_state``; this module never opens files itself) and returns an
+:class:`Analysis`: the time series (MSD from t = 0, window MSD, ⟨ΔN_i⟩, |ψ6|) and the scalars
+(N, T, D_diff, α, β with its errors, final ⟨ΔN_i⟩, final |ψ6|). :func:`summarise` is the same as a
+JSON-ready dict, the form the sweep layer stores per run::
+
+    from mpfield import open_trajectory
+    from mpfield.analysis import summarise
+    with open_trajectory("out.h5") as tr:
+        s = summarise(tr, fit_range=(10.0, 500.0))
+    s["D_diff"], s["fit"]["beta"], s["fit"]["beta_stderr_lsq"]
+
+Choices (all recorded in the summary):
+
+- MSD is the paper's, from the first frame (MODEL §7); ``window=True`` fits the time-averaged
+  (all time origins) MSD instead. ``D_diff = MSD(T)/(4T)`` is the same for both (at the last lag
+  the window MSD has the single origin t = 0).
+- ``drift=True`` removes the tissue's centre-of-mass motion before the MSD (``--subtract-drift``);
+  off by default, as in the paper. ΔN and ψ6 do not depend on it.
+- The fit is :func:`~mpfield.analysis.power_law_fit` on ``t − t[0]`` over ``fit_range``
+  (default: every frame but the first). Its error ``beta_stderr_lsq`` is the least-squares standard
+  error (assumes independent points, usually too small for one MSD curve); a moving-block bootstrap
+  error ``beta_stderr_boot`` (``N_BOOT`` resamples, seed 0) is reported beside it.
+- A run that is not complete (interrupted, failed, still running) is analysed over the frames
+  present; ``complete`` is False and ``note`` says so.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fit import PowerLawFit, power_law_fit
+from .hexatic import hexatic
+from .msd import d_diff, msd
+from .neighbours import neighbour_changes
+
+__all__ = ["Analysis", "analyse", "summarise", "format_table", "CSV_COLUMNS", "N_BOOT"]
+
+N_BOOT = 1000          # bootstrap resamples for beta_stderr_boot (seeded: reproducible)
+CSV_COLUMNS = ("t", "msd", "msd_window", "mean_dN", "psi6")
+COMPLETE = "complete"
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _num(x):
+    """float for JSON: NaN / inf -> None."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """The observables of one trajectory (see :func:`analyse`).
+
+    Attributes
+    ----------
+    t : (n_frames,) float64
+        Frame times [time].
+    msd : (n_frames,) float64
+        MSD from the first frame [lattice units²] (drift removed if ``drift``).
+    msd_window : (n_frames,) float64
+        Time-averaged MSD at lag ``t − t[0]`` [lattice units²] (drift removed if ``drift``).
+    mean_dn : (n_frames,) float64
+        ``⟨ΔN_i⟩(t)`` [events].
+    psi6 : (n_frames,) float64
+        ``|ψ6|(t)`` [dimensionless].
+    fit : PowerLawFit or None
+        Fit of the MSD named by ``msd_origin``; None when it cannot be made (``fit_error`` says why).
+    D_diff : float or None
+        ``MSD(T) / (4 T)`` [lattice units² / time]; None with fewer than two frames.
+    meta : dict
+        n_cells, n_frames, T, run_state, complete, note, schema_version, config_sha256, Lx, Ly,
+        msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input.
+    """
+
+    t: np.ndarray
+    msd: np.ndarray
+    msd_window: np.ndarray
+    mean_dn: np.ndarray
+    psi6: np.ndarray
+    fit: PowerLawFit | None
+    D_diff: float | None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def msd_fitted(self) -> np.ndarray:
+        """(n_frames,) float64: the MSD curve the power law was fitted to."""
+        return self.msd_window if self.meta["msd_origin"] == "window" else self.msd
+
+    def summary(self) -> dict:
+        """JSON-ready dict of the scalars (NaN -> None); see the module docstring."""
+        m = self.meta
+        f = self.fit
+        fit = None
+        if f is not None:
+            fit = {"alpha": _num(f.alpha), "beta": _num(f.beta),
+                   "beta_stderr_lsq": _num(f.beta_stderr_lsq),
+                   "beta_stderr_boot": _num(f.beta_stderr_boot), "boot_block": f.block,
+                   "n_boot": f.n_boot, "log_alpha_stderr_lsq": _num(f.log_alpha_stderr_lsq),
+                   "t_min": _num(f.t_min), "t_max": _num(f.t_max), "n_points": f.n_points,
+                   "error_note": "beta_stderr_lsq: least-squares standard error, assumes independent "
+                                 "points (an underestimate for one MSD curve); beta_stderr_boot: "
+                                 "moving-block bootstrap over the fitted points"}
+        return {
+            "input": m.get("input"),
+            "schema_version": m.get("schema_version"),
+            "config_sha256": m.get("config_sha256"),
+            "run_state": m["run_state"],
+            "complete": m["complete"],
+            "note": m["note"],
+            "n_cells": m["n_cells"],
+            "n_frames": m["n_frames"],
+            "T": _num(m["T"]),
+            "Lx": m["Lx"], "Ly": m["Ly"],
+            "msd_origin": m["msd_origin"],
+            "drift_subtracted": m["drift_subtracted"],
+            "fit_range": [_num(f.t_min), _num(f.t_max)] if f is not None else None,
+            "fit_range_requested": m["fit_range_requested"],
+            "fit_error": m["fit_error"],
+            "warnings": list(m["warnings"]),
+            "D_diff": _num(self.D_diff),
+            "final_msd": _num(self.msd[-1]),
+            "fit": fit,
+            "final_mean_dN": _num(self.mean_dn[-1]),
+            "final_psi6": _num(self.psi6[-1]),
+        }
+
+
+def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -> Analysis:
+    """Compute every observable of ``traj`` over the frames it holds.
+
+    Parameters
+    ----------
+    traj : mpfield.io.Trajectory (or an object with the same attributes)
+        The measurement frames (t >= 0) of a run; may be incomplete.
+    fit_range : (float, float), optional
+        ``(t_min, t_max)`` of the power-law fit [time, measured from the first frame]; default
+        every frame but the first (see :func:`~mpfield.analysis.power_law_fit`).
+    window : bool
+        Fit the time-averaged (window) MSD instead of the MSD from the first frame.
+    drift : bool
+        Remove the tissue's centre-of-mass motion before computing MSDs (off in the paper).
+    n_boot : int
+        Bootstrap resamples for ``beta_stderr_boot`` (0: skip).
+
+    Returns
+    -------
+    Analysis
+
+    Raises
+    ------
+    ValueError
+        The trajectory holds no frames, or ``fit_range`` is not two increasing numbers.
+    """
+    n = int(traj.n_frames)
+    if n == 0:
+        raise ValueError(f"{getattr(traj, 'path', 'trajectory')}: no frames written yet, nothing to analyse")
+    if fit_range is not None:
+        fit_range = tuple(float(x) for x in fit_range)
+        if len(fit_range) != 2 or not fit_range[1] > fit_range[0]:
+            raise ValueError(f"fit range must be two times T0 < T1, got {fit_range!r}")
+    t = np.asarray(traj.time, dtype=np.float64)[:n]
+    com = np.asarray(traj.com, dtype=np.float64)[:n]
+    graph = getattr(traj, "neighbour_graph", None)
+    if graph is not None:       # one consistent read of offsets and pairs
+        offsets, pairs = graph.offsets, graph.pairs
+    else:
+        offsets, pairs = traj.offsets, traj.pairs
+    n_cells = int(traj.n_cells)
+    lag = t - t[0]
+    warnings = []       # returned in the summary, not logged: this package imports no logging
+    if n > 2 and np.ptp(np.diff(t)) > 1e-6 * max(1.0, float(np.abs(t).max())):
+        warnings.append("frames are not equally spaced in time; the window MSD assumes they are")
+
+    m_first = msd(com, origin="first", drift=drift)
+    m_window = msd(com, origin="window", drift=drift)
+    mean_dn = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
+    order = hexatic(com, offsets, pairs, traj.Lx, traj.Ly).order
+
+    D = d_diff(lag, m_first) if n >= 2 and lag[-1] > 0 else None
+    fitted = m_window if window else m_first
+    fit, fit_error = None, None
+    try:
+        lo, hi = fit_range if fit_range is not None else (None, None)
+        fit = power_law_fit(lag, fitted, lo, hi, n_boot=n_boot if n > 3 else 0, rng=0)
+    except ValueError as e:
+        fit_error = str(e)
+        warnings.append(f"no power-law fit: {e}")
+
+    state = str(traj.run_state)
+    complete = state == COMPLETE
+    note = None
+    if not complete:
+        planned = _planned_duration(traj)
+        of = f" of {planned:g}" if planned is not None else ""
+        note = (f"run is {state}: analysed the {n} frame(s) present (t = {t[0]:g} .. {t[-1]:g}{of})")
+    attrs = traj.attrs
+    meta = {
+        "input": str(getattr(traj, "path", "")) or None,
+        "schema_version": int(attrs["schema_version"]) if "schema_version" in attrs else None,
+        "config_sha256": _sha256(traj.config_text),
+        "run_state": state, "complete": complete, "note": note,
+        "n_cells": n_cells, "n_frames": n, "T": float(lag[-1]),
+        "Lx": int(traj.Lx), "Ly": int(traj.Ly),
+        "msd_origin": "window" if window else "first", "drift_subtracted": bool(drift),
+        "fit_range_requested": list(fit_range) if fit_range is not None else None,
+        "fit_error": fit_error, "warnings": warnings,
+    }
+    return Analysis(t=t, msd=m_first, msd_window=m_window, mean_dn=mean_dn, psi6=order, fit=fit,
+                    D_diff=D, meta=meta)
+
+
+def _planned_duration(traj):
+    try:
+        return float(traj.config.time.duration)
+    except Exception:   # an unreadable config must not stop the analysis of the data
+        return None
+
+
+def summarise(traj, fit_range=None, window=False, drift=False) -> dict:
+    """``analyse(traj, ...).summary()``: the JSON summary of ``mpfield analyse`` as a dict."""
+    return analyse(traj, fit_range=fit_range, window=window, drift=drift).summary()
+
+
+def _fmt(x, spec=".4g"):
+    return "n/a" if x is None else format(x, spec)
+
+
+def format_table(summary: dict) -> str:
+    """The short table printed by ``mpfield analyse`` (one quantity per line)."""
+    s, f = summary, summary["fit"]
+    origin = "time-averaged (window) MSD" if s["msd_origin"] == "window" else "MSD from t = 0"
+    rows = [("N (cells)", str(s["n_cells"])),
+            ("T", f"{_fmt(s['T'])}  ({s['n_frames']} frames, {s['run_state']})"),
+            ("D_diff = MSD(T)/4T", _fmt(s["D_diff"])),
+            ]
+    if f is None:
+        rows += [("alpha, beta", f"n/a ({s['fit_error']})")]
+    else:
+        boot = f", bootstrap s.e. {_fmt(f['beta_stderr_boot'], '.2g')}" if f["beta_stderr_boot"] is not None else ""
+        rows += [("alpha", _fmt(f["alpha"])),
+                 ("beta", f"{_fmt(f['beta'])} ± {_fmt(f['beta_stderr_lsq'], '.2g')} "
+                          f"(least-squares s.e.{boot})"),
+                 ("fit", f"{origin}, t = {_fmt(f['t_min'])} .. {_fmt(f['t_max'])} ({f['n_points']} points)")]
+    rows += [("final <dN_i>", _fmt(s["final_mean_dN"])),
+             ("final |psi6|", _fmt(s["final_psi6"], ".4f"))]
+    if s["drift_subtracted"]:
+        rows.append(("drift", "tissue centre-of-mass motion subtracted"))
+    w = max(len(k) for k, _ in rows)
+    lines = [f"{k:<{w}}  {v}" for k, v in rows]
+    if s["note"]:
+        lines.append(f"note: {s['note']}")
+    lines += [f"warning: {w}" for w in s.get("warnings", ()) if not w.startswith("no power-law fit")]
+    return "\n".join(lines)

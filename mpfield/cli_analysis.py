@@ -1,0 +1,68 @@
+"""``mpfield analyse``: the click command over :func:`mpfield.analysis.report.analyse` (STYLE H10).
+
+Registered on the ``mpfield`` group in :mod:`mpfield.cli`, which wraps the callback with
+``cli_errors`` (SchemaError / missing file -> one line, exit 2). It lives outside
+``mpfield/analysis/`` because that package is plain NumPy (no click, no I/O).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import click
+
+from .analysis.report import CSV_COLUMNS, analyse as _analyse, format_table
+
+
+def _fail(message: str, code: int):
+    """One line ``mpfield: error: ...`` on stderr, then exit (the format of mpfield.cli.fail)."""
+    click.echo("mpfield: error: " + " ".join(str(message).split()), err=True)
+    raise SystemExit(code)
+
+
+def write_csv(analysis, path) -> None:
+    """The time series ``t, msd, msd_window, mean_dN, psi6`` of an Analysis, one row per frame."""
+    a = analysis
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for row in zip(a.t, a.msd, a.msd_window, a.mean_dn, a.psi6):
+            w.writerow([repr(float(x)) for x in row])
+
+
+def default_json_path(out: Path) -> Path:
+    """``out.h5`` -> ``out.analysis.json`` beside it."""
+    return out.with_suffix(".analysis.json")
+
+
+@click.command()
+@click.argument("path", metavar="OUT.h5", type=click.Path(path_type=Path))
+@click.option("--json", "json_path", type=click.Path(path_type=Path),
+              help="JSON summary (default: <OUT>.analysis.json beside the input)")
+@click.option("--csv", "csv_path", type=click.Path(path_type=Path),
+              help="also write the time series t, msd, msd_window, mean_dN, psi6 as CSV")
+@click.option("--fit-range", nargs=2, type=float, metavar="T0 T1",
+              help="times of the power-law fit (default: every frame but the first)")
+@click.option("--window", is_flag=True,
+              help="fit the time-averaged MSD over all time origins instead of the MSD from t = 0")
+@click.option("--subtract-drift", "--no-drift", "drift", is_flag=True,
+              help="remove the tissue's centre-of-mass motion before the MSD (the paper does not)")
+def analyse(path, json_path, csv_path, fit_range, window, drift):
+    """MSD, D_diff, power-law fit, neighbour changes and hexatic order of a trajectory."""
+    from .io.trajectory import open_trajectory
+    if fit_range and not fit_range[1] > fit_range[0]:
+        _fail(f"--fit-range {fit_range[0]:g} {fit_range[1]:g}: need T0 < T1", 2)
+    with open_trajectory(path) as tr:
+        try:
+            a = _analyse(tr, fit_range=fit_range or None, window=window, drift=drift)
+        except ValueError as e:
+            _fail(e, 1)
+    summary = a.summary()
+    json_path = json_path or default_json_path(path)
+    json_path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    if csv_path is not None:
+        write_csv(a, csv_path)
+    click.echo(format_table(summary))
+    click.echo(f"wrote {json_path}" + (f" and {csv_path}" if csv_path else ""), err=True)

@@ -1,0 +1,219 @@
+"""``mpfield plot`` and ``mpfield movie``: click commands over :mod:`mpfield.plotting` (STYLE H10).
+
+Registered on the ``mpfield`` group in :mod:`mpfield.cli`, which wraps the callbacks with
+``cli_errors``. Importing this module does not import matplotlib; the commands do, when they run.
+The helpers here turn a trajectory into the arrays the plotting functions take (which cells to
+colour, which frame to draw); the drawing itself is in :mod:`~mpfield.plotting.snapshot` and
+:mod:`~mpfield.plotting.movie`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..config import parse_override
+
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+SWEEP_KINDS = ("heatmap", "lines", "msd")
+
+
+def _fail(message: str, code: int):
+    """One line ``mpfield: error: ...`` on stderr, then exit (the format of mpfield.cli.fail)."""
+    click.echo("mpfield: error: " + " ".join(str(message).split()), err=True)
+    raise SystemExit(code)
+
+
+def _need_matplotlib(what: str):
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        _fail(f"mpfield {what} needs matplotlib: pip install 'mpfield[plot]'", 2)
+
+
+# ---- trajectory -> arrays ---------------------------------------------------------------------
+def require_fields(tr, path) -> np.ndarray:
+    """The frame indices with stored fields; exit 2 with one line when there are none."""
+    ff = tr.field_frames
+    if len(ff) == 0:
+        _fail(f"{path} stores no fields, nothing to draw: rerun the simulation with fields stored, "
+              f"e.g. --set output.fields_every=1 (a frame with fields every N frames)", 2)
+    return ff
+
+
+def pinned_pairs(cfg) -> list[tuple[int, int]]:
+    """Distinct pairs of the config's ``[[adhesion.pins]]``, in order of first appearance."""
+    out = []
+    for p in cfg.adhesion.pins:
+        if p.pair not in out:
+            out.append(p.pair)
+    return out
+
+
+def central_cell(com0, Lx, Ly) -> int:
+    """Index of the cell whose centre (com0: (n_cells, 2)) is nearest the domain centre."""
+    L = np.array([Lx, Ly], dtype=float)
+    d = np.mod(np.asarray(com0, dtype=float), L) - L / 2
+    return int(np.argmin((d ** 2).sum(axis=1)))
+
+
+def highlights(tr, track=None):
+    """Which cells to colour: ``(colours, track, caption)``.
+
+    T1 demo (the config has pins): the first pinned pair red and the second blue (Movie S1); a cell
+    is tracked only when ``track`` is given. Otherwise the tracked cell is ``track`` or, by
+    default, the cell nearest the domain centre at t = 0, and its t = 0 neighbours are coloured.
+    """
+    from .snapshot import tissue_colours
+    n = tr.n_cells
+    pins = pinned_pairs(tr.config)
+    red = pins[0] if pins else ()
+    blue = pins[1] if len(pins) > 1 else ()
+    if track is None and not pins:
+        track = central_cell(tr.com[0] if tr.n_frames else np.zeros((n, 2)), tr.Lx, tr.Ly)
+    if track is not None and not 0 <= track < n:
+        _fail(f"--track {track}: the tissue has cells 0 .. {n - 1}", 2)
+    neighbours, at = [], 0
+    if track is not None:
+        neighbours, at = first_neighbours(tr, track)
+    colours = tissue_colours(n, track=track, neighbours=neighbours, red=red, blue=blue)
+    bits = []
+    if red:
+        bits.append(f"red: cells {red[0]}, {red[1]}")
+    if blue:
+        bits.append(f"blue: cells {blue[0]}, {blue[1]}")
+    if track is not None:
+        when = "t = 0" if at == 0 else f"frame {at}, the first in which it has any"
+        bits.append(f"tracked: cell {track} (+ {len(neighbours)} neighbours at {when})")
+    return colours, track, "; ".join(bits)
+
+
+def first_neighbours(tr, cell):
+    """Neighbours of ``cell`` at t = 0, or (when it has none yet, e.g. a tissue not yet confluent)
+    in the first frame where it has some: ``(sorted list, frame)``."""
+    g = tr.neighbour_graph
+    for k in range(len(g.offsets) - 1):
+        pairs, _ = g[k]
+        pairs = np.asarray(pairs).reshape(-1, 2)
+        nb = set(pairs[pairs[:, 0] == cell, 1].tolist()) | set(pairs[pairs[:, 1] == cell, 0].tolist())
+        if nb:
+            return sorted(nb), k
+    return [], 0
+
+
+def pick_frame(tr, frame, field_frames) -> int:
+    """Frame index to draw: ``frame`` (negative counts from the end) or the last with fields."""
+    if frame is None:
+        return int(field_frames[-1])
+    n = tr.n_frames
+    k = frame + n if frame < 0 else frame
+    if not 0 <= k < n:
+        _fail(f"--frame {frame}: the trajectory has frames 0 .. {n - 1}", 2)
+    if k not in set(field_frames.tolist()):
+        near = field_frames[np.argsort(np.abs(field_frames - k))[:3]]
+        _fail(f"frame {k} has no stored fields (output.fields_every); nearest frames with fields: "
+              f"{', '.join(map(str, sorted(near.tolist())))}", 2)
+    return k
+
+
+# ---- plot ---------------------------------------------------------------------------------------
+def _sweep_figure(kind, sweep_dir, at):
+    try:
+        from . import sweep
+    except ImportError as e:
+        _fail(f"--kind {kind} needs mpfield.plotting.sweep, which is not available ({e})", 2)
+    if kind == "heatmap":
+        return sweep.heatmaps(sweep_dir)
+    if kind == "lines":
+        return sweep.lines(sweep_dir)
+    return sweep.msd_curves(sweep_dir, at)
+
+
+def snapshot_of(path, frame=None, track=None, labels=False):
+    """The Fig. 2-style figure of trajectory ``path`` at ``frame`` (see :func:`snapshot_figure`)."""
+    from ..analysis.report import analyse
+    from ..io.trajectory import open_trajectory
+    from .snapshot import snapshot_figure
+    with open_trajectory(path) as tr:
+        ff = require_fields(tr, path)
+        k = pick_frame(tr, frame, ff)
+        colours, track, caption = highlights(tr, track)
+        t = tr.time
+        com = tr.com
+        try:
+            a = analyse(tr, n_boot=0)
+        except ValueError:
+            a = None
+        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
+        return snapshot_figure(tr.fields(k), tr.Lx, tr.Ly, a, time=float(t[k]), colours=colours,
+                               path=com[:k + 1, track] if track is not None else None, labels=labels,
+                               com=com[k], title=f"{Path(path).name}{state}: frame {k}" +
+                               (f" — {caption}" if caption else ""))
+
+
+@click.command()
+@click.argument("path", metavar="OUT.h5|SWEEP_DIR", type=click.Path(path_type=Path))
+@click.option("--kind", type=click.Choice(("snapshot",) + SWEEP_KINDS), default="snapshot", show_default=True,
+              help="snapshot: a trajectory (Fig. 2 style); heatmap / lines / msd: a sweep directory")
+@click.option("--frame", type=int, help="frame to draw (default: the last with fields; negative counts from the end)")
+@click.option("--track", type=int, metavar="CELL",
+              help="cell to colour with its t = 0 neighbours (default: the most central; none for a T1 demo)")
+@click.option("--at", "at", multiple=True, metavar="KEY=VALUE", help="--kind msd: the sweep point (repeatable)")
+@click.option("--labels", is_flag=True, help="write each cell's index at its centre")
+@click.option("-o", "--out", type=click.Path(path_type=Path),
+              help="figure file, .png / .pdf / .svg (default: <OUT>.png, or <SWEEP_DIR>/<kind>.png)")
+def plot(path, kind, frame, track, at, labels, out):
+    """Figure of a trajectory (snapshot + MSD + neighbour changes) or of a sweep directory."""
+    _need_matplotlib("plot")
+    if not path.exists():
+        raise FileNotFoundError(f"no such file or directory: {path}")
+    if kind == "snapshot":
+        if path.is_dir():
+            _fail(f"{path} is a directory: --kind heatmap, lines or msd take a sweep directory", 2)
+        fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")
+    else:
+        if not path.is_dir():
+            _fail(f"--kind {kind} takes a sweep directory, {path} is a file", 2)
+        fig = _sweep_figure(kind, path, dict(parse_override(s) for s in at))
+        out = out or path / f"{kind}.png"
+    if out.suffix.lower() not in FIGURE_SUFFIXES:
+        _fail(f"-o {out}: the figure format must be one of {', '.join(FIGURE_SUFFIXES)}", 2)
+    fig.savefig(out, dpi=150)
+    click.echo(f"wrote {out}", err=True)
+
+
+# ---- movie --------------------------------------------------------------------------------------
+def movie_frames(tr, frames, colours, track, caption):
+    """Generator of RGB frames, one per index in ``frames`` (see :func:`tissue_frame`)."""
+    from .movie import tissue_frame
+    t, com = tr.time, tr.com
+    for k in frames:
+        k = int(k)
+        yield tissue_frame(tr.fields(k), tr.Lx, tr.Ly, time=float(t[k]), colours=colours,
+                           path=com[:k + 1, track] if track is not None else None, title=caption or None)
+
+
+@click.command()
+@click.argument("path", metavar="OUT.h5", type=click.Path(path_type=Path))
+@click.option("-o", "--out", type=click.Path(path_type=Path), help="movie file, .mp4 or .gif (default: <OUT>.mp4)")
+@click.option("--fps", type=float, default=10.0, show_default=True, help="frames per second")
+@click.option("--track", type=int, metavar="CELL",
+              help="cell to colour with its t = 0 neighbours (default: the most central; none for a T1 demo)")
+def movie(path, out, fps, track):
+    """Movie of a trajectory: one frame per stored field frame, with the time stamp."""
+    _need_matplotlib("movie")
+    from tqdm import tqdm
+    from ..io.trajectory import open_trajectory
+    from .movie import MOVIE_SUFFIXES, write_movie
+    out = out or path.with_suffix(".mp4")
+    if out.suffix.lower() not in MOVIE_SUFFIXES:
+        _fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
+    with open_trajectory(path) as tr:
+        ff = require_fields(tr, path)
+        colours, track, caption = highlights(tr, track)
+        with tqdm(total=len(ff), unit="frame", file=sys.stderr, disable=None) as bar:
+            n = write_movie(out, movie_frames(tr, ff, colours, track, caption), fps, on_frame=bar.update)
+    click.echo(f"wrote {out} ({n} frames)", err=True)

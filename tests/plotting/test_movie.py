@@ -1,0 +1,78 @@
+"""``mpfield movie`` and :mod:`mpfield.plotting.movie` (issue 4, items 4 and 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+pytest.importorskip("matplotlib")
+import imageio.v3 as iio  # noqa: E402
+
+from mpfield.cli import cli  # noqa: E402
+from mpfield.io.trajectory import open_trajectory  # noqa: E402
+from mpfield.plotting.movie import frame_size, tissue_frame, write_movie  # noqa: E402
+from trajhelpers import quick_trajectory, write_synthetic  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    return quick_trajectory(tmp_path_factory)
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def test_movie_gif_has_one_frame_per_field_frame(quick, tmp_path):
+    out = tmp_path / "m.gif"
+    r = invoke("movie", quick, "-o", out, "--fps", 5)
+    assert r.exit_code == 0, r.output
+    with open_trajectory(quick) as tr:
+        n = len(tr.field_frames)
+    frames = iio.imread(out, index=None)
+    assert n == 11 and frames.shape[0] == n
+    assert frames.shape[1] % 16 == 0 and frames.shape[2] % 16 == 0
+    # the time stamp changes every frame, so no two frames are identical
+    assert all(np.any(frames[k] != frames[k + 1]) for k in range(n - 1))
+
+
+def test_movie_of_sparse_field_frames(tmp_path):
+    p = write_synthetic(tmp_path / "run.h5", n_frames=7, fields_every=3)   # fields at frames 0, 3, 6
+    out = tmp_path / "m.gif"
+    r = invoke("movie", p, "-o", out, "--track", 0)
+    assert r.exit_code == 0, r.output
+    assert iio.imread(out, index=None).shape[0] == 3
+
+
+def test_movie_mp4(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    p = write_synthetic(tmp_path / "run.h5", n_frames=3)
+    r = invoke("movie", p)                                   # default: run.mp4 beside the input
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "run.mp4"
+    assert out.stat().st_size > 1000
+    import imageio.v2 as iio2
+    with iio2.get_reader(out) as rd:
+        assert rd.count_frames() == 3
+
+
+def test_movie_bad_suffix_exit_2(tmp_path):
+    p = write_synthetic(tmp_path / "run.h5", n_frames=2)
+    r = invoke("movie", p, "-o", tmp_path / "m.avi")
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1 and ".gif" in r.stderr
+
+
+def test_tissue_frame_and_write_movie_api(tmp_path):
+    p = write_synthetic(tmp_path / "run.h5", n_frames=2)
+    with open_trajectory(p) as tr:
+        im = tissue_frame(tr.fields(0), 60, 52, time=0.0)
+    assert im.dtype == np.uint8 and im.shape == (*frame_size(60, 52)[::-1], 3)
+    assert im.std() > 10
+    seen = []
+    assert write_movie(tmp_path / "a.gif", [im, 255 - im], fps=2, on_frame=seen.append) == 2
+    assert seen == [1, 1]
+    with pytest.raises(ValueError, match="not supported"):
+        write_movie(tmp_path / "a.webm", [im])
+    with pytest.raises(ValueError, match="no frames"):
+        write_movie(tmp_path / "b.gif", [])

@@ -1,0 +1,193 @@
+"""``mpfield analyse`` and :func:`mpfield.analysis.summarise` (issue 4, item 2).
+
+The physics of the observables is tested against known answers in tests/analysis/; here: the
+summary equals the analysis API applied to the file's datasets, the CLI wiring (table, JSON, CSV,
+options, exit codes) and interrupted files. JSON floats are written with repr, so "equal" is exact.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import shutil
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mpfield.analysis import (d_diff, hexatic, msd, neighbour_changes, power_law_fit, summarise)
+from mpfield.analysis.report import CSV_COLUMNS, N_BOOT, analyse, format_table
+from mpfield.cli import cli
+from mpfield.io.trajectory import open_trajectory
+from trajhelpers import quick_trajectory, synthetic_config, write_synthetic
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    return quick_trajectory(tmp_path_factory)
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def api_numbers(path, drift=False):
+    """The summary's numbers computed directly with the analysis API."""
+    with open_trajectory(path) as tr:
+        t, com, off, pairs = tr.time, tr.com, tr.offsets, tr.pairs
+        n, Lx, Ly, text = tr.n_cells, tr.Lx, tr.Ly, tr.config_text
+    lag = t - t[0]
+    m = msd(com, drift=drift)
+    fit = power_law_fit(lag, m, n_boot=N_BOOT, rng=0)
+    return {"D_diff": d_diff(lag, m), "alpha": fit.alpha, "beta": fit.beta,
+            "beta_stderr_lsq": fit.beta_stderr_lsq, "beta_stderr_boot": fit.beta_stderr_boot,
+            "final_mean_dN": neighbour_changes(off, pairs, n).mean(axis=1)[-1],
+            "final_psi6": hexatic(com, off, pairs, Lx, Ly).order[-1], "n_cells": n,
+            "n_frames": len(t), "T": lag[-1], "sha": hashlib.sha256(text.encode()).hexdigest(),
+            "final_msd": m[-1], "fit_range": [fit.t_min, fit.t_max]}
+
+
+def test_analyse_prints_table_and_json_equals_api(quick, tmp_path):
+    js = tmp_path / "s.json"
+    r = invoke("analyse", quick, "--json", js)
+    assert r.exit_code == 0, r.output
+    for label in ("N (cells)", "D_diff", "alpha", "beta", "least-squares s.e.", "final <dN_i>", "final |psi6|"):
+        assert label in r.stdout
+    s = json.loads(js.read_text())
+    ref = api_numbers(quick)
+    for k in ("D_diff", "final_mean_dN", "final_psi6", "T", "final_msd", "fit_range"):
+        assert s[k] == ref[k], k
+    for k in ("alpha", "beta", "beta_stderr_lsq", "beta_stderr_boot"):
+        assert s["fit"][k] == ref[k], k
+    assert (s["n_cells"], s["n_frames"]) == (ref["n_cells"], ref["n_frames"]) == (16, 11)
+    assert s["schema_version"] == 1
+    assert s["config_sha256"] == ref["sha"]
+    with open_trajectory(quick) as tr:
+        assert s["config_sha256"] == tr.attrs["config_sha256"]   # the writer's hash of the same text
+    assert s["complete"] is True and s["note"] is None
+    assert s["msd_origin"] == "first" and s["drift_subtracted"] is False
+    assert "note" not in r.stdout
+
+
+def test_summarise_is_the_cli_summary_without_click(quick, tmp_path):
+    js = tmp_path / "s.json"
+    assert invoke("analyse", quick, "--json", js).exit_code == 0
+    with open_trajectory(quick) as tr:
+        s = summarise(tr)
+    assert json.loads(json.dumps(s)) == json.loads(js.read_text())
+
+
+def test_default_json_path_beside_the_input(quick, tmp_path):
+    copy = tmp_path / "run.h5"
+    shutil.copy(quick, copy)
+    r = invoke("analyse", copy)
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "run.analysis.json").read_text())["n_frames"] == 11
+
+
+def test_csv_time_series(quick, tmp_path):
+    c = tmp_path / "series.csv"
+    r = invoke("analyse", quick, "--json", tmp_path / "s.json", "--csv", c)
+    assert r.exit_code == 0, r.output
+    rows = list(csv.reader(c.open()))
+    assert tuple(rows[0]) == CSV_COLUMNS == ("t", "msd", "msd_window", "mean_dN", "psi6")
+    data = np.array(rows[1:], dtype=float)
+    with open_trajectory(quick) as tr:
+        t, com, off, pairs = tr.time, tr.com, tr.offsets, tr.pairs
+        np.testing.assert_array_equal(data[:, 0], t)
+        np.testing.assert_array_equal(data[:, 1], msd(com))
+        np.testing.assert_array_equal(data[:, 2], msd(com, origin="window"))
+        np.testing.assert_array_equal(data[:, 3], neighbour_changes(off, pairs, tr.n_cells).mean(axis=1))
+        np.testing.assert_array_equal(data[:, 4], hexatic(com, off, pairs, tr.Lx, tr.Ly).order)
+
+
+def test_fit_range_window_and_drift_options(quick, tmp_path):
+    js = tmp_path / "s.json"
+    r = invoke("analyse", quick, "--json", js, "--fit-range", 9, 30, "--window")
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    assert s["fit_range_requested"] == [9.0, 30.0]
+    assert s["fit_range"] == [9.0, 30.0]                 # frames every 3: 9 .. 30 inclusive
+    assert s["fit"]["n_points"] == 8
+    assert s["msd_origin"] == "window"
+    assert "time-averaged" in r.stdout
+    with open_trajectory(quick) as tr:
+        t, com = tr.time, tr.com
+    ref = power_law_fit(t, msd(com, origin="window"), 9.0, 30.0, n_boot=N_BOOT, rng=0)
+    assert s["fit"]["beta"] == ref.beta
+    for flag in ("--no-drift", "--subtract-drift"):     # the issue's spelling and the clear one
+        r = invoke("analyse", quick, "--json", js, flag)
+        assert r.exit_code == 0, r.output
+        s = json.loads(js.read_text())
+        assert s["drift_subtracted"] is True
+        assert s["final_msd"] == api_numbers(quick, drift=True)["final_msd"]
+        assert "centre-of-mass motion subtracted" in r.stdout
+
+
+def test_bad_fit_range_exit_2(quick, tmp_path):
+    r = invoke("analyse", quick, "--json", tmp_path / "s.json", "--fit-range", 30, 9)
+    assert r.exit_code == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "T0 < T1" in r.stderr
+
+
+def test_fit_range_without_points_reports_no_fit(quick, tmp_path):
+    js = tmp_path / "s.json"
+    r = invoke("analyse", quick, "--json", js, "--fit-range", 100, 200)
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    assert s["fit"] is None and "holds 0 point" in s["fit_error"]
+    assert "n/a" in r.stdout
+
+
+def test_interrupted_file_analyses_frames_present(tmp_path):
+    # status "running" and no lock file: the writer was killed after 4 of the planned 6 frames
+    p = write_synthetic(tmp_path / "cut.h5", n_frames=4, status="running")
+    js = tmp_path / "cut.json"
+    r = invoke("analyse", p, "--json", js)
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    assert s["complete"] is False and s["run_state"] == "interrupted"
+    assert s["n_frames"] == 4 and s["T"] == 30.0
+    assert "interrupted" in s["note"] and "4 frame(s)" in s["note"] and "of 50" in s["note"]
+    assert "note: run is interrupted" in r.stdout
+    with open_trajectory(p) as tr:
+        assert s["D_diff"] == d_diff(tr.time, msd(tr.com))
+
+
+def test_failed_run_and_single_frame(tmp_path):
+    p = write_synthetic(tmp_path / "one.h5", n_frames=1, status="failed: NaN in phi")
+    with open_trajectory(p) as tr:
+        s = summarise(tr)
+    assert s["run_state"] == "failed" and s["D_diff"] is None and s["fit"] is None
+    assert s["final_mean_dN"] == 0.0
+    assert "n/a" in format_table(s)
+
+
+def test_empty_file_exit_1_one_line(tmp_path):
+    p = write_synthetic(tmp_path / "empty.h5", n_frames=0, status="running")
+    r = invoke("analyse", p, "--json", tmp_path / "s.json")
+    assert r.exit_code == 1
+    assert len(r.stderr.strip().splitlines()) == 1 and "no frames" in r.stderr
+
+
+@pytest.mark.parametrize("make", ["missing", "not_hdf5"])
+def test_bad_input_exit_2_one_line(tmp_path, make):
+    p = tmp_path / "x.h5"
+    if make == "not_hdf5":
+        p.write_text("not a trajectory")
+    r = invoke("analyse", p)
+    assert r.exit_code == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("mpfield: error:")
+
+
+def test_analyse_object_series_shapes(tmp_path):
+    p = write_synthetic(tmp_path / "s.h5", cfg=synthetic_config(), n_frames=5)
+    with open_trajectory(p) as tr:
+        a = analyse(tr, window=True)
+    for arr in (a.t, a.msd, a.msd_window, a.mean_dn, a.psi6):
+        assert arr.shape == (5,)
+    assert a.msd_fitted is a.msd_window
+    with pytest.raises(ValueError, match="T0 < T1|fit range"):
+        with open_trajectory(p) as tr:
+            analyse(tr, fit_range=(5.0, 1.0))

@@ -1,0 +1,118 @@
+"""Trajectories for the analysis/plotting command tests.
+
+``quick_trajectory(tmp_path_factory)``: one short real run of configs/quickstart.toml per test
+session (memoised here, so every test module shares it): 4 x 4 cells, box 32, 40 time units of
+equilibration and 30 of measurement, a frame with fields every 3 time units (11 frames, ~10 s on
+2 cores).
+
+``write_synthetic(path, ...)``: a hand-built trajectory written through the io writer in well
+under a second: 16 disc-shaped cells on a jittered hexagonal lattice in 60 x 52, any run status
+(``running`` without a lock reads as ``interrupted``), optional fields and pins.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mpfield import Config
+from mpfield.io import schema as S
+from mpfield.io.trajectory import Frame, TrajectoryWriter, sha256
+
+REPO = Path(__file__).resolve().parents[1]
+QUICK_OVERRIDES = {"box.size": 32, "time.equilibrate": 40.0, "time.duration": 30.0,
+                   "time.output_every": 3.0}
+_QUICK: dict[str, Path] = {}
+
+
+def quick_trajectory(tmp_path_factory) -> Path:
+    """Path of the session's quickstart trajectory (run once, then reused; read-only for tests)."""
+    if "path" not in _QUICK:
+        from mpfield import simulate
+        cfg = Config.from_toml(REPO / "configs" / "quickstart.toml", QUICK_OVERRIDES)
+        out = tmp_path_factory.mktemp("quick") / "quick.h5"
+        simulate.run(cfg, out, handle_signals=False)
+        _QUICK["path"] = out
+    return _QUICK["path"]
+
+
+def synthetic_config(*, pins=(), fields_every=1, duration=50.0) -> Config:
+    d = {"domain": {"Lx": 60, "Ly": 52}, "cells": {"nx": 4, "ny": 4}, "box": {"size": 32},
+         "time": {"substeps": 5, "equilibrate": 0.0, "duration": duration, "output_every": 10.0},
+         "output": {"fields_every": fields_every}}
+    if pins:
+        d["adhesion"] = {"pins": [dict(p) for p in pins]}
+    return Config.from_dict(d)
+
+
+T1_PINS = ({"cells": [9, 10], "omega": 10.0, "start": 0.0, "end": 20.0},
+           {"cells": [9, 10], "omega": -10.0, "start": 20.0, "end": 50.0},
+           {"cells": [5, 13], "omega": 10.0, "start": 20.0, "end": 50.0})
+
+
+def hex_centres(Lx=60, Ly=52, nx=4, ny=4) -> np.ndarray:
+    """(nx*ny, 2) cell centres of a hexagonal lattice, cell i = iy*nx + ix."""
+    ax, ay = Lx / nx, Ly / ny
+    return np.array([[(ix + 0.5 * (iy % 2) + 0.25) * ax, (iy + 0.5) * ay]
+                     for iy in range(ny) for ix in range(nx)])
+
+
+def disc_boxes(com, B, R=7.0, Lx=60, Ly=52):
+    """Box fields (n, B, B) of tanh-profile discs of radius R centred at com, and origins (n, 2)."""
+    com = np.asarray(com, dtype=float)
+    origin = np.floor(com).astype(np.int64) - B // 2
+    a = np.arange(B)
+    phi = np.empty((len(com), B, B))
+    for i, (o, c) in enumerate(zip(origin, com)):
+        x = o[0] + a[:, None] - c[0]
+        y = o[1] + a[None, :] - c[1]
+        phi[i] = 0.5 * (1.0 - np.tanh((np.hypot(x, y) - R) / 1.5))
+    return phi, origin
+
+
+def neighbour_pairs(com, Lx, Ly, cutoff=16.0) -> np.ndarray:
+    """(n_pairs, 2) pairs i < j with minimum-image centre distance < cutoff, sorted."""
+    com = np.asarray(com, dtype=float)
+    n = len(com)
+    L = np.array([Lx, Ly], dtype=float)
+    out = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = com[j] - com[i]
+            d -= L * np.round(d / L)
+            if np.hypot(*d) < cutoff:
+                out.append((i, j))
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def write_synthetic(path, cfg=None, *, n_frames=6, with_fields=True, fields_every=1, status="complete",
+                    seed=1, step=0.4) -> Path:
+    """Write a hand-built trajectory (see the module docstring); returns ``path``."""
+    cfg = cfg or synthetic_config()
+    rng = np.random.default_rng(seed)
+    Lx, Ly, B, n = cfg.domain.Lx, cfg.domain.Ly, cfg.box.size, cfg.n_cells
+    text = cfg.to_toml()
+    attrs = {S.A_FORMAT: S.TRAJECTORY_FORMAT, S.A_SCHEMA: S.SCHEMA_VERSION, S.A_CONFIG: text,
+             S.A_CONFIG_SHA: sha256(text), S.A_SEED: 0, S.A_COMMAND: "tests: write_synthetic",
+             S.A_CREATED: "2024-01-01T00:00:00+00:00", S.A_N_CELLS: n, S.A_BOX: B, S.A_LX: Lx,
+             S.A_LY: Ly, S.A_DT: cfg.dt, S.A_EQ_FRAMES: False}
+    com = hex_centres(Lx, Ly, cfg.cells.nx, cfg.cells.ny)
+    w = TrajectoryWriter.create(path, n_cells=n, box=B, equilibration=False, attrs=attrs)
+    try:
+        for k in range(n_frames):
+            if k:
+                com = com + step * rng.standard_normal(com.shape)
+            pairs = neighbour_pairs(com, Lx, Ly)
+            phi = origin = None
+            if with_fields and k % fields_every == 0:
+                phi, origin = disc_boxes(com, B, Lx=Lx, Ly=Ly)
+            pins = [p.pair for p in cfg.adhesion.pins if p.start <= 10.0 * k < p.end]
+            w.write_frame(Frame(time=10.0 * k, step=50 * k, com=com, area=np.full(n, 150.0),
+                                energy={t: 0.0 for t in S.ENERGY_TERMS}, pairs=pairs,
+                                omega=np.zeros(len(pairs)), pin_pairs=np.array(pins, np.int64).reshape(-1, 2),
+                                pin_omega=np.zeros(len(pins)), phi=phi, origin=origin))
+        w.set_status(status)
+    finally:
+        w.close()
+    return Path(path)
