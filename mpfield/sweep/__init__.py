@@ -1,0 +1,39 @@
+"""Parameter sweeps: expand a sweep TOML into run configs, run them on local cores, a dask cluster
+or a SLURM job array, resumably, and collect the analysis of every run (docs/sweeps.md).
+
+A sweep directory ``DIR`` holds::
+
+    DIR/spec.toml              the sweep spec as planned (copy)
+    DIR/manifest.csv           index, id, every swept value, seed, status (rewritten atomically,
+                               only by the coordinator: ``plan``, ``run``, ``status``)
+    DIR/runs/<id>/config.toml  the resolved, validated config of one point (output.path = out.h5)
+    DIR/runs/<id>/out.h5       its trajectory; out.ckpt.h5 its checkpoint; out.h5.lock its lock
+    DIR/runs/<id>/error.txt    why the run could not start (a config error at run time), if so
+    DIR/summary.csv            one row per complete run (``analyse``)
+    DIR/summary_mean.csv       averages over seeds with standard errors (``analyse``)
+    DIR/sweep.sbatch           the SLURM job array (``run --executor slurm``)
+
+A run's status is derived from its own files only: ``complete`` / ``failed`` / ``running`` /
+``interrupted`` from its trajectory and lock (:attr:`mpfield.io.trajectory.Trajectory.run_state`),
+``failed`` from ``error.txt``, otherwise ``pending``.
+
+Ids are derived from the swept values (rounded to 12 significant digits) and the seed, never from
+the position in the grid, so re-planning an extended grid keeps every existing run.
+
+Modules: :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status), :mod:`~mpfield.sweep.runner`
+(run_one, executors, SLURM script, analysis), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
+"""
+
+from ..errors import ConfigError
+from .runner import (Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads, run, run_one,
+                     set_threads, status, summarise_run, write_sbatch)
+from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
+                   Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
+                   refresh_manifest, round_sig, run_dir, run_status, write_manifest)
+from .cli import sweep_cli
+
+__all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "analyse", "status",
+           "write_sbatch", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
+           "failure_reason", "summarise_run", "cores", "local_threads", "set_threads", "Spec", "Point", "Row",
+           "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",
+           "SIG_DIGITS", "STATUSES", "EXECUTORS", "PENDING", "RUNNING", "INTERRUPTED", "FAILED", "COMPLETE"]

@@ -1,0 +1,131 @@
+"""``mpfield sweep ...``: click commands over :mod:`mpfield.sweep` (registered in :mod:`mpfield.cli`)."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import signal
+import sys
+from pathlib import Path
+
+import click
+
+from ..config import parse_override
+from ..errors import ConfigError, SchemaError, SimulationError
+from .runner import SweepInterrupted, analyse, run, run_one, status
+from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, SUMMARY, SUMMARY_MEAN, plan, read_manifest, run_dir,
+                   run_status)
+
+def _errors(fn):
+    """ConfigError / SchemaError / missing file -> exit 2, SimulationError -> 1, signals -> 128 + n."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from ..simulate import RunInterrupted
+        try:
+            return fn(*args, **kwargs)
+        except (ConfigError, SchemaError, FileNotFoundError) as e:
+            code, msg = 2, e
+        except SimulationError as e:
+            code, msg = 1, e
+        except (RunInterrupted, SweepInterrupted) as e:
+            code, msg = e.exit_code, e
+        click.echo("mpfield: error: " + " ".join(str(msg).split()), err=True)
+        raise SystemExit(code)
+    return wrapper
+
+
+def _logging() -> None:
+    lg = logging.getLogger("mpfield")
+    if not lg.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("mpfield: %(message)s"))
+        lg.addHandler(h)
+        lg.setLevel(logging.INFO)
+
+
+@click.group("sweep")
+def sweep_cli():
+    """Parameter sweeps: plan, run (local / dask / slurm), analyse (docs/sweeps.md)."""
+
+
+@sweep_cli.command("plan")
+@click.argument("spec", type=click.Path(path_type=Path))
+@click.option("-d", "--dir", "directory", type=click.Path(path_type=Path), required=True, help="sweep directory")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="override a base config value")
+@_errors
+def plan_cmd(spec, directory, overrides):
+    """Expand SPEC into DIR/runs/<id>/config.toml and DIR/manifest.csv (nothing written on error)."""
+    _logging()
+    res = plan(spec, directory, dict(parse_override(s) for s in overrides))
+    click.echo(f"mpfield: {res.summary()}", err=True)
+
+
+@sweep_cli.command("run")
+@click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
+@click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True)
+@click.option("--jobs", type=int, help="local: concurrent runs; slurm: array throttle %K")
+@click.option("--threads", type=int, help="numba threads per run (local default: cores // jobs)")
+@click.option("--scheduler", metavar="ADDRESS", help="dask: scheduler address, e.g. tcp://host:8786")
+@click.option("--retry-failed", is_flag=True, help="run failed runs again from the start")
+@click.option("--time", "time_", help="slurm: --time per task, e.g. 24:00:00")
+@click.option("--mem", help="slurm: --mem per task, e.g. 2G")
+@click.option("--partition", help="slurm: --partition")
+@click.option("--account", help="slurm: --account")
+@click.option("--setup", multiple=True, help="slurm: shell line before the run (e.g. 'module load python')")
+@click.option("--sbatch-option", "extra", multiple=True, help="slurm: extra #SBATCH option, e.g. --qos=long")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+@_errors
+def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,
+            setup, extra, quiet):
+    """Run every run of DIR that is not complete, or (slurm) write DIR/sweep.sbatch."""
+    _logging()
+    sb = dict(time=time_, mem=mem, partition=partition, account=account, setup=setup, extra=extra,
+              retry_failed=retry_failed)
+    if executor == "slurm":
+        p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb)
+        return click.echo(f"mpfield: wrote {p}; submit with: sbatch {p}", err=True)
+    from tqdm import tqdm
+    rows = read_manifest(directory)[1]
+    n_done = sum(run_status(run_dir(directory, r.id)) == COMPLETE for r in rows)
+    with tqdm(total=len(rows), initial=n_done, unit="run", disable=quiet, file=sys.stderr) as bar:
+        rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
+                  retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)))
+    click.echo(f"mpfield: {rep.summary()}", err=True)
+    if rep.count(FAILED):
+        raise SystemExit(1)
+
+
+@sweep_cli.command("run-one")
+@click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
+@click.argument("index", metavar="INDEX")
+@click.option("--threads", type=int, help="numba threads")
+@click.option("--retry-failed", is_flag=True, help="run a failed run again from the start")
+@_errors
+def run_one_cmd(directory, index, threads, retry_failed):
+    """Run (or resume) run INDEX (manifest row, or id) of DIR; what each SLURM array task calls."""
+    _logging()
+    o = run_one(directory, index, threads=threads, retry_failed=retry_failed)
+    click.echo(f"mpfield: {o.id}: {o.status}" + (f" ({o.message})" if o.message else ""), err=True)
+    if o.status == FAILED:
+        raise SystemExit(1)
+    if o.status == INTERRUPTED:
+        raise SystemExit(128 + signal.SIGTERM)
+
+
+@sweep_cli.command("status")
+@click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
+@_errors
+def status_cmd(directory):
+    """Count the runs of DIR by status (from their files) and rewrite the manifest."""
+    click.echo(status(directory).summary())
+
+
+@sweep_cli.command("analyse")
+@click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
+@_errors
+def analyse_cmd(directory):
+    """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
+    _logging()
+    s = analyse(directory)
+    click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",
+               err=True)

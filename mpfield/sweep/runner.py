@@ -1,0 +1,434 @@
+"""Running a planned sweep: one run (``run_one``), the local / dask executors, the SLURM array
+script, and the analysis of every run (see :mod:`mpfield.sweep`)."""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import os
+import shlex
+import signal
+import sys
+import threading
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..config import Config
+from ..errors import ConfigError, MpfieldError, SimulationError
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PENDING, RUNNING,
+                   SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
+                   failure_reason, read_manifest, refresh_manifest, run_dir, run_status, write_manifest)
+
+logger = logging.getLogger(__name__)
+
+
+# ---- one run -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Outcome:
+    """What one attempt at a run did: status afterwards and a message."""
+    id: str
+    status: str
+    message: str = ""
+
+
+def _row(directory, index_or_id) -> Row:
+    _, rows = read_manifest(directory)
+    s = str(index_or_id)
+    if s.isdigit():
+        i = int(s)
+        if not 0 <= i < len(rows):
+            raise ConfigError(f"INDEX = {i} is invalid: {directory} has {len(rows)} runs (0..{len(rows) - 1})")
+        return rows[i]
+    for r in rows:
+        if r.id == s:
+            return r
+    raise ConfigError(f"no run with id {s!r} in {directory}/{MANIFEST}")
+
+
+def set_threads(threads: int | None) -> None:
+    """numba threads of the calling thread (at call time, never at import)."""
+    if threads is None:
+        return
+    import numba
+    top = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= threads <= top:
+        raise ConfigError(f"--threads = {threads} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
+    numba.set_num_threads(threads)
+
+
+def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed: bool = False,
+            handle_signals: bool = True, on_progress=None) -> Outcome:
+    """Run (or resume) one point of a planned sweep, under the run's lock. Never writes the manifest.
+
+    Complete runs are skipped, interrupted ones resumed from their checkpoint, failed ones left
+    alone unless ``retry_failed`` (then started afresh). A run held by a live process is skipped.
+    """
+    from .. import simulate
+    from ..io.lock import holder
+    directory = Path(directory)
+    row = _row(directory, index_or_id)
+    rdir = run_dir(directory, row.id)
+    out = rdir / OUT
+    st = run_status(rdir)
+    if st == COMPLETE:
+        return Outcome(row.id, COMPLETE, "already complete")
+    if st == RUNNING:
+        return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
+    if st == FAILED and not retry_failed:
+        return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again)")
+    set_threads(threads)
+    cfg = Config.from_toml(rdir / CONFIG)
+    fresh = st == FAILED and out.exists()
+    (rdir / ERROR).unlink(missing_ok=True)
+    command = f"mpfield sweep run-one {directory} {row.index}"
+    try:
+        simulate.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
+                     handle_signals=handle_signals, on_progress=on_progress)
+    except simulate.RunInterrupted as e:
+        return Outcome(row.id, INTERRUPTED, str(e))
+    except SimulationError as e:
+        return Outcome(row.id, FAILED, str(e))
+    except ConfigError as e:
+        if holder(out) is not None:
+            return Outcome(row.id, RUNNING, str(e))
+        _atomic_write(rdir / ERROR, f"{e}\n")
+        return Outcome(row.id, FAILED, str(e))
+    return Outcome(row.id, COMPLETE, "")
+
+
+# ---- executors ---------------------------------------------------------------------------------
+class SweepInterrupted(MpfieldError):
+    """The coordinator stopped on a signal after its runs checkpointed; exit status 128 + signum."""
+
+    def __init__(self, signum: int, directory):
+        self.signum, self.exit_code = signum, 128 + signum
+        super().__init__(f"sweep interrupted by {signal.Signals(signum).name}; the runs are checkpointed; "
+                         f"continue with: mpfield sweep run {directory}")
+
+
+@dataclass(frozen=True)
+class SweepReport:
+    """Statuses of every run after ``run`` (from files) and the outcomes of this invocation."""
+    directory: Path
+    statuses: dict          # id -> status
+    outcomes: list          # Outcome of each run attempted now
+
+    def count(self, status: str) -> int:
+        return sum(1 for s in self.statuses.values() if s == status)
+
+    @property
+    def failed(self) -> list[Outcome]:
+        return [o for o in self.outcomes if o.status == FAILED]
+
+    def summary(self) -> str:
+        parts = [f"{self.count(s)} {s}" for s in STATUSES if self.count(s)]
+        return f"{len(self.statuses)} runs: " + ", ".join(parts)
+
+
+def cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:   # pragma: no cover (not Linux)
+        return os.cpu_count() or 1
+
+
+def local_threads(jobs: int, threads: int | None) -> int:
+    """numba threads per run so that jobs * threads <= cores (ConfigError if impossible)."""
+    n = cores()
+    if jobs < 1:
+        raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
+    if threads is None:
+        if jobs > n:
+            raise ConfigError(f"--jobs = {jobs} is invalid: this machine has {n} cores (jobs * threads <= cores)")
+        return max(1, n // jobs)
+    if threads < 1 or jobs * threads > n:
+        raise ConfigError(f"--threads = {threads} is invalid with --jobs {jobs}: jobs * threads must be <= "
+                          f"{n} cores")
+    return threads
+
+
+def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], list[Outcome]]:
+    todo, skipped = [], []
+    for r in rows:
+        st = run_status(run_dir(directory, r.id))
+        if st in (PENDING, INTERRUPTED) or (st == FAILED and retry_failed):
+            todo.append(r)
+        elif st == FAILED:
+            skipped.append(Outcome(r.id, FAILED, failure_reason(run_dir(directory, r.id))
+                                   + " (use --retry-failed to run it again)"))
+        elif st == RUNNING:
+            skipped.append(Outcome(r.id, RUNNING, "being written by another process; skipped"))
+    return todo, skipped
+
+
+def _set_pdeathsig() -> None:
+    """Linux: SIGTERM this process when its parent dies (a SIGKILLed coordinator leaves no orphans)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):   # pragma: no cover
+        pass
+
+
+def _pool_init(coordinator: int) -> None:
+    _set_pdeathsig()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the coordinator, which forwards SIGTERM
+    if os.getppid() != coordinator:
+        os._exit(0)
+
+
+def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, coordinator: int) -> Outcome:
+    """One run in a pool worker; exits the worker at once if the coordinator is gone."""
+    if os.getppid() != coordinator:
+        os._exit(0)
+    try:
+        return run_one(directory, run_id, threads=threads, retry_failed=retry_failed)
+    except MpfieldError as e:
+        return Outcome(run_id, FAILED, str(e))
+    finally:
+        if os.getppid() != coordinator:
+            os._exit(0)
+
+
+class _Stop:
+    """Coordinator-side signal handling: the first SIGTERM/SIGINT is recorded and passed on."""
+
+    def __init__(self, forward: Callable[[], None]):
+        self.signum, self.forward, self._old = None, forward, {}
+
+    def _handler(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+            logger.warning("%s: stopping the runs at their next checkpoint", signal.Signals(signum).name)
+        self.forward()
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGTERM, signal.SIGINT):
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _terminate_children() -> None:
+    import multiprocessing
+    for p in multiprocessing.active_children():
+        try:
+            os.kill(p.pid, signal.SIGTERM)
+        except (ProcessLookupError, TypeError):
+            pass
+
+
+def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_failed: bool, done) -> int | None:
+    import multiprocessing
+    if not todo:
+        return None
+    ctx = multiprocessing.get_context("spawn")     # numba's OpenMP layer is not fork-safe
+    me = os.getpid()
+    ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_pool_init,
+                             initargs=(me,))
+    with _Stop(_terminate_children) as stop:
+        try:
+            futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
+            for f in as_completed(futs):
+                r = futs[f]
+                try:
+                    o = f.result()
+                except BrokenProcessPool:
+                    o = Outcome(r.id, run_status(run_dir(directory, r.id)), "worker stopped")
+                done(o)
+                if stop.signum is not None:
+                    for g in futs:
+                        g.cancel()
+        finally:
+            if stop.signum is not None:
+                _terminate_children()
+            ex.shutdown(wait=True, cancel_futures=True)
+    return stop.signum
+
+
+def _dask_task(directory: str, run_id: str, threads: int | None, retry_failed: bool) -> Outcome:
+    return run_one(directory, run_id, threads=threads or 1, retry_failed=retry_failed, handle_signals=False)
+
+
+def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, retry_failed: bool, done) -> None:
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError:
+        raise ConfigError("--executor dask needs dask.distributed: pip install 'mpfield[dask]'") from None
+    if not todo:
+        return
+    if scheduler is None:
+        raise ConfigError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    own = not hasattr(scheduler, "submit")
+    client = Client(scheduler) if own else scheduler
+    token = os.urandom(4).hex()
+    try:
+        futs = {client.submit(_dask_task, str(directory.resolve()), r.id, threads, retry_failed, pure=False,
+                              key=f"mpfield-sweep-{r.id}-{token}"): r for r in todo}
+        try:
+            for f in dask_completed(futs):
+                r = futs[f]
+                try:
+                    o = f.result()
+                except Exception as e:      # KilledWorker after too many worker deaths, or a bug
+                    o = Outcome(r.id, run_status(run_dir(directory, r.id)), f"{type(e).__name__}: {e}")
+                done(o)
+        except KeyboardInterrupt:
+            client.cancel(list(futs))
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+def run(directory, *, executor: str = "local", jobs: int | None = None, threads: int | None = None,
+        scheduler=None, retry_failed: bool = False, on_finished: Callable[[Outcome], None] | None = None,
+        sbatch_options: dict | None = None) -> SweepReport | Path:
+    """Run every run of a planned sweep that is not complete (local / dask), or write the SLURM
+    array script (slurm, returns its path; nothing is submitted).
+
+    ``on_finished(outcome)`` is called in the coordinator after each attempted run; the manifest is
+    rewritten (atomically) after each. Raises SweepInterrupted after a SIGTERM/SIGINT (local).
+    """
+    directory = Path(directory)
+    if executor not in EXECUTORS:
+        raise ConfigError(f"--executor {executor!r} is invalid; choose from {', '.join(EXECUTORS)}")
+    keys, rows = read_manifest(directory)
+    if executor == "slurm":
+        return write_sbatch(directory, jobs=jobs, threads=threads, **(sbatch_options or {}))
+    todo, outcomes = _todo(directory, rows, retry_failed)
+    for o in outcomes:
+        logger.warning("%s: %s: %s", o.id, o.status, o.message)
+
+    def done(o: Outcome) -> None:
+        outcomes.append(o)
+        write_manifest(directory, keys, rows)
+        if o.status not in (COMPLETE,):
+            logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
+        if on_finished is not None:
+            on_finished(o)
+
+    signum = None
+    if executor == "local":
+        jobs = jobs or 1
+        signum = _run_local(directory, todo, jobs, local_threads(jobs, threads), retry_failed, done)
+    else:
+        _run_dask(directory, todo, scheduler, threads, retry_failed, done)
+    write_manifest(directory, keys, rows)
+    if signum is not None:
+        raise SweepInterrupted(signum, directory)
+    statuses = {r.id: run_status(run_dir(directory, r.id)) for r in rows}
+    return SweepReport(directory, statuses, outcomes)
+
+
+def status(directory) -> SweepReport:
+    """Statuses of every run (from files); rewrites the manifest."""
+    rows = refresh_manifest(directory)
+    return SweepReport(Path(directory), {r.id: r.status for r in rows}, [])
+
+
+# ---- slurm -------------------------------------------------------------------------------------
+def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = None, time: str | None = None,
+                 mem: str | None = None, partition: str | None = None, account: str | None = None,
+                 job_name: str = "mpfield-sweep", setup: tuple = (), extra: tuple = (),
+                 command: str | None = None, retry_failed: bool = False) -> Path:
+    """Write DIR/sweep.sbatch: a job array ``--array=0-(n-1)%K`` whose task i runs
+    ``mpfield sweep run-one DIR i``; logs in DIR/logs/%A_%a.{out,err}. Nothing is submitted.
+
+    SLURM sends SIGTERM 120 s before the time limit (``--signal=B:TERM@120``); the run then writes
+    its checkpoint, and resubmitting the same script resumes it (complete runs exit at once)."""
+    directory = Path(directory).resolve()
+    _, rows = read_manifest(directory)
+    n = len(rows)
+    jobs = n if jobs is None else jobs
+    if jobs < 1:
+        raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
+    threads = threads or 1
+    if command is None:
+        command = f"{shlex.quote(sys.executable)} -m mpfield.cli"
+    logs = directory / "logs"
+    opt = [f"--job-name={job_name}", f"--array=0-{n - 1}%{jobs}", f"--output={logs}/%A_%a.out",
+           f"--error={logs}/%A_%a.err", "--ntasks=1", f"--cpus-per-task={threads}", "--signal=B:TERM@120"]
+    opt += [f"--{k}={v}" for k, v in (("time", time), ("mem", mem), ("partition", partition),
+                                      ("account", account)) if v]
+    opt += list(extra)
+    lines = ["#!/bin/bash", f"# mpfield sweep: {n} runs of {directory}; submit with: sbatch {directory / SBATCH}",
+             "# Re-planning the sweep changes the indices: write this script again after 'mpfield sweep plan'."]
+    lines += [f"#SBATCH {o}" for o in opt]
+    lines += ["set -euo pipefail", *setup, 'export OMP_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"',
+              f"exec {command} sweep run-one {shlex.quote(str(directory))} \"$SLURM_ARRAY_TASK_ID\" "
+              f"--threads \"${{SLURM_CPUS_PER_TASK:-1}}\"{' --retry-failed' if retry_failed else ''}", ""]
+    logs.mkdir(exist_ok=True)
+    p = directory / SBATCH
+    _atomic_write(p, "\n".join(lines))
+    p.chmod(0o755)
+    return p
+
+
+# ---- analysis ----------------------------------------------------------------------------------
+def summarise_run(out) -> dict:
+    """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i> and final
+    |psi6| of one trajectory, from :func:`mpfield.analysis.summarise` (what ``mpfield analyse`` prints)."""
+    from ..analysis import summarise
+    from ..io.trajectory import open_trajectory
+    with open_trajectory(out) as tr:
+        s = summarise(tr)
+    nan = lambda x: math.nan if x is None else float(x)  # noqa: E731
+    return {"D_diff": nan(s["D_diff"]), "beta": nan((s["fit"] or {}).get("beta")),
+            "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"])}
+
+
+@dataclass(frozen=True)
+class Summary:
+    keys: list
+    rows: list            # dicts: id, keys..., seed, metrics
+    means: list           # dicts: keys..., n_seeds, metric, metric_sem
+    missing: list         # ids of runs not complete
+
+
+def _sem(x: np.ndarray) -> float:
+    return float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
+
+
+def analyse(directory) -> Summary:
+    """Analyse every complete run; write DIR/summary.csv (one row per run) and DIR/summary_mean.csv
+    (mean over seeds and its standard error std/sqrt(n), NaN for a single seed)."""
+    directory = Path(directory)
+    keys, rows = read_manifest(directory)
+    out, missing = [], []
+    for r in rows:
+        rdir = run_dir(directory, r.id)
+        if run_status(rdir) != COMPLETE:
+            missing.append(r.id)
+            continue
+        out.append({"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT)})
+    means = []
+    groups: dict = {}
+    for d in out:
+        groups.setdefault(tuple(_canon(d[k]) for k in keys), []).append(d)
+    for g in groups.values():
+        m = {k: g[0][k] for k in keys}
+        m["n_seeds"] = len(g)
+        for q in METRICS:
+            x = np.array([d[q] for d in g], dtype=np.float64)
+            m[q], m[q + "_sem"] = float(np.mean(x)), _sem(x)
+        means.append(m)
+    h1 = ["id", *keys, "seed", *METRICS]
+    _atomic_write(directory / SUMMARY, _csv_text(h1, [[d[k] for k in h1] for d in out]))
+    h2 = [*keys, "n_seeds", *[x for q in METRICS for x in (q, q + "_sem")]]
+    _atomic_write(directory / SUMMARY_MEAN, _csv_text(h2, [[d[k] for k in h2] for d in means]))
+    if missing:
+        logger.warning("%d runs are not complete and were left out of %s", len(missing), SUMMARY)
+    return Summary(keys, out, means, missing)
+
+

@@ -1,0 +1,394 @@
+"""Sweep specs, planning, the manifest and run status from files (see :mod:`mpfield.sweep`)."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import Config, apply_overrides, parse_override
+from ..errors import ConfigError, SchemaError
+
+logger = logging.getLogger(__name__)
+
+SIG_DIGITS = 12
+SEED_KEY = "seeds"
+MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.csv"
+SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
+PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
+STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
+EXECUTORS = ("local", "dask", "slurm")
+METRICS = ("D_diff", "beta", "dN_final", "psi6_final")
+
+
+
+def round_sig(x, digits: int = SIG_DIGITS):
+    """Floats rounded to ``digits`` significant digits (``linspace(0.1, 1.5, 8)[5]`` -> 1.1);
+    other values unchanged. Used for ids, configs and ``--at`` selections alike."""
+    if isinstance(x, (float, np.floating)) and math.isfinite(float(x)):
+        return float(f"{float(x):.{digits}g}")
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+# ---- the spec ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Point:
+    """One run of a sweep: its swept values (key order of the spec), seed, config and id."""
+    index: int
+    id: str
+    values: tuple[tuple[str, Any], ...]
+    seed: int
+    config: Config
+
+    def describe(self) -> str:
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in self.values) + f", seed={self.seed}"
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A parsed sweep spec: the base tables (nested dict), the swept keys and their value lists."""
+    base: dict
+    axes: tuple[tuple[str, tuple], ...]
+    seeds: tuple[int, ...]
+    base_dir: Path
+    text: str
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.axes)
+
+    @property
+    def n_points(self) -> int:
+        return math.prod(len(v) for _, v in self.axes) * len(self.seeds)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _grid(key: str, g: dict) -> list:
+    kinds = [k for k in ("log", "lin") if k in g]
+    extra = set(g) - {"log", "lin", "num"}
+    if len(kinds) != 1 or "num" not in g or extra:
+        raise ConfigError(f"[sweep] {key!r} = {g!r} is invalid: a grid is {{log = [a, b], num = n}} or "
+                          f"{{lin = [a, b], num = n}}")
+    kind, ends, num = kinds[0], g[kinds[0]], g["num"]
+    if not (isinstance(ends, list) and len(ends) == 2 and all(isinstance(e, (int, float)) and not isinstance(e, bool)
+                                                              for e in ends)):
+        raise ConfigError(f"[sweep] {key!r}: {kind} = {ends!r} must be two numbers [a, b]")
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise ConfigError(f"[sweep] {key!r}: num = {num!r} must be a positive integer")
+    a, b = float(ends[0]), float(ends[1])
+    if kind == "log":
+        if not (a > 0 and b > 0):
+            raise ConfigError(f"[sweep] {key!r}: log = {ends!r} needs positive ends")
+        vals = np.logspace(math.log10(a), math.log10(b), num) if num > 1 else np.array([a])
+        vals[0], vals[-1] = a, b if num > 1 else a   # the ends exactly as given
+    else:
+        vals = np.linspace(a, b, num)
+    return [round_sig(float(v)) for v in vals]
+
+
+def _values(key: str, v) -> tuple:
+    if isinstance(v, dict):
+        vals = _grid(key, v)
+    elif isinstance(v, list):
+        if not v:
+            raise ConfigError(f"[sweep] {key!r} is an empty list")
+        vals = [round_sig(x) for x in v]
+    else:
+        vals = [round_sig(v)]
+    if len(set(map(_canon, vals))) != len(vals):
+        raise ConfigError(f"[sweep] {key!r} = {v!r}: values repeat after rounding to {SIG_DIGITS} digits")
+    return tuple(vals)
+
+
+def _flatten(table: dict, prefix: str = "") -> list[tuple[str, Any]]:
+    """[sweep] entries as (dotted key, value spec); unquoted ``adhesion.tau = ...`` nests tables."""
+    out = []
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and not ({"log", "lin", "num"} & set(v)):
+            out += _flatten(v, key + ".")
+        else:
+            out.append((key, v))
+    return out
+
+
+def parse_spec(path, overrides: dict | None = None) -> Spec:
+    """Read a sweep TOML: ``base`` (a config path, relative to the spec, or inline tables) and a
+    ``[sweep]`` table of dotted keys to lists, ``{log|lin = [a, b], num = n}`` grids, and ``seeds``
+    (a list, or an int n for 0..n-1). ``overrides`` (dotted keys) are applied to the base.
+
+    A relative ``init.from`` is made absolute here: in a base file against that file's directory,
+    in an inline base or a swept value against the spec's, in ``overrides`` against the cwd."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"cannot read sweep spec {path}: {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"malformed TOML in {path}: {e}") from None
+    unknown = set(data) - {"base", "sweep"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown top-level key(s) {sorted(unknown)}; a sweep spec has 'base' and [sweep]")
+    base, base_dir = data.get("base", {}), path.parent.resolve()
+    if isinstance(base, str):
+        bpath = (path.parent / base).expanduser()
+        try:
+            btext = bpath.read_text()
+        except OSError as e:
+            raise ConfigError(f"base = {base!r} is invalid: cannot read {bpath} ({e.strerror})") from None
+        try:
+            base = tomllib.loads(btext)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"malformed TOML in base {bpath}: {e}") from None
+        base_dir = bpath.parent.resolve()
+    elif not isinstance(base, dict):
+        raise ConfigError(f"base = {base!r} is invalid: a config path or inline tables [base.<table>]")
+    overrides = dict(overrides or {})
+    if isinstance(overrides.get("init.from"), str):     # --set init.from=...: relative to the cwd
+        overrides["init.from"] = str(Path(overrides["init.from"]).expanduser().resolve())
+    base = apply_overrides(base, overrides)
+    sweep = data.get("sweep")
+    if not isinstance(sweep, dict) or not sweep:
+        raise ConfigError(f"{path}: [sweep] table missing or empty")
+    seeds, axes = (0,), []
+    for key, v in _flatten(sweep):
+        if key == SEED_KEY:
+            seeds = tuple(range(v)) if isinstance(v, int) and not isinstance(v, bool) else _values(key, v)
+            if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+                raise ConfigError(f"[sweep] seeds = {v!r} is invalid: a list of integers >= 0, or a count")
+        elif key == "run.seed":
+            raise ConfigError("[sweep] 'run.seed' is invalid: sweep seeds with 'seeds = [...]'")
+        elif key.count(".") != 1:
+            raise ConfigError(f"[sweep] {key!r} is invalid: keys have the form table.key (e.g. \"adhesion.tau\")")
+        else:
+            vals = _values(key, v)
+            if key == "init.from":                          # swept sources: relative to the spec
+                vals = tuple(str((path.parent / Path(x).expanduser()).resolve()) if isinstance(x, str) else x
+                             for x in vals)
+            axes.append((key, vals))
+    if not axes:
+        raise ConfigError(f"{path}: [sweep] sweeps no key (only seeds)")
+    return Spec(base=base, axes=tuple(axes), seeds=tuple(seeds), base_dir=base_dir, text=text)
+
+
+def _canon(v) -> str:
+    return json.dumps(v if not isinstance(v, float) else repr(v))
+
+
+def point_id(values, seed: int) -> str:
+    """Readable, stable id of a point: ``sigma0.5_tau10.0_s0-0033dc3a`` (keys sorted; hash of all values)."""
+    canon = json.dumps([[k, _canon(v)] for k, v in sorted(values)] + [["seed", seed]])
+    h = hashlib.sha256(canon.encode()).hexdigest()[:8]
+    parts = [f"{k.split('.')[-1]}{v if isinstance(v, (int, float)) else ''}" for k, v in sorted(values)]
+    readable = re.sub(r"[^A-Za-z0-9.+_-]", "", "_".join(parts + [f"s{seed}"]))[:64]
+    return f"{readable}-{h}"
+
+
+def _resolve_init(d: dict, base_dir: Path) -> dict:
+    src = d.get("init", {}).get("from")
+    if isinstance(src, str) and not Path(src).expanduser().is_absolute():
+        d = apply_overrides(d, {"init.from": str((base_dir / Path(src).expanduser()).resolve())})
+    return d
+
+
+def expand(spec: Spec) -> list[Point]:
+    """Every point of the grid (first key slowest, seeds fastest), each config validated.
+
+    A ConfigError names the point (its swept values) and the offending key."""
+    points = []
+    for i, (combo, seed) in enumerate(itertools.product(itertools.product(*[v for _, v in spec.axes]), spec.seeds)):
+        over = dict(zip(spec.keys, combo))
+        over.update({"run.seed": seed, "output.path": OUT})
+        desc = ", ".join(f"{k}={_fmt(v)}" for k, v in zip(spec.keys, combo)) + f", seed={seed}"
+        try:
+            cfg = Config.from_dict(_resolve_init(apply_overrides(spec.base, over), spec.base_dir))
+        except ConfigError as e:
+            raise ConfigError(f"sweep point {i} ({desc}) is invalid: {e}") from None
+        resolved = cfg.to_dict()
+        values = tuple((k, resolved[k.split(".")[0]].get(k.split(".")[1])) for k in spec.keys)
+        points.append(Point(i, point_id(values, seed), values, seed, cfg))
+    return points
+
+
+# ---- run status from files ---------------------------------------------------------------------
+def run_dir(directory, run_id: str) -> Path:
+    return Path(directory) / RUNS / run_id
+
+
+def run_status(rdir) -> str:
+    """Status of one run, from its own files only (trajectory status, lock, error.txt)."""
+    from ..io.lock import holder
+    from ..io.trajectory import open_trajectory
+    rdir = Path(rdir)
+    out = rdir / OUT
+    if out.exists():
+        try:
+            with open_trajectory(out) as tr:
+                return tr.run_state
+        except (SchemaError, OSError, KeyError):
+            return RUNNING if holder(out) is not None else INTERRUPTED
+    if holder(out) is not None:
+        return RUNNING
+    return FAILED if (rdir / ERROR).exists() else PENDING
+
+
+def failure_reason(rdir) -> str:
+    """The stored reason of a failed run ('' when none)."""
+    from ..io.trajectory import open_trajectory
+    rdir = Path(rdir)
+    if (rdir / OUT).exists():
+        try:
+            with open_trajectory(rdir / OUT) as tr:
+                return tr.status
+        except (SchemaError, OSError, KeyError):
+            pass
+    try:
+        return (rdir / ERROR).read_text().strip()
+    except OSError:
+        return ""
+
+
+# ---- manifest ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Row:
+    """A manifest row: index, id, swept values (key -> value), seed, status as last written."""
+    index: int
+    id: str
+    values: dict
+    seed: int
+    status: str
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _csv_text(header: list[str], rows: list[list]) -> str:
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows([[_fmt(v) if not isinstance(v, str) else v for v in r] for r in rows])
+    return buf.getvalue()
+
+
+def write_manifest(directory, keys, rows: list[Row]) -> Path:
+    """Atomically (re)write DIR/manifest.csv; statuses are derived from the runs' files now."""
+    directory = Path(directory)
+    out = [[r.index, r.id, *[r.values[k] for k in keys], r.seed, run_status(run_dir(directory, r.id))]
+           for r in rows]
+    p = directory / MANIFEST
+    _atomic_write(p, _csv_text(["index", "id", *keys, "seed", "status"], out))
+    return p
+
+
+def _parse_value(raw: str):
+    return parse_override("v=" + raw)[1] if raw != "" else raw
+
+
+def read_manifest(directory) -> tuple[list[str], list[Row]]:
+    """(swept keys, rows) of DIR/manifest.csv."""
+    p = Path(directory) / MANIFEST
+    try:
+        with open(p, newline="") as fh:
+            rd = csv.reader(fh)
+            header = next(rd)
+            body = list(rd)
+    except FileNotFoundError:
+        raise ConfigError(f"{directory} is not a planned sweep (no {MANIFEST}); run 'mpfield sweep plan' first") from None
+    keys = header[2:-2]
+    rows = [Row(int(r[0]), r[1], {k: _parse_value(v) for k, v in zip(keys, r[2:-2])}, int(r[-2]), r[-1])
+            for r in body]
+    return keys, rows
+
+
+def refresh_manifest(directory) -> list[Row]:
+    """Rewrite the manifest with statuses from files; the rows with their current status."""
+    keys, rows = read_manifest(directory)
+    write_manifest(directory, keys, rows)
+    return read_manifest(directory)[1]
+
+
+# ---- plan --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlanResult:
+    directory: Path
+    points: list[Point]
+    new: list[str]          # ids whose config.toml was written now
+    kept: list[str]         # ids already planned with the same config
+    updated: list[str]      # ids whose config changed in a resumable way (or had no output yet)
+    unlisted: list[str]     # run directories in DIR/runs that this plan does not contain
+
+    def summary(self) -> str:
+        s = (f"planned {len(self.points)} runs in {self.directory}: {len(self.new)} new, {len(self.kept)} kept"
+             + (f", {len(self.updated)} updated" if self.updated else ""))
+        if self.unlisted:
+            s += f"; {len(self.unlisted)} existing runs are not in this plan (kept on disk, not listed)"
+        return s
+
+
+def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
+    """Expand the spec, validate every point, then write DIR/runs/<id>/config.toml and DIR/manifest.csv.
+
+    Nothing is written if any point is invalid, or if an existing run would change in a way its
+    output cannot continue (anything but time.duration extended, for a run that has output)."""
+    from ..simulate import check_resumable
+    spec = parse_spec(spec_path, overrides)
+    points = expand(spec)
+    directory = Path(directory)
+    new, kept, updated = [], [], []
+    for p in points:
+        cpath = run_dir(directory, p.id) / CONFIG
+        text = p.config.to_toml(include_output_path=True)
+        if not cpath.exists():
+            new.append(p.id)
+            continue
+        old = cpath.read_text()
+        if old == text:
+            kept.append(p.id)
+            continue
+        if (cpath.parent / OUT).exists() and run_status(cpath.parent) != FAILED:
+            try:
+                check_resumable(Config.from_toml_text(old, source=str(cpath)), p.config, cpath.parent / OUT)
+            except ConfigError as e:
+                raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
+                                  f"which has output: {e}; plan into a new directory instead") from None
+        updated.append(p.id)
+    ids = {p.id for p in points}
+    rd = directory / RUNS
+    unlisted = sorted(d.name for d in rd.iterdir() if d.is_dir() and d.name not in ids) if rd.is_dir() else []
+    for p in points:
+        if p.id in new or p.id in updated:
+            run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
+            _atomic_write(run_dir(directory, p.id) / CONFIG, p.config.to_toml(include_output_path=True))
+    _atomic_write(directory / SPEC_COPY, spec.text)
+    write_manifest(directory, spec.keys, [Row(p.index, p.id, dict(p.values), p.seed, PENDING) for p in points])
+    res = PlanResult(directory, points, new, kept, updated, unlisted)
+    logger.debug("%s", res.summary())
+    return res
+
+

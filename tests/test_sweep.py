@@ -1,0 +1,374 @@
+"""`mpfield sweep` (issue 5): planning, local and dask executors, resumability, the SLURM array,
+run-one, analysis and the sweep figures.
+
+Every run is configs/small_sweep.toml's 4 x 4 tissue (a few seconds each once numba's cache is
+warm); the end-to-end sweeps are module fixtures shared by the tests that compare against them.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mpfield import sweep
+from mpfield.cli import cli
+from mpfield.io.lock import holder
+from mpfield.io.trajectory import open_trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ROOT / "configs" / "small_sweep.toml"
+PAPER = ROOT / "configs" / "paper_sweep.toml"
+
+BASE = """
+[base.domain]
+Lx = 60
+Ly = 52
+[base.cells]
+nx = 4
+ny = 4
+[base.box]
+size = 40
+[base.time]
+equilibrate = 0.0
+duration = 8.0
+output_every = 2.0
+"""
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def write_spec(path: Path, sweep_table: str, base: str = BASE) -> Path:
+    path.write_text(base + "\n[sweep]\n" + sweep_table)
+    return path
+
+
+def tree(directory: Path) -> dict:
+    """path -> (size, mtime_ns) of every file under directory."""
+    return {p.relative_to(directory): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+# ---- planning -----------------------------------------------------------------------------------
+def test_grid_expansion(tmp_path):
+    spec = sweep.parse_spec(write_spec(tmp_path / "s.toml", '''
+"adhesion.tau" = {log = [1e1, 1e3], num = 3}
+"adhesion.sigma" = [0.5, 1.5]
+seeds = [0, 7]
+'''))
+    assert spec.keys == ("adhesion.tau", "adhesion.sigma")
+    assert spec.axes[0][1] == (10.0, 100.0, 1000.0)
+    points = sweep.expand(spec)
+    assert len(points) == spec.n_points == 3 * 2 * 2
+    # first key slowest, seeds fastest; every config carries its values
+    assert [(dict(p.values)["adhesion.tau"], dict(p.values)["adhesion.sigma"], p.seed) for p in points[:4]] == \
+        [(10.0, 0.5, 0), (10.0, 0.5, 7), (10.0, 1.5, 0), (10.0, 1.5, 7)]
+    for p in points:
+        v = dict(p.values)
+        assert (p.config.adhesion.tau, p.config.adhesion.sigma, p.config.run.seed) == \
+            (v["adhesion.tau"], v["adhesion.sigma"], p.seed)
+        assert p.config.output.path == "out.h5"
+    assert len({p.id for p in points}) == len(points)
+    # nested (unquoted) keys and a seed count mean the same
+    spec2 = sweep.parse_spec(write_spec(tmp_path / "s2.toml", '''
+adhesion.tau = {log = [1e1, 1e3], num = 3}
+adhesion.sigma = [0.5, 1.5]
+seeds = 1
+'''))
+    assert spec2.axes == spec.axes and spec2.seeds == (0,)
+
+
+def test_linspace_grid_gives_exactly_1_1(tmp_path):
+    assert np.linspace(0.1, 1.5, 8)[5] != 1.1          # why the rounding to 12 digits is needed
+    spec = sweep.parse_spec(write_spec(tmp_path / "s.toml", '"adhesion.sigma" = {lin = [0.1, 1.5], num = 8}\n'))
+    sig = spec.axes[0][1]
+    assert sig[5] == 1.1 and sig == (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5)
+    # the paper's grid: 1.1 is on it, and tau = 1e4 exactly
+    paper = sweep.parse_spec(PAPER)
+    assert 1.1 in dict(paper.axes)["adhesion.sigma"] and 1e4 in dict(paper.axes)["adhesion.tau"]
+    assert paper.n_points == 72
+    # a list value 1.1 and the grid value give the same run id
+    listed = sweep.expand(sweep.parse_spec(write_spec(tmp_path / "l.toml", '"adhesion.sigma" = [1.1]\n')))
+    gridded = [p for p in sweep.expand(spec) if dict(p.values)["adhesion.sigma"] == 1.1]
+    assert listed[0].id == gridded[0].id
+
+
+def test_ids_are_stable(tmp_path):
+    a = sweep.plan(write_spec(tmp_path / "a.toml", '"adhesion.sigma" = [0.5, 1.5]\n"adhesion.tau" = [10.0, 100]\n'),
+                   tmp_path / "A")
+    b = sweep.plan(write_spec(tmp_path / "b.toml", '"adhesion.tau" = [100.0, 10]\n"adhesion.sigma" = [1.5, 0.5]\n'),
+                   tmp_path / "B")
+    # same points, other key and value order: same ids (derived from values, not positions)
+    assert sorted(p.id for p in a.points) == sorted(p.id for p in b.points)
+    again = sweep.plan(tmp_path / "a.toml", tmp_path / "A")
+    assert [p.id for p in again.points] == [p.id for p in a.points] and again.kept == [p.id for p in a.points]
+    keys, rows = sweep.read_manifest(tmp_path / "A")
+    assert keys == ["adhesion.sigma", "adhesion.tau"]
+    assert [r.id for r in rows] == [p.id for p in a.points]
+    assert all(r.status == "pending" for r in rows)
+    for p in a.points:
+        assert (tmp_path / "A" / "runs" / p.id / "config.toml").is_file()
+
+
+def test_replan_of_extended_grid_keeps_old_runs(tmp_path):
+    d = tmp_path / "S"
+    first = sweep.plan(write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.5]\n'), d)
+    for p in first.points:                                      # stand-ins for a run's output
+        (d / "runs" / p.id / "marker").write_text("kept")
+    before = tree(d / "runs")
+    second = sweep.plan(write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.0, 1.5]\n'), d)
+    assert len(second.points) == 3 and len(second.new) == 1
+    assert sorted(second.kept) == sorted(p.id for p in first.points)
+    after = tree(d / "runs")
+    assert all(after[k] == v for k, v in before.items())        # old configs and files untouched
+    assert [r.id for r in sweep.read_manifest(d)[1]] == [p.id for p in second.points]
+
+
+def test_bad_grid_value_exits_2_and_writes_nothing(tmp_path):
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.tau" = [10.0, 100.0]\n"adhesion.sigma" = [0.5, -1.0]\n')
+    r = invoke("sweep", "plan", spec, "-d", tmp_path / "new")
+    assert r.exit_code == 2
+    assert "sweep point 1" in r.stderr and "adhesion.tau=10.0, adhesion.sigma=-1.0" in r.stderr
+    assert "[adhesion] sigma" in r.stderr
+    assert not (tmp_path / "new").exists()
+    # into an existing sweep directory: nothing changes there either
+    good = sweep.plan(write_spec(tmp_path / "g.toml", '"adhesion.sigma" = [0.5]\n'), tmp_path / "old")
+    before = tree(tmp_path / "old")
+    assert invoke("sweep", "plan", spec, "-d", tmp_path / "old").exit_code == 2
+    assert tree(tmp_path / "old") == before and good.points
+    # an unknown key and a malformed grid name the key
+    for table, text in [('"adhesion.sigmaa" = [1.0]\n', "did you mean 'sigma'"),
+                        ('"adhesion.tau" = {log = [0, 10], num = 3}\n', "'adhesion.tau'"),
+                        ('"adhesion.tau" = {geom = [1, 10], num = 3}\n', "'adhesion.tau'")]:
+        r = invoke("sweep", "plan", write_spec(tmp_path / "x.toml", table), "-d", tmp_path / "x")
+        assert r.exit_code == 2 and text in r.stderr, r.stderr
+        assert not (tmp_path / "x").exists()
+
+
+def test_base_path_is_relative_to_the_spec(tmp_path):
+    (tmp_path / "cfg").mkdir()
+    (tmp_path / "cfg" / "b.toml").write_text(BASE.replace("[base.", "["))
+    spec = tmp_path / "cfg" / "s.toml"
+    spec.write_text('base = "b.toml"\n[sweep]\n"adhesion.sigma" = [0.5]\n')
+    (p,) = sweep.expand(sweep.parse_spec(spec))
+    assert p.config.domain.Lx == 60 and p.config.time.duration == 8.0
+
+
+# ---- end to end ---------------------------------------------------------------------------------
+def _plan_small(directory: Path):
+    r = invoke("sweep", "plan", SMALL, "-d", directory)
+    assert r.exit_code == 0, r.stderr
+    return sweep.read_manifest(directory)[1]
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    """small_sweep run with the local executor, 2 jobs, uninterrupted; analysed."""
+    d = tmp_path_factory.mktemp("local") / "small"
+    rows = _plan_small(d)
+    assert len(rows) == 4
+    t0 = time.monotonic()
+    finished = []
+    rep = sweep.run(d, executor="local", jobs=2, on_finished=finished.append)
+    print(f"local sweep: {time.monotonic() - t0:.1f} s")
+    assert rep.count("complete") == 4 and sorted(o.id for o in finished) == sorted(r.id for r in rows)
+    sweep.analyse(d)
+    return d
+
+
+def test_local_end_to_end(local_sweep):
+    keys, rows = sweep.read_manifest(local_sweep)
+    assert [r.status for r in rows] == ["complete"] * 4
+    s = (local_sweep / "summary.csv").read_text().splitlines()
+    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final"
+    assert len(s) == 5
+    for r in rows:
+        with open_trajectory(local_sweep / "runs" / r.id / "out.h5") as tr:
+            cfg = tr.config
+            assert (cfg.adhesion.tau, cfg.adhesion.sigma) == (r.values["adhesion.tau"], r.values["adhesion.sigma"])
+    m = (local_sweep / "summary_mean.csv").read_text().splitlines()
+    assert m[0].startswith("adhesion.tau,adhesion.sigma,n_seeds,D_diff,D_diff_sem") and len(m) == 5
+    # a second run has nothing to do
+    again = invoke("sweep", "run", local_sweep, "--jobs", "2", "--quiet")
+    assert again.exit_code == 0 and "4 complete" in again.stderr
+
+
+def test_dask_gives_the_same_summary(local_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    d = tmp_path / "small"
+    _plan_small(d)
+    t0 = time.monotonic()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        rep = sweep.run(d, executor="dask", scheduler=cl.scheduler_address)
+    print(f"dask sweep: {time.monotonic() - t0:.1f} s")
+    assert rep.count("complete") == 4
+    sweep.analyse(d)
+    # runs are deterministic: the same numbers, bitwise (the CSV holds repr() of every float)
+    assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_killed_runner_resumes_to_the_same_summary(local_sweep, tmp_path):
+    d = tmp_path / "small"
+    rows = _plan_small(d)
+    outs = [d / "runs" / r.id / "out.h5" for r in rows]
+    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "2", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    writers = set()
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:          # mid-way: one run complete, another checkpointed
+            states = [sweep.run_status(o.parent) for o in outs]
+            writers |= {p for p in map(holder, outs) if p is not None}
+            ckpt = [o.with_name("out.ckpt.h5").exists() and s != "complete" for o, s in zip(outs, states)]
+            if "complete" in states and any(ckpt):
+                break
+            assert proc.poll() is None, "the sweep finished before it could be killed"
+            time.sleep(0.05)
+        else:
+            pytest.fail("the sweep never got mid-way")
+        proc.send_signal(signal.SIGKILL)            # the hardest way to stop the coordinator
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    # no orphan keeps writing: every worker stops within seconds (parent-death signal -> checkpoint)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (any(map(_alive, writers)) or any(map(holder, outs))):
+        time.sleep(0.2)
+    assert not any(map(_alive, writers)) and not any(map(holder, outs))
+    states = {r.id: sweep.run_status(o.parent) for r, o in zip(rows, outs)}
+    assert "complete" in states.values() and "interrupted" in states.values(), states
+    done = {o: (o.stat().st_ino, o.stat().st_mtime_ns) for o, s in zip(outs, states.values()) if s == "complete"}
+    rep = sweep.run(d, executor="local", jobs=2)
+    assert sorted(o.id for o in rep.outcomes) == sorted(k for k, s in states.items() if s != "complete")
+    assert rep.count("complete") == 4
+    assert all((o.stat().st_ino, o.stat().st_mtime_ns) == v for o, v in done.items())   # not run again
+    sweep.analyse(d)
+    assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
+
+
+# ---- slurm and run-one --------------------------------------------------------------------------
+def test_sbatch_and_run_one(tmp_path):
+    d = tmp_path / "short"
+    r = invoke("sweep", "plan", SMALL, "-d", d, "--set", "time.equilibrate=4", "--set", "time.duration=8")
+    assert r.exit_code == 0, r.stderr
+    r = invoke("sweep", "run", d, "--executor", "slurm", "--jobs", "2", "--threads", "2", "--time", "00:10:00",
+               "--mem", "1G", "--partition", "short", "--setup", "module load python")
+    assert r.exit_code == 0, r.stderr
+    sb = d / "sweep.sbatch"
+    text = sb.read_text()
+    assert subprocess.run(["bash", "-n", str(sb)]).returncode == 0
+    for opt in ["--array=0-3%2", f"--output={d.resolve()}/logs/%A_%a.out", f"--error={d.resolve()}/logs/%A_%a.err",
+                "--cpus-per-task=2", "--time=00:10:00", "--mem=1G", "--partition=short"]:
+        assert f"#SBATCH {opt}\n" in text, opt
+    assert "module load python\n" in text
+    assert 'sweep run-one' in text and '"$SLURM_ARRAY_TASK_ID"' in text
+    assert not any((d / "runs").rglob("out.h5"))              # nothing submitted, nothing run
+    _, rows = sweep.read_manifest(d)
+    for i, row in enumerate(rows):
+        r = invoke("sweep", "run-one", d, i, "--threads", "1")
+        assert r.exit_code == 0, r.stderr
+        with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
+            assert tr.run_state == "complete"
+            cfg = tr.config
+        assert (cfg.adhesion.tau, cfg.adhesion.sigma, cfg.run.seed) == \
+            (row.values["adhesion.tau"], row.values["adhesion.sigma"], row.seed)
+    r = invoke("sweep", "run-one", d, 0)
+    assert r.exit_code == 0 and "already complete" in r.stderr
+    assert invoke("sweep", "run-one", d, 4).exit_code == 2
+    assert "4 complete" in invoke("sweep", "status", d).stdout
+    assert [r.status for r in sweep.read_manifest(d)[1]] == ["complete"] * 4
+
+
+def test_failed_runs_are_retried_only_on_request(tmp_path):
+    d = tmp_path / "bad"
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5]\n',
+                      base=BASE + '[base.init]\nfrom = "missing.h5"\n')
+    sweep.plan(spec, d)
+    (row,) = sweep.read_manifest(d)[1]
+    err = d / "runs" / row.id / "error.txt"
+    o = sweep.run_one(d, 0)
+    assert o.status == "failed" and "[init] from" in o.message and err.exists()
+    stamp = err.stat().st_mtime_ns
+    time.sleep(0.01)
+    o = sweep.run_one(d, row.id)
+    assert o.status == "failed" and "--retry-failed" in o.message and err.stat().st_mtime_ns == stamp
+    assert invoke("sweep", "run", d, "--quiet").exit_code == 1          # reported, not retried
+    assert err.stat().st_mtime_ns == stamp
+    o = sweep.run_one(d, 0, retry_failed=True)
+    assert o.status == "failed" and err.stat().st_mtime_ns != stamp
+    assert sweep.read_manifest(d)[1][0].status == "failed"
+
+
+def test_local_jobs_and_threads_fit_the_cores():
+    n = sweep.cores()
+    assert sweep.local_threads(1, None) == n
+    assert sweep.local_threads(n, None) == 1
+    with pytest.raises(sweep.ConfigError, match="--jobs"):
+        sweep.local_threads(n + 1, None)
+    with pytest.raises(sweep.ConfigError, match="--threads"):
+        sweep.local_threads(1, n + 1)
+
+
+# ---- figures ------------------------------------------------------------------------------------
+def _not_blank(png: Path, ink: float) -> None:
+    """Not one flat colour, and at least a fraction ``ink`` of the pixels is not white (axes and
+    text alone are ~2 %; filled heat maps ~40 %, curves a few %)."""
+    from matplotlib.image import imread
+    img = imread(png)[..., :3]
+    assert img.std() > 0.05
+    assert (img.min(axis=2) < 0.9).mean() > ink
+
+
+def test_figures_from_the_summary(local_sweep, tmp_path):
+    pytest.importorskip("matplotlib")
+    from mpfield.plotting.sweep import heatmaps, lines, msd_curves
+    for name, fig, ink in [("heatmap", heatmaps(local_sweep), 0.3), ("lines", lines(local_sweep), 0.03),
+                           ("msd", msd_curves(local_sweep, {"adhesion.tau": "1e3"}), 0.03)]:
+        png = tmp_path / f"{name}.png"
+        fig.savefig(png, dpi=60)
+        _not_blank(png, ink)
+    assert len(heatmaps(local_sweep).axes) == 6               # three maps and their colour bars
+    legend = [t.get_text() for t in msd_curves(local_sweep, {"adhesion.tau": 1000.0}).axes[0].get_legend().texts]
+    assert len(legend) == 2 and all("beta" in t for t in legend)
+    with pytest.raises(ValueError, match="no run"):
+        msd_curves(local_sweep, {"adhesion.tau": 5.0})
+
+
+def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):
+    from mpfield import simulate
+    from mpfield.config import Config
+    from mpfield.io import schema as S
+    (tmp_path / "b.toml").write_text(BASE.replace("[base.", "["))
+    eq = tmp_path / "eq.h5"
+    simulate.run(Config.from_toml(tmp_path / "b.toml"), eq)           # writes eq.ckpt.h5 at the end
+    monkeypatch.chdir(tmp_path)                                       # --set init.from is cwd-relative
+    d = tmp_path / "br"
+    r = invoke("sweep", "plan", SMALL, "-d", d, "--set", "init.from=eq.ckpt.h5", "--set", "time.equilibrate=2",
+               "--set", "time.duration=4")
+    assert r.exit_code == 0, r.stderr
+    row = sweep.read_manifest(d)[1][0]
+    assert f'from = "{tmp_path / "eq.ckpt.h5"}"' in (d / "runs" / row.id / "config.toml").read_text()
+    assert sweep.run_one(d, 0).status == "complete"
+    with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
+        assert tr.attrs[S.A_INIT_FROM] == str(tmp_path / "eq.ckpt.h5") and tr.attrs[S.A_INIT_KIND] == "checkpoint"
