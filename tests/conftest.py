@@ -1,0 +1,90 @@
+"""Shared fixtures and helpers for the engine tests.
+
+Sizes are chosen so that the default (not ``slow``) suite stays small: 4 x 4 cells in 60 x 52 (the
+paper's density, 195 sites per cell for pi R^2 = 201) or a few cells in a small domain.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # so that tests can `import reference`
+
+from mpfield import Config  # noqa: E402
+
+# Relaxation of the 4x4 hexagonal tissue from discs of radius R/2 at omega = 0 (MODEL §6): measured
+# with tests/reference.py, max|mu| falls to 4e-4 by t = 200 and 3e-5 by t = 300, A/A0 -> 0.782,
+# 48 pairs (6 neighbours each) from t = 50 on. 300 time units = 1500 steps.
+RELAX_TIME = 300.0
+
+
+def cfg_dict(**tables):
+    """A small config mapping (4x4 cells in 60x52, box 40, dt = 0.2, t from 0), updated per table."""
+    d = {
+        "domain": {"Lx": 60, "Ly": 52},
+        "cells": {"nx": 4, "ny": 4},
+        "box": {"size": 40},
+        "time": {"substeps": 5, "equilibrate": 0.0, "duration": 1.0e5, "output_every": 1.0},
+        "run": {"seed": 0},
+    }
+    for table, entries in tables.items():
+        d.setdefault(table, {}).update(copy.deepcopy(entries))
+    return d
+
+
+def make_cfg(overrides=None, **tables):
+    """Config.from_dict(cfg_dict(**tables)) with optional dotted overrides."""
+    cfg = Config.from_dict(cfg_dict(**tables))
+    return cfg.replace(overrides) if overrides else cfg
+
+
+def new_sim(cfg, phi=None):
+    from mpfield import Simulation
+    sim = Simulation(cfg)
+    if phi is not None:
+        sim.set_fields(phi)
+    return sim
+
+
+def box_of(sim, i, B):
+    """Cell i's box (B, B) cut out of sim.fields() at sim.origins()[i] (MODEL §1 mapping)."""
+    phi = sim.fields()[i]
+    Lx, Ly = phi.shape
+    o = sim.origins()[i]
+    ix = (o[0] + np.arange(B)) % Lx
+    iy = (o[1] + np.arange(B)) % Ly
+    return phi[np.ix_(ix, iy)]
+
+
+def box_mask(origins, B, Lx, Ly):
+    """(N, Lx, Ly) bool: True on each cell's box."""
+    N = len(origins)
+    m = np.zeros((N, Lx, Ly), bool)
+    for i, o in enumerate(origins):
+        ix = (o[0] + np.arange(B)) % Lx
+        iy = (o[1] + np.arange(B)) % Ly
+        m[i][np.ix_(ix, iy)] = True
+    return m
+
+
+def pairs_set(sim):
+    return {tuple(map(int, p)) for p in np.asarray(sim.neighbour_pairs()).reshape(-1, 2)}
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20240101)
+
+
+@pytest.fixture(scope="session")
+def relaxed_4x4():
+    """Fields (16, 60, 52) of the 4x4 tissue relaxed for RELAX_TIME at omega = 0, no noise, box 40."""
+    cfg = make_cfg()
+    sim = new_sim(cfg)
+    sim.advance(int(round(RELAX_TIME * cfg.time.substeps)))
+    return sim.fields().copy()

@@ -1,0 +1,80 @@
+"""Config validation (issue "Bad input"): every invalid value raises a ConfigError whose one-line
+message names the key and the value; an unknown key suggests the closest valid one."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import cfg_dict, make_cfg
+from mpfield import Config, ConfigError
+
+
+BAD = [
+    ({"domain": {"Lx": 0}}, "Lx", "0"),
+    ({"domain": {"Ly": -4}}, "Ly", "-4"),
+    ({"cells": {"ny": 3}}, "ny", "3"),
+    ({"cells": {"R": 0.0}}, "R", "0.0"),
+    ({"model": {"lam": -1.0}}, "lam", "-1.0"),
+    ({"model": {"velocity": "rigid"}}, "velocity", "rigid"),
+    ({"box": {"size": 64}}, "size", "64"),                  # larger than min(Lx, Ly) = 52
+    ({"box": {"size": 20}}, "size", "20"),                  # below 2R + 4 lam = 24
+    ({"adhesion": {"form": "quartic"}}, "form", "quartic"),
+    ({"adhesion": {"tau": 0.0}}, "tau", "0.0"),
+    ({"adhesion": {"sigma": -1.0}}, "sigma", "-1.0"),
+    ({"adhesion": {"pins": [{"cells": [0, 16], "omega": 1.0, "start": 0.0, "end": 1.0}]}}, "cells", "16"),
+    ({"adhesion": {"pins": [{"cells": [0, 1], "omega": 1.0, "start": 2.0, "end": 2.0}]}}, "end", "2.0"),
+    ({"adhesion": {"pins": [{"cells": [0, 1], "omega": 1.0, "start": 0.0, "end": 5.0},
+                            {"cells": [1, 0], "omega": 2.0, "start": 4.0, "end": 6.0}]}}, "cells", "[0, 1]"),
+    ({"time": {"equilibrate": 0.1}}, "equilibrate", "0.1"),   # not a multiple of dt = 0.2
+    ({"time": {"substeps": 0}}, "substeps", "0"),
+    ({"neighbours": {"overlap": 0.0}}, "overlap", "0.0"),
+]
+
+
+@pytest.mark.parametrize("tables, key, value", BAD)
+def test_bad_values_raise_one_line_config_error(tables, key, value):
+    with pytest.raises(ConfigError) as ei:
+        Config.from_dict(cfg_dict(**tables))
+    msg = str(ei.value)
+    assert "\n" not in msg
+    assert key in msg and value in msg, msg
+
+
+@pytest.mark.parametrize("tables, typo, suggestion", [
+    ({"adhesion": {"sigmaa": 1.0}}, "sigmaa", "sigma"),
+    ({"box": {"sise": 40}}, "sise", "size"),
+    ({"time": {"substep": 5}}, "substep", "substeps"),
+])
+def test_unknown_key_suggests_closest(tables, typo, suggestion):
+    with pytest.raises(ConfigError) as ei:
+        Config.from_dict(cfg_dict(**tables))
+    msg = str(ei.value)
+    assert "\n" not in msg and typo in msg and f"'{suggestion}'" in msg, msg
+
+
+def test_unknown_table_suggests_closest():
+    d = cfg_dict()
+    d["adhesio"] = {"sigma": 1.0}
+    with pytest.raises(ConfigError, match="adhesion"):
+        Config.from_dict(d)
+
+
+def test_replace_validates_and_roundtrips():
+    cfg = make_cfg()
+    c2 = cfg.replace({"adhesion.sigma": 1.1})
+    assert c2.adhesion.sigma == 1.1 and cfg.adhesion.sigma == 0.0
+    with pytest.raises(ConfigError):
+        cfg.replace({"cells.ny": 5})
+    assert Config.from_toml_text(c2.to_toml()) == c2
+
+
+def test_defaults_are_the_papers():
+    cfg = Config.from_dict({})
+    assert (cfg.domain.Lx, cfg.domain.Ly, cfg.cells.nx, cfg.cells.ny) == (150, 130, 10, 10)
+    m = cfg.model
+    assert (m.gamma, m.lam, m.mu, m.kappa, m.xi, m.J0) == (1.4, 2.0, 120.0, 1.5, 3.0, 0.01)
+    assert cfg.cells.init_radius == 4.0 and cfg.adhesion.smoothing == 1 and cfg.dt == 0.2
+    # smoothing grows with lam^2 (MODEL §2): n = max(1, round((lam/2)^2))
+    big = Config.from_dict({"model": {"lam": 4.0}, "cells": {"R": 16.0}, "box": {"size": 48},
+                            "domain": {"Lx": 300, "Ly": 260}})
+    assert big.adhesion.smoothing == 4 and big.halo == 9
