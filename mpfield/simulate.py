@@ -44,6 +44,10 @@ logger = logging.getLogger(__name__)
 RESUME_FREE_KEYS = ("output.checkpoint_seconds",)
 
 
+# steps per call of Simulation.advance in the run loop (between signal checks and progress updates)
+CHUNK = 25
+
+
 class RunInterrupted(MpfieldError):
     """The run stopped on a signal after writing its checkpoint; ``exit_code`` is 128 + signum."""
 
@@ -446,8 +450,13 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
                 if time.monotonic() - last_ckpt >= every:
                     checkpoint(sim.state())
                     last_ckpt = time.monotonic()
+                # advance in chunks that end at the next frame (so no frame is written between the
+                # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
+                stop = min(n_total, sim.step_index + CHUNK)
+                if ev < len(events):
+                    stop = min(stop, events[ev].step)
                 before = sim.state()
-                sim.advance(1)
+                sim.advance(stop - sim.step_index)
                 progress()
     except SimulationError as e:
         if before is not None:

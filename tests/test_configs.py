@@ -12,7 +12,9 @@ from mpfield import Config, open_trajectory, simulate
 from mpfield.config import reference_table
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
+ALL_TOML = sorted((ROOT / "configs").rglob("*.toml"))
+SWEEPS = [p for p in ALL_TOML if "sweep" in __import__("tomllib").loads(p.read_text())]
+CONFIGS = [p for p in ALL_TOML if p not in SWEEPS]
 
 
 def test_configs_are_shipped():
@@ -20,11 +22,20 @@ def test_configs_are_shipped():
     assert {"quickstart.toml", "paper_solid.toml", "paper_fluid.toml", "paper_t1.toml", "t1_small.toml"} <= names
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+@pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(ROOT / "configs")) for p in CONFIGS])
 def test_config_loads_and_round_trips(path):
     cfg = Config.from_toml(path)
     assert Config.from_toml_text(cfg.to_toml()) == cfg   # the resolved text reloads to the same config
     assert simulate.schedule(cfg)[0].step <= cfg.time.n_total
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_sweep_spec_expands_to_valid_configs(path):
+    from mpfield.sweep.spec import expand, parse_spec
+    points = expand(parse_spec(path))
+    assert points, f"{path.name} expands to no runs"
+    for p in points:   # every point is a validated Config
+        assert isinstance(p.config, Config)
 
 
 def test_paper_configs():

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Regenerate every figure and number of docs/reproduction.md from the shipped configs.
+# Long: the full-length runs take about an hour each on 2 cores; everything is resumable, so
+# re-running this script after an interruption continues where it stopped (--resume).
+#   bash benchmarks/reproduce.sh [--jobs 2]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+JOBS=${JOBS:-2}
+mkdir -p runs docs/figures
+run() { mpfield run "$@" --resume --quiet; }
+
+# Fig. 1 / Movie S1: the T1 protocol
+run configs/paper_t1.toml -o runs/paper_t1.h5 || true     # see docs/reproduction.md (T1 status)
+[ -f runs/paper_t1.h5 ] && mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif || true
+
+# Fig. 2 / Movies S2, S3: solid and fluid at full paper length (3e4 + 1.8e5 time units)
+run configs/paper_solid.toml -o runs/paper_solid.h5
+run configs/paper_fluid.toml -o runs/paper_fluid.h5
+for k in solid fluid; do
+  mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
+  mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
+done
+
+# Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
+run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
+mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6
+mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS"
+mpfield sweep analyse runs/scan_6x6
+mpfield plot runs/scan_6x6 --kind heatmap -o docs/figures/fig3_heatmaps.png
+mpfield plot runs/scan_6x6 --kind lines -o docs/figures/figS1_lines.png
+cp runs/scan_6x6/summary.csv docs/figures/scan_6x6_summary.csv
+cp runs/scan_6x6/summary_mean.csv docs/figures/scan_6x6_summary_mean.csv
+
+# Fig. S2: MSD exponents at tau = 1e4 (reduced: 6 x 6 cells, T = 2e4)
+mpfield sweep plan configs/reproduce/s2_6x6.toml -d runs/s2_6x6
+mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS"
+mpfield sweep analyse runs/s2_6x6
+mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
+cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
+
+# SI: adhesion forms and production stability; sensitivity to the open choices
+python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
