@@ -460,7 +460,10 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
                 progress()
     except SimulationError as e:
         if before is not None:
-            checkpoint(before)
+            # the state of the last good step: replay (deterministic) from the chunk's snapshot
+            good = Simulation.from_state(cfg, before)
+            good.advance(max(0, e.step - 1 - good.step_index))
+            checkpoint(good.state())
         writer.set_status(f"{S.STATUS_FAILED}: {e}")
         writer.close()
         logger.error("run failed: %s", e)
