@@ -63,16 +63,6 @@ def output_path(cfg: Config, config_path: Path, out: Path | None) -> Path:
     return config_path.parent / (config_path.stem + ".h5")
 
 
-def set_threads(n: int | None) -> None:
-    if n is None:
-        return
-    import numba
-    top = numba.config.NUMBA_NUM_THREADS
-    if not 1 <= n <= top:
-        raise ConfigError(f"--threads = {n} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
-    numba.set_num_threads(n)
-
-
 class _StderrHandler(logging.Handler):
     """Writes to the current sys.stderr (through tqdm.write while a bar is shown)."""
     bar = False
@@ -172,7 +162,7 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
     from . import simulate
     cfg = load_config(config_path, overrides)
     out = output_path(cfg, config_path, out)
-    set_threads(threads)
+    simulate.set_threads(threads)
     bar = not quiet and sys.stderr.isatty()
     setup_logging(bar)
     reporter = ProgressReporter(bar)

@@ -292,6 +292,17 @@ class _Signals:
             signal.signal(s, h)
 
 
+def set_threads(n: int | None) -> None:
+    """Set numba's thread count for this process (at call time, never at import); None keeps it."""
+    if n is None:
+        return
+    import numba
+    top = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= n <= top:
+        raise ConfigError(f"--threads = {n} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
+    numba.set_num_threads(n)
+
+
 def _warm_up(cfg: Config, sim: Simulation) -> None:
     """Compile (or load) every kernel on a throw-away copy, so progress starts after JIT."""
     try:

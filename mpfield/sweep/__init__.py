@@ -26,7 +26,7 @@ Modules: :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status), :mod:`~mpfie
 
 from ..errors import ConfigError
 from .runner import (Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads, run, run_one,
-                     set_threads, status, summarise_run, write_sbatch)
+                     status, summarise_run, write_sbatch)
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
                    refresh_manifest, round_sig, run_dir, run_status, write_manifest)
@@ -34,6 +34,6 @@ from .cli import sweep_cli
 
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "analyse", "status",
            "write_sbatch", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
-           "failure_reason", "summarise_run", "cores", "local_threads", "set_threads", "Spec", "Point", "Row",
+           "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
            "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",
            "SIG_DIGITS", "STATUSES", "EXECUTORS", "PENDING", "RUNNING", "INTERRUPTED", "FAILED", "COMPLETE"]

@@ -51,17 +51,6 @@ def _row(directory, index_or_id) -> Row:
     raise ConfigError(f"no run with id {s!r} in {directory}/{MANIFEST}")
 
 
-def set_threads(threads: int | None) -> None:
-    """numba threads of the calling thread (at call time, never at import)."""
-    if threads is None:
-        return
-    import numba
-    top = numba.config.NUMBA_NUM_THREADS
-    if not 1 <= threads <= top:
-        raise ConfigError(f"--threads = {threads} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
-    numba.set_num_threads(threads)
-
-
 def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed: bool = False,
             handle_signals: bool = True, on_progress=None) -> Outcome:
     """Run (or resume) one point of a planned sweep, under the run's lock. Never writes the manifest.
@@ -82,7 +71,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
         return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
     if st == FAILED and not retry_failed:
         return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again)")
-    set_threads(threads)
+    simulate.set_threads(threads)
     cfg = Config.from_toml(rdir / CONFIG)
     fresh = st == FAILED and out.exists()
     (rdir / ERROR).unlink(missing_ok=True)
