@@ -49,10 +49,10 @@ def test_regularised_constant_omega_10_runs_300_with_dt_005(relaxed_4x4):
     run_clean(new_sim(cfg, relaxed_4x4), 300.0, substeps=20)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("sigma", [1.5, 1.1])
+@pytest.mark.parametrize("sigma", [1.5, pytest.param(1.1, marks=pytest.mark.slow)])
 def test_regularised_ou_runs_2000(relaxed_4x4, sigma):
-    """The measured length (MODEL §2): 10^4 steps, 2-3 min on 2 busy cores, hence slow."""
+    """The measured length (MODEL §2): 10^4 steps (~20 s on 2 idle cores, 2-3 min on busy ones).
+    sigma = 1.5 is the issue's acceptance case and runs by default; sigma = 1.1 is slow."""
     sim = new_sim(make_cfg(adhesion={"sigma": sigma, "tau": 1000.0}, box=BIG_BOX), relaxed_4x4)
     run_clean(sim, 2000.0)
     om = np.asarray(sim.omega())
