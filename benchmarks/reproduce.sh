@@ -21,8 +21,20 @@ for k in solid fluid; do
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
 
-# Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
+# Fig. 2 reduced (6 x 6 cells, T = 2e4), this session's substitute while the full runs are resumed
 run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
+for k in solid fluid; do
+  run configs/reproduce/fig2_${k}_6x6.toml -o runs/fig2_${k}_6x6.h5
+  mpfield analyse runs/fig2_${k}_6x6.h5 --json docs/figures/fig2_${k}_6x6.analysis.json
+  mpfield plot runs/fig2_${k}_6x6.h5 -o docs/figures/fig2_${k}_6x6.png
+done
+python - <<'PY'
+import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
+a, b = (plt.imread(f"docs/figures/fig2_{k}_6x6.png") for k in ("solid", "fluid"))
+h = min(a.shape[0], b.shape[0]); plt.imsave("docs/figures/fig2_pair.png", np.hstack([a[:h], b[:h]]))
+PY
+
+# Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
 mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6
 mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS"
 mpfield sweep analyse runs/scan_6x6
@@ -38,5 +50,12 @@ mpfield sweep analyse runs/s2_6x6
 mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
 cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
 
-# SI: adhesion forms and production stability; sensitivity to the open choices
+# SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
+
+# Sensitivity to the open choices (reduced runs)
+F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
+run configs/reproduce/fig2_solid_6x6.toml --set model.velocity=cell --set time.duration=10000 -o runs/sens_solid_cell.h5
+run "$F" --set model.kappa=0.75 -o runs/sens_fluid_kappa075.h5
+run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
+python benchmarks/sensitivity.py > docs/figures/sensitivity.txt
