@@ -299,6 +299,11 @@ def _build_section(table: str, cls, data: Mapping[str, Any]):
     if not isinstance(data, Mapping):
         raise ConfigError(f"[{table}] must be a table, got {data!r}")
     fields = _keys(cls)
+    if cls is Pin:
+        missing = [k for k in fields if k not in data]
+        if missing:
+            raise ConfigError(f"[adhesion.pins] entry {dict(data)!r} is missing {', '.join(map(repr, missing))} "
+                              f"(every pin needs cells, omega, start, end)")
     kwargs = {}
     for key, value in data.items():
         if key not in fields:
@@ -341,18 +346,29 @@ class Config:
             n = max(1, round((self.model.lam / 2) ** 2))
             object.__setattr__(self, "adhesion", dataclasses.replace(self.adhesion, smoothing=n))
         d, B, R, lam = self.domain, self.box.size, self.cells.R, self.model.lam
-        if B > min(d.Lx, d.Ly):
-            _fail("box", "size", B, f"must not exceed the domain (min(Lx, Ly) = {min(d.Lx, d.Ly)})")
+        if B >= min(d.Lx, d.Ly):
+            _fail("box", "size", B, f"must be smaller than the domain (min(Lx, Ly) = {min(d.Lx, d.Ly)}): "
+                                    "a box spanning the period would join its own borders")
         need = math.ceil(2 * R + 4 * lam)
         if B < need:
             _fail("box", "size", B, f"too small for R = {R} and lam = {lam}: need at least 2R + 4 lam = {need}")
         halo = 2 * self.adhesion.n_smooth + 1
         if B + 2 * halo > 2 * min(d.Lx, d.Ly):
             _fail("box", "size", B, f"box plus adhesion halo ({B + 2 * halo}) must not exceed twice the domain")
+        r0 = self.cells.init_radius
+        edge = 0.5 * (1.0 - math.tanh((B / 2 - 1 - r0) / lam))
+        if edge > self.box.leak:
+            _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
+                  f"phi = {edge:.2g} > box.leak on the box border")
         n = self.cells.n_cells
         for p in self.adhesion.pins:
             if max(p.cells) >= n:
                 _fail("adhesion.pins", "cells", list(p.cells), f"cell indices must be < nx*ny = {n}")
+            for k in ("start", "end"):
+                v = getattr(p, k)
+                if math.isfinite(v) and not _is_multiple(v, self.time.dt):
+                    _fail("adhesion.pins", k, v, f"must be a multiple of dt = 1/substeps = {self.time.dt!r} "
+                                                 "(pin windows are whole steps)")
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod

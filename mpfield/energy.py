@@ -62,10 +62,9 @@ class Workspace:
 def partner_edges(edges: Edges, eomega: np.ndarray):
     """The directed edges with omega_ij != 0 (the adhesion partners P_i), as the kernels' tuple."""
     keep = eomega != 0.0
-    counts = np.add.reduceat(keep.astype(np.int64), edges.start[:-1]) if len(keep) else \
-        np.zeros(len(edges.start) - 1, np.int64)
-    counts[np.diff(edges.start) == 0] = 0   # reduceat quirk on empty segments
-    start = np.zeros(len(edges.start), np.int64)
+    n_cells = len(edges.start) - 1
+    counts = np.bincount(edges.src[keep], minlength=n_cells)
+    start = np.zeros(n_cells + 1, np.int64)
     np.cumsum(counts, out=start[1:])
     return (start, edges.nbr[keep], eomega[keep], edges.xp[keep], edges.nxp[keep],
             edges.yp[keep], edges.nyp[keep])

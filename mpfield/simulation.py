@@ -69,10 +69,15 @@ class Simulation:
         phi = np.array(state["phi"], dtype=np.float64, order="C")
         if phi.shape != (n, B, B):
             raise ConfigError(f"state phi has shape {phi.shape}, config needs {(n, B, B)}")
+        pairs = np.array(state["pairs"], dtype=np.int64).reshape(-1, 2)
+        omega = np.array(state["omega"], dtype=np.float64).reshape(-1)
+        keys = pairs[:, 0] * n + pairs[:, 1]
+        if (len(omega) != len(pairs) or np.any(pairs[:, 0] >= pairs[:, 1]) or np.any(pairs < 0)
+                or np.any(pairs >= n) or np.any(np.diff(keys) <= 0)):
+            raise ConfigError("state pairs/omega are inconsistent: pairs must be sorted, unique, i < j < "
+                              f"n_cells = {n}, with one omega per pair")
         st = TissueState(phi, np.array(state["origin"], dtype=np.int64).reshape(n, 2),
-                         np.array(state["pairs"], dtype=np.int64).reshape(-1, 2),
-                         np.array(state["omega"], dtype=np.float64).reshape(-1),
-                         int(state["step"]), rng_from_array(state["rng"]))
+                         pairs, omega, int(state["step"]), rng_from_array(state["rng"]))
         return cls(config, st)
 
     # ---- time ---------------------------------------------------------------------------------

@@ -78,3 +78,17 @@ def test_defaults_are_the_papers():
     big = Config.from_dict({"model": {"lam": 4.0}, "cells": {"R": 16.0}, "box": {"size": 48},
                             "domain": {"Lx": 300, "Ly": 260}})
     assert big.adhesion.smoothing == 4 and big.halo == 9
+
+
+# ---- cases found in review -------------------------------------------------------------------
+@pytest.mark.parametrize("bad, key", [
+    ({"domain": {"Lx": 40, "Ly": 52}, "cells": {"nx": 2, "ny": 2}, "box": {"size": 40}}, "size"),
+    ({"adhesion": {"pins": [{"start": 0.0, "end": 1.0}]}}, "missing"),
+    ({"adhesion": {"pins": [{"cells": [0, 1], "omega": 1.0, "start": 0.1, "end": 1.0}]}}, "start"),
+    ({"cells": {"init_radius": 17.0}}, "init_radius"),
+])
+def test_review_bad_inputs_raise_one_line_config_errors(bad, key):
+    with pytest.raises(ConfigError) as ei:
+        Config.from_dict(bad)
+    msg = str(ei.value)
+    assert key in msg and "\n" not in msg

@@ -190,3 +190,23 @@ def test_zero_adhesion_forms_coincide(rng):
         # identical arithmetic for every non-adhesion term; allow round-off only
         assert abs(F["total"] - out[0][0]["total"]) <= 1e-12 * abs(F["total"])
         assert np.max(np.abs(mu - out[0][1])) <= 1e-12
+
+
+def test_isolated_highest_index_cell_does_not_break_partner_edges():
+    """Cells 0-2 touch, cell 3 (the last index) has no interacting box: energy and steps still work
+    (regression: the CSR count of partner edges failed when the last cells had no edges)."""
+    import numpy as np
+    from mpfield import Config, Simulation
+    cfg = Config.from_dict({"domain": {"Lx": 120, "Ly": 104}, "cells": {"nx": 2, "ny": 2},
+                            "box": {"size": 32}, "adhesion": {"mean": 0.5},
+                            "time": {"equilibrate": 0.0, "duration": 10.0, "output_every": 1.0}})
+    sim = Simulation(cfg)
+    x, y = np.meshgrid(np.arange(120), np.arange(104), indexing="ij")
+    centres = [(20, 20), (33, 20), (26.5, 31), (80, 70)]
+    phi = np.stack([0.5 * (1 - np.tanh((np.hypot(x - cx, y - cy) - 7.0) / 2.0)) for cx, cy in centres])
+    sim.set_fields(phi)
+    assert len(sim.neighbour_pairs()) == 3          # the triangle 0-1-2; cell 3 alone
+    F = sim.free_energy()
+    assert np.isfinite(F["total"]) and F["adh"] < 0  # adhesive triangle, mean 0.5 > 0
+    sim.advance(2)
+    assert sim.step_index == 2

@@ -348,7 +348,8 @@ def pair_overlaps(phi, tables, start, nbr, xp, nxp, yp, nyp, h, threshold, out):
 
     A pair is summed exactly only when the Cauchy-Schwarz bound sum_t sqrt(sum_t phi_i^2 sum_t phi_j^2)
     over 8 x 8 tiles t of the box intersection reaches ``threshold``; otherwise
-    ``out`` holds that bound (< threshold, so the neighbour decision is exact either way).
+    ``out`` holds that bound (< threshold; the decision is exact up to the round-off of the
+    summed-area tables, ~1e-13 of a cell's area, far below the margin of any real junction).
     tables : summed-area tables from :func:`square_tables`; out : (n_edges,) float64.
     """
     n, B, _ = phi.shape
@@ -525,6 +526,8 @@ def recentre(phi, shift, diag):
         shift[i, 0] = sx
         shift[i, 1] = sy
         if sx != 0 or sy != 0:
+            edge_before = diag[i, 4]   # values on the old border may be shifted out: check them too
             _shift_axis0(phi, i, sx, B)
             _shift_axis1(phi, i, sy, B)
             _box_stats(phi, i, diag)
+            diag[i, 4] = max(diag[i, 4], edge_before)
