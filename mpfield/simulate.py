@@ -186,6 +186,20 @@ def check_resumable(old: Config, new: Config, out) -> None:
 
 
 # ---- [init] from -------------------------------------------------------------------------------
+def _rebox(phi, origin, cfg: Config, key: str):
+    """Move source boxes of another size onto ``box.size`` boxes centred on the same centres of mass
+    (values move unchanged; a smaller box must not cut off phi above box.leak)."""
+    from . import boxes
+    d, B = cfg.domain, cfg.box.size
+    full = boxes.to_lattice(phi, origin, d.Lx, d.Ly)
+    new_origin = boxes.origin_for_centre(boxes.box_centres(phi, origin), B)
+    cut = boxes.border_mass_outside(full, new_origin, B)
+    if np.any(cut > cfg.box.leak):
+        raise ConfigError(f"{key} is invalid: box.size = {B} cuts off phi = {cut.max():.3g} > box.leak of the "
+                          f"source's {phi.shape[1]}-site boxes; use a larger box.size")
+    return boxes.from_lattice(full, new_origin, B), new_origin
+
+
 def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
     """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
 
@@ -246,10 +260,11 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
             L = (tr.Lx, tr.Ly)
     else:
         raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
-    if phi.shape != (n, B, B) or L != (d.Lx, d.Ly):
-        raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells in {phi.shape[1]}-site boxes "
-                          f"on {L[0]} x {L[1]}; this config needs {n} cells, box.size = {B}, "
-                          f"{d.Lx} x {d.Ly}")
+    if phi.shape[0] != n or L != (d.Lx, d.Ly):
+        raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells on {L[0]} x {L[1]}; "
+                          f"this config needs {n} cells on {d.Lx} x {d.Ly}")
+    if phi.shape[1] != B:
+        phi, origin = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), cfg, key)
     state = {"phi": np.asarray(phi, np.float64), "origin": np.asarray(origin, np.int64),
              "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
              "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),

@@ -257,3 +257,20 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
     with open_trajectory(out) as tr:
         assert tr.run_state == "complete"
     assert not tmp.exists() or pause   # a temp file of the killed write may remain; it is ignored
+
+
+def test_init_from_a_source_with_another_box_size(tiny_run, tmp_path):
+    """[init] from a checkpoint with 32-site boxes into 40-site boxes: the same fields on the lattice,
+    re-boxed around the same centres of mass (values move unchanged, nothing is interpolated)."""
+    from mpfield import boxes
+    from mpfield.io import checkpoint as C
+    cfg0, src, _, _ = tiny_run
+    ck = C.latest_checkpoint(src)
+    cfg = Config.from_dict(tiny(init={"from": str(ck.path)}, box={"size": 40}))
+    state, _ = simulate.initial_state(cfg, tmp_path)
+    assert state["phi"].shape == (16, 40, 40)
+    d = cfg.domain
+    np.testing.assert_array_equal(boxes.to_lattice(state["phi"], state["origin"], d.Lx, d.Ly),
+                                  boxes.to_lattice(ck.state["phi"], ck.state["origin"], d.Lx, d.Ly))
+    np.testing.assert_allclose(boxes.box_centres(state["phi"], state["origin"]),
+                               boxes.box_centres(ck.state["phi"], ck.state["origin"]), atol=1e-12)
