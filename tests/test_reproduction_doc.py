@@ -1,0 +1,50 @@
+"""docs/reproduction.md names only configs that exist and validate (issue 6), and its figures exist."""
+
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from mpfield import Config
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = (ROOT / "docs/reproduction.md").read_text()
+SCRIPT = (ROOT / "benchmarks/reproduce.sh").read_text()
+
+
+def _named_configs():
+    names = set()
+    for text in (DOC, SCRIPT):
+        for m in re.finditer(r"configs/[\w/{},.-]+?\.toml", text):
+            s = m.group(0)
+            brace = re.search(r"\{([^}]*)\}", s)
+            if brace:   # configs/reproduce/fig2_{solid,fluid}_6x6.toml
+                for alt in brace.group(1).split(","):
+                    names.add(s[:brace.start()] + alt + s[brace.end():])
+            elif "$" not in s:
+                names.add(s)
+    return sorted(names)
+
+
+NAMED = _named_configs()
+
+
+def test_report_names_configs():
+    assert len(NAMED) >= 6
+
+
+@pytest.mark.parametrize("name", NAMED)
+def test_named_config_exists_and_validates(name):
+    path = ROOT / name
+    assert path.exists(), f"docs/reproduction.md or reproduce.sh names {name}, which does not exist"
+    if "sweep" in tomllib.loads(path.read_text()):
+        from mpfield.sweep.spec import expand, parse_spec
+        assert expand(parse_spec(path))
+    else:
+        Config.from_toml(path)
+
+
+def test_figures_in_the_report_exist():
+    for fig in re.findall(r"\(figures/([\w.-]+)\)", DOC):
+        assert (ROOT / "docs/figures" / fig).exists(), fig
