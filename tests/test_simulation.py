@@ -258,12 +258,14 @@ def test_health_check_bad_values(value, cause):
 
 
 def test_health_check_leak_names_cell_and_suggests_box_size():
-    # discs of radius 10 in the smallest allowed box (2R + 4 lam = 24): phi ~ 0.12 on the border
-    sim = None
-    from mpfield import SimulationError
+    # the smallest allowed box (2R + 4 lam = 24) with a field of 0.05 put on one cell's border (a
+    # disc too large for its box is refused at load as a ConfigError, so build the state by hand)
+    from mpfield import Simulation, SimulationError
+    cfg = _small_cfg(box={"size": 24}, cells={"nx": 2, "ny": 2})
+    st = new_sim(cfg).state()
+    st["phi"][2, :, 0] = 0.05
     with pytest.raises(SimulationError) as ei:
-        sim = new_sim(_small_cfg(box={"size": 24}, cells={"nx": 2, "ny": 2, "init_radius": 10.0}))
-        sim.advance(1)
+        Simulation.from_state(cfg, st).advance(1)
     e = ei.value
     assert e.cause == "leak" and e.cell is not None and 0 <= e.cell < 4
     msg = str(e)

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.physics
 # to A ~ 1.7 pi R^2 and elongate, and with the default 40-site box the leak check fires (measured:
 # OU sigma = 1.5 at t = 1151, omega = 10 at t = 96), which is the health check doing its job, not a
 # blow-up. So these runs use the largest box the 60 x 52 domain allows.
-BIG_BOX = {"size": 52}
+BIG_BOX = {"size": 50}   # < Ly = 52: a box must be smaller than the period
 
 
 def run_clean(sim, time_units, substeps=5):
