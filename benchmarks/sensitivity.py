@@ -45,7 +45,7 @@ def main():
         s = stats(path, T)
         print(f"| {name} | {s['T']:.0f} | {s['D_diff']:.3g} | {s['mean_dN']:.3g} |")
     with open_trajectory("runs/sens_fluid_cell.h5") as tr:
-        print(f"\nfluid, velocity = cell: {tr.run_state}: {tr.status}")
+        print(f"\nfluid, velocity = cell: {tr.status}")
 
 
 if __name__ == "__main__":
