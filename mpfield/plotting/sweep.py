@@ -86,7 +86,12 @@ def heatmaps(sweep_dir) -> Figure:
     axes = fig.subplots(1, 3)
     for ax, (q, label) in zip(axes, HEATMAPS):
         taus, sigmas, Z, _ = _grid(rows, q)
-        m = ax.pcolormesh(_edges(taus, True), _edges(sigmas, False), np.ma.masked_invalid(Z), cmap="viridis",
+        Zm = np.ma.masked_invalid(Z)
+        norm = None
+        if q == "D_diff" and Zm.count() and Zm.min() > 0 and Zm.max() > 10 * Zm.min():
+            from matplotlib.colors import LogNorm
+            norm = LogNorm(vmin=Zm.min(), vmax=Zm.max())   # D_diff spans decades across the scan
+        m = ax.pcolormesh(_edges(taus, True), _edges(sigmas, False), Zm, cmap="viridis", norm=norm,
                           shading="flat")
         ax.set_xscale("log")
         ax.set_xlabel(r"$\tau$ [time]")
