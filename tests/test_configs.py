@@ -59,20 +59,15 @@ def test_quickstart_runs(tmp_path):
 
 
 def _pin_pairs(cfg):
-    """(red, blue): red is pinned at two values (+ then -), blue at one positive value."""
+    """(red, blue): red is the pair with a negative pin (pushed apart), blue the pair pinned positive only."""
     by_pair = {}
     for p in cfg.adhesion.pins:
-        by_pair.setdefault(p.pair, []).append(p)
-    red = next(k for k, v in by_pair.items() if len(v) == 2)
-    blue = next(k for k, v in by_pair.items() if len(v) == 1)
+        by_pair.setdefault(p.pair, []).append(p.omega)
+    red = next(k for k, v in by_pair.items() if min(v) < 0)
+    blue = next(k for k, v in by_pair.items() if min(v) > 0)
     return red, blue
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "not reached: with the regularised adhesion, omega = -10 on the red pair first shrinks its junction "
-    "(overlap 10 -> ~3) and then rewards overlap, so the red cells merge instead of parting, and the blue "
-    "cells never touch; variants tried (4x4 and 10x10; -10 held 6..200 time units, -3, -1) did not "
-    "complete the T1 either. Protocol or model change needed; see the run-layer report."))
 def test_t1_small_protocol_completes(tmp_path):
     """Reduced paper_t1: the red pair stops being neighbours and the blue pair becomes neighbours
     (asserted on the geometric neighbour graph in the file)."""
