@@ -46,7 +46,7 @@ def test_paper_configs():
         assert (c.domain.Lx, c.domain.Ly) == (150, 130)
     t1 = Config.from_toml(ROOT / "configs/paper_t1.toml")
     assert t1.time.substeps == 20 and t1.model.D_phi == 0.1
-    assert (t1.adhesion.mean, t1.adhesion.sigma) == (0.4, 0.0) and t1.n_cells == 100
+    assert (t1.adhesion.mean, t1.adhesion.sigma) == (1.5, 0.0) and t1.n_cells == 100   # docs/reproduction.md §1
 
 
 def test_quickstart_runs(tmp_path):
