@@ -342,6 +342,12 @@ def _rect(tab, i, a0, a1, b0, b1):
     return tab[i, a1, b1] - tab[i, a0, b1] - tab[i, a1, b0] + tab[i, a0, b0]
 
 
+@njit(cache=True, inline="always")
+def _inner_piece(pieces, k, p, h, B):
+    """Piece p of edge k clipped from i's extended box to i's own box: (lo, hi, offset)."""
+    return max(pieces[k, p, 0], h), min(pieces[k, p, 1], h + B), pieces[k, p, 2]
+
+
 @njit(cache=True, parallel=True)
 def pair_overlaps(phi, tables, start, nbr, xp, nxp, yp, nyp, h, threshold, out):
     """n_ij = sum_x phi_i phi_j for every directed edge with j > i (others set to 0).
@@ -362,13 +368,9 @@ def pair_overlaps(phi, tables, start, nbr, xp, nxp, yp, nyp, h, threshold, out):
             # Cauchy-Schwarz per 8 x 8 tile of the intersection: n_ij <= sum_tiles sqrt(S_i S_j)
             bound = 0.0
             for px in range(nxp[k]):
-                a0 = max(xp[k, px, 0], h)
-                a1 = min(xp[k, px, 1], h + B)
-                oa = xp[k, px, 2]
+                a0, a1, oa = _inner_piece(xp, k, px, h, B)
                 for py in range(nyp[k]):
-                    b0 = max(yp[k, py, 0], h)
-                    b1 = min(yp[k, py, 1], h + B)
-                    ob = yp[k, py, 2]
+                    b0, b1, ob = _inner_piece(yp, k, py, h, B)
                     for ta in range(a0, a1, 8):
                         tb_a1 = min(ta + 8, a1)
                         for tb in range(b0, b1, 8):
@@ -381,13 +383,9 @@ def pair_overlaps(phi, tables, start, nbr, xp, nxp, yp, nyp, h, threshold, out):
                 continue
             s = 0.0
             for px in range(nxp[k]):
-                a0 = max(xp[k, px, 0], h)
-                a1 = min(xp[k, px, 1], h + B)
-                oa = xp[k, px, 2]
+                a0, a1, oa = _inner_piece(xp, k, px, h, B)
                 for py in range(nyp[k]):
-                    b0 = max(yp[k, py, 0], h)
-                    b1 = min(yp[k, py, 1], h + B)
-                    ob = yp[k, py, 2]
+                    b0, b1, ob = _inner_piece(yp, k, py, h, B)
                     for a in range(a0, a1):
                         for b in range(b0, b1):
                             s += phi[i, a - h, b - h] * phi[j, a + oa, b + ob]
