@@ -88,3 +88,10 @@ def relaxed_4x4():
     sim = new_sim(cfg)
     sim.advance(int(round(RELAX_TIME * cfg.time.substeps)))
     return sim.fields().copy()
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """Path of the session's short quickstart trajectory (tests/trajhelpers.py; read-only)."""
+    from trajhelpers import quick_trajectory
+    return quick_trajectory(tmp_path_factory)

@@ -14,22 +14,13 @@ import shutil
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from mpfield.analysis import (d_diff, hexatic, msd, neighbour_changes, power_law_fit, summarise)
 from mpfield.analysis.report import CSV_COLUMNS, N_BOOT, analyse, format_table
-from mpfield.cli import cli
 from mpfield.io.trajectory import open_trajectory
-from trajhelpers import quick_trajectory, synthetic_config, write_synthetic
+from trajhelpers import invoke, synthetic_config, write_synthetic
 
 
-@pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    return quick_trajectory(tmp_path_factory)
-
-
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
 
 
 def api_numbers(path, drift=False):

@@ -116,3 +116,10 @@ def write_synthetic(path, cfg=None, *, n_frames=6, with_fields=True, fields_ever
     finally:
         w.close()
     return Path(path)
+
+
+def invoke(*args):
+    """Run the mpfield CLI in-process (click's CliRunner) with string arguments."""
+    from click.testing import CliRunner
+    from mpfield.cli import cli
+    return CliRunner().invoke(cli, [str(a) for a in args])

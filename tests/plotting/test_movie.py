@@ -4,24 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 pytest.importorskip("matplotlib")
 import imageio.v3 as iio  # noqa: E402
 
-from mpfield.cli import cli  # noqa: E402
 from mpfield.io.trajectory import open_trajectory  # noqa: E402
 from mpfield.plotting.movie import frame_size, tissue_frame, write_movie  # noqa: E402
-from trajhelpers import quick_trajectory, write_synthetic  # noqa: E402
+from trajhelpers import invoke, write_synthetic  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    return quick_trajectory(tmp_path_factory)
-
-
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
 
 
 def test_movie_gif_has_one_frame_per_field_frame(quick, tmp_path):

@@ -11,7 +11,6 @@ import types
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 pytest.importorskip("matplotlib")
 import imageio.v3 as iio  # noqa: E402
@@ -20,20 +19,12 @@ from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from mpfield.analysis import analyse  # noqa: E402
-from mpfield.cli import cli  # noqa: E402
 from mpfield.io.trajectory import open_trajectory  # noqa: E402
 from mpfield.plotting.cli import central_cell, highlights  # noqa: E402
 from mpfield.plotting.snapshot import PALETTE, draw_tissue, snapshot_figure, tissue_colours  # noqa: E402
-from trajhelpers import T1_PINS, quick_trajectory, synthetic_config, write_synthetic  # noqa: E402
+from trajhelpers import T1_PINS, invoke, synthetic_config, write_synthetic  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    return quick_trajectory(tmp_path_factory)
-
-
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
 
 
 def rgb(path):
