@@ -3,6 +3,7 @@ the README's config reference matches mpfield.config.reference_table()."""
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from mpfield.config import reference_table
 
 ROOT = Path(__file__).resolve().parents[1]
 ALL_TOML = sorted((ROOT / "configs").rglob("*.toml"))
-SWEEPS = [p for p in ALL_TOML if "sweep" in __import__("tomllib").loads(p.read_text())]
+SWEEPS = [p for p in ALL_TOML if "sweep" in tomllib.loads(p.read_text())]
 CONFIGS = [p for p in ALL_TOML if p not in SWEEPS]
 
 
