@@ -186,14 +186,15 @@ def plot(path, kind, frame, track, at, labels, out):
 
 
 # ---- movie --------------------------------------------------------------------------------------
-def movie_frames(tr, frames, colours, track, caption):
+def movie_frames(tr, frames, colours, track, caption, width=640):
     """Generator of RGB frames, one per index in ``frames`` (see :func:`tissue_frame`)."""
     from .movie import tissue_frame
     t, com = tr.time, tr.com
     for k in frames:
         k = int(k)
         yield tissue_frame(tr.fields(k), tr.Lx, tr.Ly, time=float(t[k]), colours=colours,
-                           path=com[:k + 1, track] if track is not None else None, title=caption or None)
+                           path=com[:k + 1, track] if track is not None else None, title=caption or None,
+                           width=width)
 
 
 @click.command()
@@ -202,7 +203,11 @@ def movie_frames(tr, frames, colours, track, caption):
 @click.option("--fps", type=float, default=10.0, show_default=True, help="frames per second")
 @click.option("--track", type=int, metavar="CELL",
               help="cell to colour with its t = 0 neighbours (default: the most central; none for a T1 demo)")
-def movie(path, out, fps, track):
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="use every N-th stored field frame (the last one always): shorter, smaller movies")
+@click.option("--width", type=click.IntRange(min=16), default=640, show_default=True,
+              help="frame width in pixels (rounded to a multiple of 16)")
+def movie(path, out, fps, track, every, width):
     """Movie of a trajectory: one frame per stored field frame, with the time stamp."""
     _need_matplotlib("movie")
     from tqdm import tqdm
@@ -213,7 +218,9 @@ def movie(path, out, fps, track):
         _fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
     with open_trajectory(path) as tr:
         ff = require_fields(tr, path)
+        ff = np.unique(np.append(ff[::every], ff[-1]))
         colours, track, caption = highlights(tr, track)
         with tqdm(total=len(ff), unit="frame", file=sys.stderr, disable=None) as bar:
-            n = write_movie(out, movie_frames(tr, ff, colours, track, caption), fps, on_frame=bar.update)
+            n = write_movie(out, movie_frames(tr, ff, colours, track, caption, width), fps,
+                            on_frame=bar.update)
     click.echo(f"wrote {out} ({n} frames)", err=True)

@@ -36,6 +36,18 @@ def test_movie_of_sparse_field_frames(tmp_path):
     assert iio.imread(out, index=None).shape[0] == 3
 
 
+def test_movie_every_keeps_the_last_frame_and_width_sets_size(tmp_path):
+    p = write_synthetic(tmp_path / "run.h5", n_frames=7)               # fields at frames 0..6
+    out = tmp_path / "m.gif"
+    r = invoke("movie", p, "-o", out, "--every", 4, "--width", 320)
+    assert r.exit_code == 0, r.output
+    frames = iio.imread(out, index=None)
+    assert frames.shape[0] == 3                                        # frames 0, 4 and the last, 6
+    assert frames.shape[2] == 320
+    r = invoke("movie", p, "-o", out, "--every", 0)
+    assert r.exit_code == 2 and "--every" in r.stderr
+
+
 def test_movie_mp4(tmp_path):
     pytest.importorskip("imageio_ffmpeg")
     p = write_synthetic(tmp_path / "run.h5", n_frames=3)
