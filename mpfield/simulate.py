@@ -338,6 +338,15 @@ def _stack_warning(ck_attrs: dict) -> None:
 
 
 # ---- the run -----------------------------------------------------------------------------------
+def _warn_idle_pins(cfg: Config) -> None:
+    """Warn about pins whose window [start, end) lies wholly outside the run [-equilibrate, duration)."""
+    t0, t1 = -cfg.time.equilibrate, cfg.time.duration
+    for p in cfg.adhesion.pins:
+        if p.end <= t0 or p.start >= t1:
+            logger.warning("pin on cells %s (omega = %g, [%g, %g)) is never active: the run covers "
+                           "[%g, %g)", list(p.cells), p.omega, p.start, p.end, t0, t1)
+
+
 def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
         command: str | None = None, base_dir=None, handle_signals: bool = True) -> RunResult:
     """Run ``cfg`` and write its trajectory to ``out`` (HDF5, docs/output.md).
@@ -369,6 +378,7 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     if cfg.init.frame is not None and cfg.init.from_ is None:
         raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
     text = cfg.to_toml(include_output_path=False)
+    _warn_idle_pins(cfg)
     ck = None
     if resume and out.exists():
         ck = latest_checkpoint(out)

@@ -133,6 +133,20 @@ def test_extending_duration_equals_the_longer_run(tmp_path):
         assert tr.config.time.duration == 60.0 and tr.attrs[S.A_RESUMED]
 
 
+def test_pins_outside_the_run_are_reported(caplog):
+    base = tiny()
+    t0, t1 = -base["time"]["equilibrate"], base["time"]["duration"]
+    pins = [{"cells": [0, 1], "omega": 2.0, "start": t1, "end": t1 + 10.0},       # after the run
+            {"cells": [1, 2], "omega": 2.0, "start": t0 - 10.0, "end": t0},       # before it
+            {"cells": [2, 3], "omega": 2.0, "start": t0, "end": t0 + 1.0}]        # inside: fine
+    cfg = Config.from_dict({**base, "adhesion": {"pins": pins}})
+    with caplog.at_level("WARNING", logger="mpfield.simulate"):
+        simulate._warn_idle_pins(cfg)
+    msgs = [r.getMessage() for r in caplog.records]
+    assert len(msgs) == 2 and all("never active" in m for m in msgs)
+    assert "[0, 1]" in msgs[0] and "[1, 2]" in msgs[1]
+
+
 def test_failure_keeps_frames_and_a_checkpoint(tmp_path):
     # the literal squared adhesion with omega = 1 is ill-posed (MODEL §2): it blows up at t ~ 9
     cfg = Config.from_dict(tiny(adhesion={"form": "squared", "mean": 1.0, "sigma": 0.0, "pins": []},
