@@ -20,7 +20,6 @@ import datetime
 import logging
 import platform
 import signal
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from .io import schema as S
 from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
 from .io.lock import acquire, release
 from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
+from .signals import StopSignals
 from .simulation import Simulation
 from .state import rng_to_array
 
@@ -284,29 +284,6 @@ def capture(sim: Simulation, pins: PinSchedule, with_fields: bool) -> Frame:
                  phi=sim.boxes() if with_fields else None, origin=sim.origins() if with_fields else None)
 
 
-class _Signals:
-    """Turns SIGTERM / SIGINT into a flag checked between steps (main thread only)."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled and threading.current_thread() is threading.main_thread()
-        self.signum: int | None = None
-        self._old = {}
-
-    def _handler(self, signum, frame):
-        if self.signum is None:
-            self.signum = signum
-
-    def __enter__(self):
-        if self.enabled:
-            for s in (signal.SIGTERM, signal.SIGINT):
-                self._old[s] = signal.signal(s, self._handler)
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self._old.items():
-            signal.signal(s, h)
-
-
 def set_threads(n: int | None) -> None:
     """Set numba's thread count for this process (at call time, never at import); None keeps it."""
     if n is None:
@@ -468,7 +445,7 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
     progress()
     before = None
     try:
-        with _Signals(handle_signals) as sig:
+        with StopSignals(handle_signals) as sig:
             while True:
                 while ev < len(events) and events[ev].step == sim.step_index:
                     e = events[ev]

@@ -13,7 +13,7 @@ PKG = Path(__file__).resolve().parents[1] / "mpfield"
 
 # lower number = lower layer; a module may import only strictly lower layers
 LAYERS = {
-    "errors": 0, "config": 1, "kernels": 1, "boxes": 2, "state": 2, "neighbours": 3,
+    "errors": 0, "signals": 0, "config": 1, "kernels": 1, "boxes": 2, "state": 2, "neighbours": 3,
     "energy": 4, "adhesion": 4, "initial": 4, "observables": 4, "integrator": 5,
     "simulation": 6, "io": 7, "simulate": 8, "analysis": 8, "plotting": 9, "sweep": 9, "cli_analysis": 9, "cli": 10,
     "__init__": 11, "__main__": 11,

@@ -10,7 +10,6 @@ import os
 import shlex
 import signal
 import sys
-import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ConfigError, MpfieldError, SimulationError
+from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PENDING, RUNNING,
                    SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
                    failure_reason, read_manifest, refresh_manifest, run_dir, run_status, write_manifest)
@@ -185,27 +185,16 @@ def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, co
             os._exit(0)
 
 
-class _Stop:
-    """Coordinator-side signal handling: the first SIGTERM/SIGINT is recorded and passed on."""
+def _stop_forwarder() -> Callable[[int], None]:
+    """Coordinator side: log the first SIGTERM/SIGINT, pass every one on to the worker processes."""
+    seen: list[int] = []
 
-    def __init__(self, forward: Callable[[], None]):
-        self.signum, self.forward, self._old = None, forward, {}
-
-    def _handler(self, signum, frame):
-        if self.signum is None:
-            self.signum = signum
+    def forward(signum: int) -> None:
+        if not seen:
+            seen.append(signum)
             logger.warning("%s: stopping the runs at their next checkpoint", signal.Signals(signum).name)
-        self.forward()
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGTERM, signal.SIGINT):
-                self._old[s] = signal.signal(s, self._handler)
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self._old.items():
-            signal.signal(s, h)
+        _terminate_children()
+    return forward
 
 
 def _terminate_children() -> None:
@@ -225,7 +214,7 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
     me = os.getpid()
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_pool_init,
                              initargs=(me,))
-    with _Stop(_terminate_children) as stop:
+    with StopSignals(on_signal=_stop_forwarder()) as stop:
         try:
             futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
             for f in as_completed(futs):
