@@ -386,23 +386,12 @@ class Config:
     @classmethod
     def from_toml(cls, path, overrides: Mapping[str, Any] | None = None) -> "Config":
         """Read a TOML file, apply dotted-key overrides (``{"adhesion.sigma": 1.1}``), validate."""
-        path = Path(path)
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise ConfigError(f"config file not found: {path}") from None
-        except OSError as e:
-            raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
-        return cls.from_toml_text(text, overrides, source=str(path))
+        return cls.from_dict(apply_overrides(read_toml(path, "config file"), overrides or {}))
 
     @classmethod
     def from_toml_text(cls, text: str, overrides: Mapping[str, Any] | None = None,
                        source: str = "<string>") -> "Config":
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"malformed TOML in {source}: {e}") from None
-        return cls.from_dict(apply_overrides(data, overrides or {}))
+        return cls.from_dict(apply_overrides(parse_toml(text, source), overrides or {}))
 
     def replace(self, overrides: Mapping[str, Any]) -> "Config":
         """A new validated Config with dotted-key overrides applied."""
@@ -456,6 +445,30 @@ def parse_override(item: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw
     return key, value
+
+
+def parse_toml(text: str, source: str = "<string>") -> dict:
+    """``tomllib.loads`` with a ConfigError naming ``source`` (and the line) on malformed TOML."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"malformed TOML in {source}: {e}") from None
+
+
+def read_text(path, what: str = "config file") -> str:
+    """A file's text; a missing or unreadable file is a ConfigError naming ``what``."""
+    path = Path(path)
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{what} not found: {path}") from None
+    except OSError as e:
+        raise ConfigError(f"cannot read {what} {path}: {e.strerror}") from None
+
+
+def read_toml(path, what: str = "config file") -> dict:
+    """Read and parse a TOML file; a missing, unreadable or malformed file is a ConfigError naming ``what``."""
+    return parse_toml(read_text(path, what), f"{what} {path}")
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict:

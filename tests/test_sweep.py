@@ -163,6 +163,19 @@ def test_base_path_is_relative_to_the_spec(tmp_path):
     assert p.config.domain.Lx == 60 and p.config.time.duration == 8.0
 
 
+def test_unreadable_spec_or_base_is_one_line_naming_the_file(tmp_path):
+    r = invoke("sweep", "plan", tmp_path / "none.toml", "-d", tmp_path / "d")
+    assert r.exit_code == 2 and "sweep spec not found" in r.stderr and "none.toml" in r.stderr
+    spec = tmp_path / "s.toml"
+    spec.write_text('base = "missing.toml"\n[sweep]\n"adhesion.sigma" = [0.5]\n')
+    r = invoke("sweep", "plan", spec, "-d", tmp_path / "d")
+    assert r.exit_code == 2 and "base = 'missing.toml'" in r.stderr and "not found" in r.stderr
+    (tmp_path / "missing.toml").write_text("[domain]\nLx = = 3\n")
+    r = invoke("sweep", "plan", spec, "-d", tmp_path / "d")
+    assert r.exit_code == 2 and "malformed TOML" in r.stderr and "line 2" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "d").exists()
+
+
 # ---- end to end ---------------------------------------------------------------------------------
 def _plan_small(directory: Path):
     r = invoke("sweep", "plan", SMALL, "-d", directory)

@@ -10,14 +10,13 @@ import logging
 import math
 import os
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..config import Config, apply_overrides, parse_override
+from ..config import Config, apply_overrides, parse_override, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
 
 logger = logging.getLogger(__name__)
@@ -140,28 +139,15 @@ def parse_spec(path, overrides: dict | None = None) -> Spec:
     A relative ``init.from`` is made absolute here: in a base file against that file's directory,
     in an inline base or a swept value against the spec's, in ``overrides`` against the cwd."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ConfigError(f"cannot read sweep spec {path}: {e.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"malformed TOML in {path}: {e}") from None
+    text = read_text(path, "sweep spec")
+    data = parse_toml(text, f"sweep spec {path}")
     unknown = set(data) - {"base", "sweep"}
     if unknown:
         raise ConfigError(f"{path}: unknown top-level key(s) {sorted(unknown)}; a sweep spec has 'base' and [sweep]")
     base, base_dir = data.get("base", {}), path.parent.resolve()
     if isinstance(base, str):
         bpath = (path.parent / base).expanduser()
-        try:
-            btext = bpath.read_text()
-        except OSError as e:
-            raise ConfigError(f"base = {base!r} is invalid: cannot read {bpath} ({e.strerror})") from None
-        try:
-            base = tomllib.loads(btext)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"malformed TOML in base {bpath}: {e}") from None
+        base = read_toml(bpath, f"base = {base!r}: config file")
         base_dir = bpath.parent.resolve()
     elif not isinstance(base, dict):
         raise ConfigError(f"base = {base!r} is invalid: a config path or inline tables [base.<table>]")
