@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every figure and number of docs/reproduction.md from the shipped configs.
-# Long: the full-length runs take about an hour each on 2 cores; everything is resumable, so
+# Long: the full-length runs take 1.8 h (solid) and 3.8 h (fluid, box 60) on one core each; everything is resumable, so
 # re-running this script after an interruption continues where it stopped (--resume).
 #   bash benchmarks/reproduce.sh [--jobs 2]
 set -euo pipefail
