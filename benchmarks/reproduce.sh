@@ -20,6 +20,9 @@ for k in solid fluid; do
   mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
+# Movies S2 (solid) and S3 (fluid): every 2nd frame (a frame per 2000 time units), 480 px, H.264
+mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 2 --width 480 --fps 8
+mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 2 --width 480 --fps 8
 
 # Fig. 2 reduced (6 x 6 cells, T = 2e4), this session's substitute while the full runs are resumed
 run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
@@ -49,6 +52,15 @@ mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS"
 mpfield sweep analyse runs/s2_6x6
 mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
 cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
+
+# Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across sessions
+for k in scan_long s2_long; do
+  mpfield sweep plan configs/reproduce/${k}_6x6.toml -d runs/${k}_6x6
+  mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || true   # leaked points are reported
+  mpfield sweep analyse runs/${k}_6x6
+  cp runs/${k}_6x6/summary.csv docs/figures/${k}_6x6_summary.csv
+done
+mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
