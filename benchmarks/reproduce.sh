@@ -56,11 +56,12 @@ cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
 # Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across sessions
 for k in scan_long s2_long; do
   mpfield sweep plan configs/reproduce/${k}_6x6.toml -d runs/${k}_6x6
-  mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || true   # leaked points are reported
+  mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: some points failed (leaks are reported); anything else stops
   mpfield sweep analyse runs/${k}_6x6
   cp runs/${k}_6x6/summary.csv docs/figures/${k}_6x6_summary.csv
 done
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
+mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json

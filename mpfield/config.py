@@ -459,11 +459,13 @@ def read_text(path, what: str = "config file") -> str:
     """A file's text; a missing or unreadable file is a ConfigError naming ``what``."""
     path = Path(path)
     try:
-        return path.read_text()
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{what} not found: {path}") from None
     except OSError as e:
         raise ConfigError(f"cannot read {what} {path}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {path} is not a text (UTF-8 TOML) file") from None
 
 
 def read_toml(path, what: str = "config file") -> dict:

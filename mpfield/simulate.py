@@ -355,7 +355,6 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     if cfg.init.frame is not None and cfg.init.from_ is None:
         raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
     text = cfg.to_toml(include_output_path=False)
-    _warn_idle_pins(cfg)
     ck = None
     if resume and out.exists():
         ck = latest_checkpoint(out)
@@ -369,6 +368,7 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
                              int(ck.state["step"]), int(ck.state["step"]), 0.0)
         if ck is None:
             logger.warning("%s has no checkpoint: starting it again from the beginning", out)
+    _warn_idle_pins(cfg)
     init_state, init_attrs = (None, {})
     if ck is None and cfg.init.from_ is not None:
         init_state, init_attrs = initial_state(cfg, base_dir)

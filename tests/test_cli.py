@@ -76,6 +76,14 @@ def test_missing_config_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_binary_config_file(tmp_path):
+    cfg = tmp_path / "run.h5"
+    cfg.write_bytes(b"\x89HDF\r\n\x1a\n\x00\xff\xfe")
+    r = invoke("run", cfg)
+    assert r.exit_code == 2 and "not a text (UTF-8 TOML) file" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and sorted(p.name for p in tmp_path.iterdir()) == ["run.h5"]
+
+
 def test_output_exists_needs_resume_or_force(tmp_path):
     cfg = write_toml(tmp_path / "c.toml", _tables())
     assert invoke("run", cfg).exit_code == 0

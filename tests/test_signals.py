@@ -8,7 +8,7 @@ from mpfield.signals import StopSignals
 
 
 def test_records_first_signal_forwards_all_and_restores():
-    before = signal.getsignal(signal.SIGTERM)
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     seen = []
     with StopSignals(on_signal=seen.append) as stop:
         assert stop.signum is None
@@ -16,15 +16,19 @@ def test_records_first_signal_forwards_all_and_restores():
         os.kill(os.getpid(), signal.SIGINT)
     assert stop.signum == signal.SIGTERM                 # the first one
     assert seen == [signal.SIGTERM, signal.SIGINT]       # every one
-    assert signal.getsignal(signal.SIGTERM) is before
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
 
 
 def test_disabled_and_off_main_thread_install_nothing():
+    before = signal.getsignal(signal.SIGTERM)
     with StopSignals(enabled=False):
-        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGTERM) is before
     got = []
-    t = threading.Thread(target=lambda: got.append(StopSignals().enabled))
+
+    def worker():
+        with StopSignals() as s:          # would raise ValueError if it tried to install handlers
+            got.append((s.enabled, signal.getsignal(signal.SIGTERM) is before))
+    t = threading.Thread(target=worker)
     t.start()
     t.join()
-    assert got == [False]
+    assert got == [(False, True)]

@@ -169,7 +169,7 @@ def test_unreadable_spec_or_base_is_one_line_naming_the_file(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text('base = "missing.toml"\n[sweep]\n"adhesion.sigma" = [0.5]\n')
     r = invoke("sweep", "plan", spec, "-d", tmp_path / "d")
-    assert r.exit_code == 2 and "base = 'missing.toml'" in r.stderr and "not found" in r.stderr
+    assert r.exit_code == 2 and "base file 'missing.toml' not found" in r.stderr and "not found" in r.stderr
     (tmp_path / "missing.toml").write_text("[domain]\nLx = = 3\n")
     r = invoke("sweep", "plan", spec, "-d", tmp_path / "d")
     assert r.exit_code == 2 and "malformed TOML" in r.stderr and "line 2" in r.stderr

@@ -208,7 +208,7 @@ def movie_frames(tr, frames, colours, track, caption, width=640):
 @click.option("--width", type=click.IntRange(min=16), default=640, show_default=True,
               help="frame width in pixels (rounded to a multiple of 16)")
 def movie(path, out, fps, track, every, width):
-    """Movie of a trajectory: one frame per stored field frame, with the time stamp."""
+    """Movie of a trajectory: one frame per stored field frame (or every N-th: --every), with the time stamp."""
     _need_matplotlib("movie")
     from tqdm import tqdm
     from ..io.trajectory import open_trajectory

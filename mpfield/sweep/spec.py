@@ -147,7 +147,7 @@ def parse_spec(path, overrides: dict | None = None) -> Spec:
     base, base_dir = data.get("base", {}), path.parent.resolve()
     if isinstance(base, str):
         bpath = (path.parent / base).expanduser()
-        base = read_toml(bpath, f"base = {base!r}: config file")
+        base = read_toml(bpath, f"base file {base!r}")
         base_dir = bpath.parent.resolve()
     elif not isinstance(base, dict):
         raise ConfigError(f"base = {base!r} is invalid: a config path or inline tables [base.<table>]")
