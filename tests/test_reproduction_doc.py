@@ -13,16 +13,32 @@ DOC = (ROOT / "docs/reproduction.md").read_text()
 SCRIPT = (ROOT / "benchmarks/reproduce.sh").read_text()
 
 
+def _script_lines():
+    """reproduce.sh with ``for k in a b; do ... ${k} ...`` loops expanded (one line per value)."""
+    loops = {}
+    for line in SCRIPT.splitlines():
+        m = re.match(r"\s*for (\w+) in ([^;]+); do", line)
+        if m:
+            loops[m.group(1)] = m.group(2).split()
+        var = re.search(r"\$\{(\w+)\}", line)
+        if var and var.group(1) in loops:
+            yield from (line.replace("${%s}" % var.group(1), v) for v in loops[var.group(1)])
+        else:
+            yield line
+
+
 def _named_configs():
     names = set()
-    for text in (DOC, SCRIPT):
-        for m in re.finditer(r"configs/[\w/{},.-]+?\.toml", text):
+    for text in (DOC, "\n".join(_script_lines())):
+        for m in re.finditer(r"configs/[\w/{},$.-]+?\.toml", text):
             s = m.group(0)
             brace = re.search(r"\{([^}]*)\}", s)
+            if "$" in s:
+                raise AssertionError(f"reproduce.sh names {s}: a variable the test cannot expand")
             if brace:   # configs/reproduce/fig2_{solid,fluid}_6x6.toml
                 for alt in brace.group(1).split(","):
                     names.add(s[:brace.start()] + alt + s[brace.end():])
-            elif "$" not in s:
+            else:
                 names.add(s)
     return sorted(names)
 
