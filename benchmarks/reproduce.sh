@@ -10,8 +10,9 @@ mkdir -p runs docs/figures
 run() { mpfield run "$@" --resume --quiet; }
 
 # Fig. 1 / Movie S1: the T1 protocol
-run configs/paper_t1.toml -o runs/paper_t1.h5 || true     # see docs/reproduction.md (T1 status)
-[ -f runs/paper_t1.h5 ] && mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif || true
+run configs/paper_t1.toml -o runs/paper_t1.h5
+for fr in 0 7 20; do mpfield plot runs/paper_t1.h5 --frame $fr -o docs/figures/fig1_t1_frame$fr.png; done
+mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif --fps 4 --width 480
 
 # Fig. 2 / Movies S2, S3: solid and fluid at full paper length (3e4 + 1.8e5 time units)
 run configs/paper_solid.toml -o runs/paper_solid.h5

@@ -198,6 +198,9 @@ def msd_panel(ax, analysis, time=None):
         ax.axvline(time - a.t[0], color="0.6", lw=0.8, ls=":")
     ax.set_xlabel("t")
     ax.set_ylabel("MSD [sites²]")
+    # under about a decade matplotlib labels the minor ticks too, and they overlap on the t axis
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())
     if a.meta.get("drift_subtracted"):
         ax.set_title("drift subtracted", fontsize=8)
     if np.any(ok):
