@@ -21,9 +21,9 @@ for k in solid fluid; do
   mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
-# Movies S2 (solid) and S3 (fluid): every 2nd frame (a frame per 2000 time units), 480 px, H.264
-mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 2 --width 480 --fps 8
-mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 2 --width 480 --fps 8
+# Movies S2 (solid) and S3 (fluid): every 3rd frame (a frame per 3000 time units), 480 px, H.264
+mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 3 --width 480 --fps 8
+mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 3 --width 480 --fps 8
 
 # Fig. 2 reduced (6 x 6 cells, T = 2e4), this session's substitute while the full runs are resumed
 run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
