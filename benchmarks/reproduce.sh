@@ -21,6 +21,13 @@ for k in solid fluid; do
   mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
+# the README's Fig. 2 pair: solid above fluid
+python - <<'PY'
+import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
+a, b = (plt.imread(f"docs/figures/fig2_{k}.png") for k in ("solid", "fluid"))
+h = min(a.shape[0], b.shape[0]); w = min(a.shape[1], b.shape[1])
+plt.imsave("docs/figures/fig2_pair.png", np.vstack([a[:h, :w], b[:h, :w]]))
+PY
 # Movies S2 (solid) and S3 (fluid): every 3rd frame (a frame per 3000 time units), 480 px, H.264
 mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 3 --width 480 --fps 8
 mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 3 --width 480 --fps 8
@@ -32,11 +39,6 @@ for k in solid fluid; do
   mpfield analyse runs/fig2_${k}_6x6.h5 --json docs/figures/fig2_${k}_6x6.analysis.json
   mpfield plot runs/fig2_${k}_6x6.h5 -o docs/figures/fig2_${k}_6x6.png
 done
-python - <<'PY'
-import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
-a, b = (plt.imread(f"docs/figures/fig2_{k}_6x6.png") for k in ("solid", "fluid"))
-h = min(a.shape[0], b.shape[0]); plt.imsave("docs/figures/fig2_pair.png", np.hstack([a[:h], b[:h]]))
-PY
 
 # Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
 mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6

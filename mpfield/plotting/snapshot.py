@@ -217,4 +217,5 @@ def dn_panel(ax, analysis, time=None):
     ax.set_xlabel("t")
     ax.set_ylabel("⟨ΔN_i⟩")
     ax.set_ylim(bottom=0)
+    ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))   # 1e5-scale times: "×10⁵", not 6 digits
     return ax
