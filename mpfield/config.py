@@ -434,17 +434,20 @@ class Config:
         return 2 * self.adhesion.n_smooth + 1
 
 
+def parse_value(raw: str) -> Any:
+    """A string read as a TOML value (``1.1``, ``[60]``, ``true``); anything else stays the string."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
 def parse_override(item: str) -> tuple[str, Any]:
     """Parse ``key.path=value``; the value is read as a TOML value (bare words become strings)."""
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. adhesion.sigma=1.1")
     key, raw = item.split("=", 1)
-    key, raw = key.strip(), raw.strip()
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return key, value
+    return key.strip(), parse_value(raw.strip())
 
 
 def parse_toml(text: str, source: str = "<string>") -> dict:

@@ -10,11 +10,12 @@ import): swept keys by their dotted names, ``adhesion.tau`` and ``adhesion.sigma
 from __future__ import annotations
 
 import csv
-import tomllib
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+
+from ..config import parse_value
 
 TAU, SIGMA = "adhesion.tau", "adhesion.sigma"
 SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values match the planned ones
@@ -27,17 +28,10 @@ def _round(x):
     return float(f"{float(x):.{SIG_DIGITS}g}")
 
 
-def _value(raw: str):
-    try:
-        return tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        return raw
-
-
 def _read_csv(path: Path) -> list[dict]:
     try:
         with open(path, newline="") as fh:
-            return [{k: _value(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+            return [{k: parse_value(v) for k, v in row.items()} for row in csv.DictReader(fh)]
     except FileNotFoundError:
         raise FileNotFoundError(f"{path} not found; run 'mpfield sweep analyse {path.parent}' first") from None
 
@@ -132,7 +126,7 @@ def msd_curves(sweep_dir, at: dict) -> Figure:
     rows = _read_csv(sweep_dir / "manifest.csv")
     if not rows:
         raise ValueError(f"{sweep_dir}: the manifest lists no runs")
-    at = {k: _value(v) if isinstance(v, str) else v for k, v in (at or {}).items()}
+    at = {k: parse_value(v) if isinstance(v, str) else v for k, v in (at or {}).items()}
     for k in at:
         if k not in rows[0] or k in ("index", "id", "status"):
             keys = [c for c in rows[0] if c not in ("index", "id", "seed", "status")]
