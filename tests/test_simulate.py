@@ -133,7 +133,7 @@ def test_extending_duration_equals_the_longer_run(tmp_path):
         assert tr.config.time.duration == 60.0 and tr.attrs[S.A_RESUMED]
 
 
-def test_pins_outside_the_run_are_reported(caplog):
+def test_pins_outside_the_run_are_reported(caplog, tmp_path):
     base = tiny()
     t0, t1 = -base["time"]["equilibrate"], base["time"]["duration"]
     pins = [{"cells": [0, 1], "omega": 2.0, "start": t1, "end": t1 + 10.0},       # after the run
@@ -141,10 +141,14 @@ def test_pins_outside_the_run_are_reported(caplog):
             {"cells": [2, 3], "omega": 2.0, "start": t0, "end": t0 + 1.0}]        # inside: fine
     cfg = Config.from_dict({**base, "adhesion": {"pins": pins}})
     with caplog.at_level("WARNING", logger="mpfield.simulate"):
-        simulate._warn_idle_pins(cfg)
-    msgs = [r.getMessage() for r in caplog.records]
-    assert len(msgs) == 2 and all("never active" in m for m in msgs)
+        simulate.run(cfg, tmp_path / "a.h5", handle_signals=False)
+    msgs = [r.getMessage() for r in caplog.records if "never active" in r.getMessage()]
+    assert len(msgs) == 2
     assert "[0, 1]" in msgs[0] and "[1, 2]" in msgs[1]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield.simulate"):     # a complete run: nothing to say again
+        simulate.run(cfg, tmp_path / "a.h5", resume=True, handle_signals=False)
+    assert not [r for r in caplog.records if "never active" in r.getMessage()]
 
 
 def test_failure_keeps_frames_and_a_checkpoint(tmp_path):
