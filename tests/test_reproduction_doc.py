@@ -14,15 +14,15 @@ SCRIPT = (ROOT / "benchmarks/reproduce.sh").read_text()
 
 
 def _script_lines():
-    """reproduce.sh with ``for k in a b; do ... ${k} ...`` loops expanded (one line per value)."""
+    """reproduce.sh with ``for k in a b; do ... ${k} ... $k ...`` loops expanded (one line per value)."""
     loops = {}
     for line in SCRIPT.splitlines():
         m = re.match(r"\s*for (\w+) in ([^;]+); do", line)
         if m:
             loops[m.group(1)] = m.group(2).split()
-        var = re.search(r"\$\{(\w+)\}", line)
-        if var and var.group(1) in loops:
-            yield from (line.replace("${%s}" % var.group(1), v) for v in loops[var.group(1)])
+        var = next((v for v in re.finditer(r"\$\{?(\w+)\}?", line) if v.group(1) in loops), None)
+        if var:
+            yield from (line.replace(var.group(0), v) for v in loops[var.group(1)])
         else:
             yield line
 
@@ -64,3 +64,19 @@ def test_named_config_exists_and_validates(name):
 def test_figures_in_the_report_exist():
     for fig in re.findall(r"\(figures/([\w.-]+)\)", DOC):
         assert (ROOT / "docs/figures" / fig).exists(), fig
+
+
+def test_every_figure_of_the_report_is_written_by_reproduce_sh():
+    script = "\n".join(_script_lines())
+    figs = set(re.findall(r"figures/([\w.-]+\.(?:png|gif|mp4|json|csv|txt))", DOC))
+    assert len(figs) >= 10
+    missing = sorted(f for f in figs if f"docs/figures/{f}" not in script)
+    assert not missing, f"docs/reproduction.md shows {missing}, which benchmarks/reproduce.sh does not write"
+
+
+def test_readme_links_the_report_and_shows_the_fig2_pair():
+    readme = (ROOT / "README.md").read_text()
+    assert "(docs/reproduction.md)" in readme
+    m = re.search(r"!\[[^\]]*\]\((docs/figures/fig2_pair\.png)\)", readme)
+    assert m and (ROOT / m.group(1)).exists()
+    assert "docs/figures/fig2_pair.png" in "\n".join(_script_lines())      # and reproduce.sh redraws it
