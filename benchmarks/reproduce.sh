@@ -21,6 +21,7 @@ for k in solid fluid; do
   mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
+python benchmarks/report_fluid.py > /dev/null        # the fluid block of docs/reproduction.md §2
 # the README's Fig. 2 pair: solid above fluid
 python - <<'PY'
 import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
