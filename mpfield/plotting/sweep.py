@@ -98,7 +98,7 @@ def heatmaps(sweep_dir) -> Figure:
 
 def lines(sweep_dir) -> Figure:
     """Fig. S1: D_diff and final ⟨ΔN_i⟩ against τ (log axis), one line per σ; error bars are the
-    standard errors over seeds (none with a single seed)."""
+    standard errors over seeds (none with a single seed); τ* of each σ marked if DIR/peak.csv exists."""
     rows = _means(sweep_dir)
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
@@ -109,11 +109,33 @@ def lines(sweep_dir) -> Figure:
             err = np.where(np.isfinite(E[i]), E[i], 0.0)[ok]
             ax.errorbar(taus[ok], Z[i][ok], yerr=err if np.any(err > 0) else None, marker="o", capsize=3,
                         label=rf"$\sigma$ = {s:g}")
+        if q == "D_diff":
+            _mark_peaks(ax, Path(sweep_dir))
         ax.set_xscale("log")
         ax.set_xlabel(r"$\tau$ [time]")
         ax.set_ylabel(label)
         ax.legend(fontsize="small")
     return fig
+
+
+def _mark_peaks(ax, sweep_dir: Path) -> None:
+    """τ* of D_diff per σ from DIR/peak.csv (``mpfield sweep analyse DIR --peak adhesion.tau``), if
+    it exists: a dashed line at the estimate and a band over its bootstrap 16–84 % range, in the
+    colour of that σ's curve (matched by label)."""
+    path = sweep_dir / "peak.csv"
+    if not path.exists():
+        return
+    colours = {h.get_label(): h.lines[0].get_color() for h in ax.containers if h.get_label()}
+    for r in _read_csv(path):
+        if r.get("along") != TAU or r.get("metric") != "D_diff" or r.get("interior") is not True:
+            continue
+        label = rf"$\sigma$ = {float(r[SIGMA]):g}" if SIGMA in r else None
+        c = colours.get(label, "k")
+        ax.axvline(float(r["estimate"]), color=c, ls="--", lw=1,
+                   label=rf"$\tau^*$ = {float(r['estimate']):.2g}" + (f" ({label})" if label else ""))
+        lo, hi = float(r["lo"]), float(r["hi"])
+        if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+            ax.axvspan(lo, hi, color=c, alpha=0.12, lw=0)
 
 
 def msd_curves(sweep_dir, at: dict) -> Figure:

@@ -21,7 +21,8 @@ Ids are derived from the swept values (rounded to 12 significant digits) and the
 the position in the grid, so re-planning an extended grid keeps every existing run.
 
 Modules: :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status), :mod:`~mpfield.sweep.runner`
-(run_one, executors, SLURM script, analysis), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
+(run_one, executors, SLURM script, analysis), :mod:`~mpfield.sweep.peak` (τ* of a
+curve), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
 """
 
 from ..errors import ConfigError
@@ -30,10 +31,11 @@ from .runner import (Outcome, Summary, SweepInterrupted, SweepReport, analyse, c
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
                    refresh_manifest, round_sig, run_dir, run_status, write_manifest)
+from .peak import PEAK, Peak, locate_peak, peaks
 from .cli import sweep_cli
 
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "analyse", "status",
-           "write_sbatch", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
+           "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
            "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
            "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",
            "SIG_DIGITS", "STATUSES", "EXECUTORS", "PENDING", "RUNNING", "INTERRUPTED", "FAILED", "COMPLETE"]

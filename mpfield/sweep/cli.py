@@ -12,8 +12,9 @@ import click
 
 from ..config import parse_override
 from ..errors import ConfigError, SchemaError, SimulationError
+from .peak import PEAK, PEAK_COLUMNS, peaks
 from .runner import SweepInterrupted, analyse, run, run_one, status
-from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, SUMMARY, SUMMARY_MEAN, plan, read_manifest, run_dir,
+from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, read_manifest, run_dir,
                    run_status)
 
 def _errors(fn):
@@ -122,10 +123,34 @@ def status_cmd(directory):
 
 @sweep_cli.command("analyse")
 @click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
+@click.option("--peak", "along", metavar="KEY",
+              help="also locate the maximum of --metric along this swept key (e.g. adhesion.tau: tau*) "
+                   "for every value of the others, with a seed bootstrap; writes DIR/peak.csv")
+@click.option("--metric", type=click.Choice(METRICS), default="D_diff", show_default=True,
+              help="the metric --peak maximises")
+@click.option("--linear", is_flag=True, help="--peak: fit the parabola on linear axes (default log-log)")
 @_errors
-def analyse_cmd(directory):
+def analyse_cmd(directory, along, metric, linear):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
     _logging()
     s = analyse(directory)
     click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",
                err=True)
+    if along is None:
+        return
+    rows = peaks(directory, along, metric, log=not linear)
+    others = [k for k in rows[0] if k not in PEAK_COLUMNS and k not in ("along", "metric")]
+    name = along.split(".")[-1]
+    for r in rows:
+        where = ", ".join(f"{k} = {r[k]}" for k in others) or "all runs"
+        if r["interior"]:
+            band = f"[{r['lo']:.3g}, {r['hi']:.3g}]" if r["lo"] == r["lo"] else "n/a"
+            click.echo(f"{where}: {metric} peaks at {name}* = {r['estimate']:.3g} (grid maximum {r['x_max']:g}, "
+                       f"bracket {r['bracket_lo']:g} .. {r['bracket_hi']:g}; bootstrap 16-84 % {band}, "
+                       f"interior in {100 * r['p_interior']:.0f} % of resamples; {r['n_runs']} runs)")
+        else:
+            side = "largest" if r["bracket_hi"] != r["bracket_hi"] else "smallest"
+            click.echo(f"{where}: {metric} is largest at the {side} {name} of the grid ({r['x_max']:g}): "
+                       f"no interior maximum (monotonic over the grid; interior in "
+                       f"{100 * r['p_interior']:.0f} % of resamples; {r['n_runs']} runs)")
+    click.echo(f"mpfield: peaks -> {Path(directory) / PEAK}", err=True)
