@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from mpfield import sweep
 from mpfield.cli import cli
 from mpfield.errors import ConfigError
-from mpfield.sweep.peak import locate_peak, peaks
+from mpfield.sweep.peak import _vertex, locate_peak, peaks
 
 
 def invoke(*args):
@@ -72,17 +72,44 @@ def test_estimate_and_band_lie_in_the_bracket(seed):
     p = locate_peak(taus, vals, n_boot=300, seed=seed)
     means = np.array([v.mean() for v in vals])
     k = int(np.argmax(means))
-    assert p.x_max == taus[k]
-    if p.interior:
-        assert taus[k - 1] <= p.estimate <= taus[k + 1]
+    assert p.x_max == taus[k] and p.interior == (0 < k < 4)
     if not math.isnan(p.lo):
-        assert taus[0] <= p.lo <= p.hi <= taus[-1]
+        assert taus[0] < p.lo <= p.hi < taus[-1]
     assert 0.0 <= p.p_interior <= 1.0
 
 
+def test_vertex_is_the_parabola_vertex_and_lies_in_the_half_intervals():
+    """The closed form against numpy's least-squares parabola (which is exact through 3 points and
+    unclipped), on random concave triples: so the clip in _vertex never acts."""
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        u = np.sort(rng.uniform(0, 5, size=3))
+        v = rng.normal(size=3)
+        v[1] = v.max() + rng.uniform(0.01, 1)                 # middle strictly highest
+        a, b, _ = np.polyfit(u, v, 2)
+        (w,) = _vertex(u, v[None, :], np.array([1]), log=False)
+        assert w == pytest.approx(-b / (2 * a), abs=1e-9)
+        assert (u[0] + u[1]) / 2 - 1e-12 <= w <= (u[1] + u[2]) / 2 + 1e-12
+
+
+def test_ties_with_an_end_claim_no_interior_peak():
+    up = locate_peak([1.0, 2.0, 3.0], [[1.0], [2.0], [2.0]], log=False)
+    assert not up.interior and up.x_max == 3.0
+    down = locate_peak([1.0, 2.0, 3.0], [[2.0], [2.0], [1.0]], log=False)
+    assert not down.interior and down.x_max == 1.0
+    plateau = locate_peak([1.0, 2.0, 3.0, 4.0], [[1.0], [2.0], [2.0], [1.0]], log=False)
+    assert plateau.interior and plateau.estimate == pytest.approx(2.5)
+
+
+def test_a_single_seed_gives_no_bootstrap():
+    p = locate_peak([1e1, 1e2, 1e3], [[1.0, 1.1], [2.0], [1.0, 1.2]])
+    assert p.interior and math.isnan(p.lo) and math.isnan(p.hi) and math.isnan(p.p_interior)
+
+
 def test_grid_values_without_a_finite_metric_are_dropped():
-    p = locate_peak([1e1, 1e2, 1e3, 1e4], [[1.0], [float("nan")], [3.0], [2.0]])
+    p = locate_peak([1e1, 1e2, 1e3, 1e4], [[1.0], [float("nan")], [3.0, float("nan")], [2.0]])
     assert p.interior and p.bracket == (1e1, 1e4)
+    assert p.dropped == (1e2,) and p.n_values == 3 and p.n_runs == 3
 
 
 def test_bad_input_is_a_clear_error():
@@ -141,10 +168,13 @@ def test_peaks_of_a_sweep_directory(tmp_path):
     assert by_sigma[0.5]["interior"] and by_sigma[0.5]["estimate"] == pytest.approx(10 ** 2.2, rel=1e-9)
     assert by_sigma[0.5]["n_runs"] == 6 and by_sigma[0.5]["n_values"] == 3
     assert not by_sigma[1.1]["interior"] and by_sigma[1.1]["x_max"] == 1000.0
-    text = (d / "peak.csv").read_text().splitlines()
-    assert text[0].startswith("along,metric,adhesion.sigma,n_values,n_runs,x_max,interior,estimate")
-    assert text[1].startswith("adhesion.tau,D_diff,0.5,3,6,100.0,true,")
-    assert text[2].startswith("adhesion.tau,D_diff,1.1,3,6,1000.0,false,nan")
+    first = (d / "peak.csv").read_bytes()
+    text = first.decode().splitlines()
+    assert text[0].startswith("along,metric,axes,adhesion.sigma,n_values,n_runs,x_max,interior,estimate")
+    assert text[1].startswith("adhesion.tau,D_diff,log,0.5,3,6,100.0,true,")
+    assert text[2].startswith("adhesion.tau,D_diff,log,1.1,3,6,1000.0,false,nan")
+    peaks(d, "adhesion.tau")
+    assert (d / "peak.csv").read_bytes() == first          # the bootstrap is seeded: same file
     # along sigma: only two values per curve -> every curve skipped -> one clear error
     with pytest.raises(ConfigError, match="no curve along adhesion.sigma.*at least 3 grid values"):
         peaks(d, "adhesion.sigma")
@@ -173,12 +203,12 @@ def test_cli_analyse_peak_on_real_runs(tmp_path):
     assert r.exit_code == 0, r.stderr
     with open(d / "summary.csv", newline="") as fh:
         D = {float(row["adhesion.tau"]): float(row["D_diff"]) for row in csv.DictReader(fh)}
-    tau_max = max(D, key=D.get)
+    assert sorted(D) == [10.0, 100.0, 1000.0]
+    expect = locate_peak(sorted(D), [[D[t]] for t in sorted(D)])        # the rule, on the files' numbers
     (row,) = list(csv.DictReader(open(d / "peak.csv", newline="")))
-    assert float(row["x_max"]) == tau_max
-    assert (row["interior"] == "true") == (tau_max == 100.0)
-    assert "adhesion.sigma = 1.1: D_diff" in r.stdout
-    assert ("tau* = " in r.stdout) == (tau_max == 100.0)
+    assert float(row["x_max"]) == expect.x_max and (row["interior"] == "true") == expect.interior
+    assert row["n_runs"] == "3" and row["p_interior"] == "nan"           # one seed: no bootstrap
+    assert r.stdout.startswith("adhesion.sigma = 1.1: D_diff ") and "a single seed" in r.stdout
     bad = invoke("sweep", "analyse", d, "--peak", "adhesion.mean")
     assert bad.exit_code == 2 and "does not sweep 'adhesion.mean'" in bad.stderr
 
@@ -208,6 +238,44 @@ def test_lines_figure_marks_tau_star(tmp_path):
     assert ln.get_xdata()[0] == pytest.approx(row["estimate"])
     assert r"$\sigma$ = 0.5" in ln.get_label()
     # a peak file along another key or of another metric is not drawn on the D_diff(tau) panel
-    text = (d / "peak.csv").read_text().replace("adhesion.tau,D_diff", "adhesion.tau,beta")
-    (d / "peak.csv").write_text(text)
+    good = (d / "peak.csv").read_text()
+    (d / "peak.csv").write_text(good.replace("adhesion.tau,D_diff", "adhesion.tau,beta"))
     assert vlines(lines(d)) == []
+    (d / "peak.csv").write_text(good.replace("adhesion.tau,D_diff", "adhesion.sigma,D_diff"))
+    assert vlines(lines(d)) == []
+    # the band of the bootstrap is drawn (seeds differ by 10 %, so it has a width)
+    (d / "peak.csv").write_text(good)
+    fig = lines(d)
+    assert any(type(p).__name__ == "Rectangle" or type(p).__name__ == "Polygon" for p in fig.axes[0].patches)
+    # re-analysing makes the peak file stale: analyse removes it, and nothing is marked
+    sweep.analyse(d)
+    assert not (d / "peak.csv").exists()
+
+
+def test_skipped_curves_are_warned_and_the_cli_prints_one_line_per_curve(tmp_path, monkeypatch, caplog):
+    import mpfield.sweep.cli as sweep_cli
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC.replace('[10.0, 100.0, 1000.0]', '[10.0, 100.0, 1000.0, 10000.0]')
+                    .replace('[0.5, 1.1]', '[0.5, 1.1, 1.5]'))
+    d = tmp_path / "sw"
+    sweep.plan(spec, d)
+    def D(tau, sigma, seed):
+        if sigma == 1.5:
+            return float("nan") if tau > 100 else 1e-4           # two finite tau only: skipped
+        return log_parabola(tau, top=2.4) * (1 + 0.2 * seed) if sigma == 0.5 else 1e-6 * tau
+    _fake_summary(d, D)
+    monkeypatch.setattr(sweep_cli, "analyse", lambda directory: sweep.Summary([], [], [], []))
+    with caplog.at_level("WARNING", logger="mpfield"):
+        r = invoke("sweep", "analyse", d, "--peak", "adhesion.tau")
+    assert r.exit_code == 0, r.output
+    out = r.stdout.splitlines()
+    assert len(out) == 2
+    assert out[0].startswith("adhesion.sigma = 0.5: D_diff peaks at tau* = 2") and "bracket 10 .. 1000" in out[0]
+    assert "interior maximum in" in out[0] and "8 runs" in out[0]
+    assert out[1].startswith("adhesion.sigma = 1.1: D_diff is largest at the largest tau of the grid (10000)")
+    assert any("skipped at adhesion.sigma=1.5" in m and "at least 3 grid values" in m for m in caplog.messages)
+    usage = invoke("sweep", "analyse", d, "--metric", "beta")
+    assert usage.exit_code == 2 and "only apply with --peak" in usage.stderr
+    log_zero = invoke("sweep", "analyse", d, "--peak", "adhesion.tau", "--metric", "dN_final")
+    assert log_zero.exit_code == 2 and "--linear" in log_zero.stderr
+    assert invoke("sweep", "analyse", d, "--peak", "adhesion.tau", "--metric", "dN_final", "--linear").exit_code == 0

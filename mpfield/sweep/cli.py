@@ -132,6 +132,8 @@ def status_cmd(directory):
 @_errors
 def analyse_cmd(directory, along, metric, linear):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
+    if along is None and (metric != "D_diff" or linear):
+        raise click.UsageError("--metric and --linear only apply with --peak KEY")
     _logging()
     s = analyse(directory)
     click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",
@@ -139,18 +141,23 @@ def analyse_cmd(directory, along, metric, linear):
     if along is None:
         return
     rows = peaks(directory, along, metric, log=not linear)
-    others = [k for k in rows[0] if k not in PEAK_COLUMNS and k not in ("along", "metric")]
+    others = [k for k in rows[0] if k not in PEAK_COLUMNS and k not in ("along", "metric", "axes")]
     name = along.split(".")[-1]
     for r in rows:
         where = ", ".join(f"{k} = {r[k]}" for k in others) or "all runs"
         if r["interior"]:
-            band = f"[{r['lo']:.3g}, {r['hi']:.3g}]" if r["lo"] == r["lo"] else "n/a"
             click.echo(f"{where}: {metric} peaks at {name}* = {r['estimate']:.3g} (grid maximum {r['x_max']:g}, "
-                       f"bracket {r['bracket_lo']:g} .. {r['bracket_hi']:g}; bootstrap 16-84 % {band}, "
-                       f"interior in {100 * r['p_interior']:.0f} % of resamples; {r['n_runs']} runs)")
+                       f"bracket {r['bracket_lo']:g} .. {r['bracket_hi']:g}; {_boot_text(r)}; {r['n_runs']} runs)")
         else:
             side = "largest" if r["bracket_hi"] != r["bracket_hi"] else "smallest"
             click.echo(f"{where}: {metric} is largest at the {side} {name} of the grid ({r['x_max']:g}): "
-                       f"no interior maximum (monotonic over the grid; interior in "
-                       f"{100 * r['p_interior']:.0f} % of resamples; {r['n_runs']} runs)")
+                       f"no interior maximum ({_boot_text(r)}; {r['n_runs']} runs)")
     click.echo(f"mpfield: peaks -> {Path(directory) / PEAK}", err=True)
+
+
+def _boot_text(r: dict) -> str:
+    p = r["p_interior"]
+    if p != p:
+        return "no bootstrap: a single seed at some grid value"
+    band = f"16-84 % [{r['lo']:.3g}, {r['hi']:.3g}], " if r["interior"] and r["lo"] == r["lo"] else ""
+    return f"bootstrap {band}interior maximum in {100 * p:.0f} % of resamples"

@@ -380,7 +380,8 @@ def _sem(x: np.ndarray) -> float:
 
 def analyse(directory) -> Summary:
     """Analyse every complete run; write DIR/summary.csv (one row per run) and DIR/summary_mean.csv
-    (mean over seeds and its standard error std/sqrt(n), NaN for a single seed)."""
+    (mean over seeds and its standard error std/sqrt(n), NaN for a single seed). A DIR/peak.csv
+    (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary."""
     directory = Path(directory)
     keys, rows = read_manifest(directory)
     out, missing = [], []
@@ -401,6 +402,7 @@ def analyse(directory) -> Summary:
             x = np.array([d[q] for d in g], dtype=np.float64)
             m[q], m[q + "_sem"] = float(np.mean(x)), _sem(x)
         means.append(m)
+    (directory / "peak.csv").unlink(missing_ok=True)     # located on the old summary: stale now
     h1 = ["id", *keys, "seed", *METRICS]
     _atomic_write(directory / SUMMARY, _csv_text(h1, [[d[k] for k in h1] for d in out]))
     h2 = [*keys, "n_seeds", *[x for q in METRICS for x in (q, q + "_sem")]]
