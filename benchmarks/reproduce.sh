@@ -50,11 +50,10 @@ mpfield plot runs/scan_6x6 --kind lines -o docs/figures/figS1_lines.png
 cp runs/scan_6x6/summary.csv docs/figures/scan_6x6_summary.csv
 cp runs/scan_6x6/summary_mean.csv docs/figures/scan_6x6_summary_mean.csv
 # the points that leaked out of the scan's 48-site boxes, rerun with larger boxes (docs/reproduction.md §3)
-for retry in "sigma1.1_tau1000.0_s1 60 retry_sigma1.1_tau1000_s1_box60" "sigma1.5_tau1000.0_s0 75 retry_sigma1.5_tau1000_s0_box75"; do
-  set -- $retry
-  run "$(ls -d runs/scan_6x6/runs/$1-*)/config.toml" --set box.size=$2 -o runs/$3.h5
-  mpfield analyse runs/$3.h5 --json docs/figures/$3.analysis.json
-done
+run "$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s1-*)/config.toml" --set box.size=60 -o runs/retry_sigma1.1_tau1000_s1_box60.h5
+mpfield analyse runs/retry_sigma1.1_tau1000_s1_box60.h5 --json docs/figures/retry_sigma1.1_tau1000_s1_box60.analysis.json
+run "$(ls -d runs/scan_6x6/runs/sigma1.5_tau1000.0_s0-*)/config.toml" --set box.size=75 -o runs/retry_sigma1.5_tau1000_s0_box75.h5
+mpfield analyse runs/retry_sigma1.5_tau1000_s0_box75.h5 --json docs/figures/retry_sigma1.5_tau1000_s0_box75.analysis.json
 
 # Fig. S2: MSD exponents at tau = 1e4 (reduced: 6 x 6 cells, T = 2e4)
 mpfield sweep plan configs/reproduce/s2_6x6.toml -d runs/s2_6x6
