@@ -71,3 +71,20 @@ def popen(*args, env=None, **kw) -> subprocess.Popen:
     e.update(env or {})
     return subprocess.Popen(mpfield_cmd(*args), env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)
+
+
+# base tables of a sweep spec: a 4 x 4 tissue for 8 time units (tests/test_sweep*.py)
+SWEEP_BASE = """
+[base.domain]
+Lx = 60
+Ly = 52
+[base.cells]
+nx = 4
+ny = 4
+[base.box]
+size = 40
+[base.time]
+equilibrate = 0.0
+duration = 8.0
+output_every = 2.0
+"""

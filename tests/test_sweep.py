@@ -22,25 +22,12 @@ from mpfield import sweep
 from mpfield.cli import cli
 from mpfield.io.lock import holder
 from mpfield.io.trajectory import open_trajectory
+from runhelpers import SWEEP_BASE as BASE
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "configs" / "small_sweep.toml"
 PAPER = ROOT / "configs" / "paper_sweep.toml"
 
-BASE = """
-[base.domain]
-Lx = 60
-Ly = 52
-[base.cells]
-nx = 4
-ny = 4
-[base.box]
-size = 40
-[base.time]
-equilibrate = 0.0
-duration = 8.0
-output_every = 2.0
-"""
 
 
 def invoke(*args):

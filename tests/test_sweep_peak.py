@@ -13,6 +13,7 @@ from mpfield import sweep
 from mpfield.cli import cli
 from mpfield.errors import ConfigError
 from mpfield.sweep.peak import _vertex, locate_peak, peaks
+from runhelpers import SWEEP_BASE
 
 
 def invoke(*args):
@@ -124,20 +125,7 @@ def test_bad_input_is_a_clear_error():
 
 
 # ---- on a sweep directory -------------------------------------------------------------------------
-SPEC = """
-[base.domain]
-Lx = 60
-Ly = 52
-[base.cells]
-nx = 4
-ny = 4
-[base.box]
-size = 40
-[base.time]
-equilibrate = 0.0
-duration = 8.0
-output_every = 2.0
-
+SPEC = SWEEP_BASE + """
 [sweep]
 "adhesion.tau" = [10.0, 100.0, 1000.0]
 "adhesion.sigma" = [0.5, 1.1]
