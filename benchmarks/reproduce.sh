@@ -69,6 +69,11 @@ for k in scan_long s2_long; do
   mpfield sweep analyse runs/${k}_6x6
   cp runs/${k}_6x6/summary.csv docs/figures/${k}_6x6_summary.csv
 done
+# tau* of D_diff per sigma (exits 2 while fewer than three tau have complete runs: then no peak file yet)
+if mpfield sweep analyse runs/scan_long_6x6 --peak adhesion.tau > docs/figures/scan_long_6x6_peak.txt; then
+  cp runs/scan_long_6x6/peak.csv docs/figures/scan_long_6x6_peak.csv
+fi
+mpfield plot runs/scan_long_6x6 --kind heatmap -o docs/figures/fig3_heatmaps_long.png
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
 
