@@ -1,19 +1,34 @@
 """Rewrite the full-length fluid block of docs/reproduction.md (between the fluid-full markers)
-from docs/figures/paper_fluid.analysis.json; run by benchmarks/reproduce.sh after `mpfield analyse
-runs/paper_fluid.h5`. Works on a partial (running) file too."""
+from docs/figures/paper_fluid.analysis.json and the time series docs/figures/paper_fluid.series.csv;
+run by benchmarks/reproduce.sh after `mpfield analyse runs/paper_fluid.h5 --json ... --csv ...`.
+Works on a partial (running) file too.
 
+The verdict is computed, not written: "agrees" needs a diffusive MSD (|beta - 1| <= 0.15) and
+<dN_i>(t) growing linearly (exponent of a least-squares power law over the second half of the run
+within 0.8 .. 1.2, and a final <dN_i> of at least 1)."""
+
+import csv
 import json
 import re
+
+import numpy as np
 
 R = "docs/reproduction.md"
 s = json.load(open("docs/figures/paper_fluid.analysis.json"))
 f = s["fit"]
 T = s["T"]
 done = s["complete"]
+rows = list(csv.DictReader(open("docs/figures/paper_fluid.series.csv")))
+t = np.array([float(r["t"]) for r in rows])
+dn = np.array([float(r["mean_dN"]) for r in rows])
+late = (t >= T / 2) & (dn > 0)
+dn_exp = float(np.polyfit(np.log(t[late]), np.log(dn[late]), 1)[0])
+agrees = abs(f["beta"] - 1) <= 0.15 and 0.8 <= dn_exp <= 1.2 and s["final_mean_dN"] >= 1
+verdict = "**agrees**" if agrees else "**differs**"
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->
 *Fluid*: `mpfield run configs/paper_fluid.toml` (box 60; 69–76 steps/s on one thread, ≈ 130 on two):
-{state}. `mpfield analyse runs/paper_fluid.h5` (JSON: [`figures/paper_fluid.analysis.json`](figures/paper_fluid.analysis.json)):
+{state}. `mpfield analyse runs/paper_fluid.h5` (JSON: [`figures/paper_fluid.analysis.json`](figures/paper_fluid.analysis.json), time series: [`figures/paper_fluid.series.csv`](figures/paper_fluid.series.csv)):
 
 | | T analysed | D_diff | β (least-squares s.e.; bootstrap) | final ⟨ΔN_i⟩ | final \\|ψ6\\| | √MSD(T) |
 |---|---|---|---|---|---|---|
@@ -21,8 +36,8 @@ block = f"""<!-- fluid-full -->
 
 ![fluid, full config](figures/fig2_fluid.png)
 
-Verdict{'' if done else ' (so far)'}: **agrees** — ⟨ΔN_i⟩ grows linearly in t, the MSD is diffusive (β = {f['beta']:.2f}), the hexatic order is
-lost (|ψ6| = {s['final_psi6']:.2f}); as in the reduced run some cells are stretched into strips (negative junction tension
+Verdict{'' if done else ' (so far)'}: {verdict} — ⟨ΔN_i⟩ grows as t^{dn_exp:.2f} over the second half of the run (linear: exponent 1),
+the MSD exponent is β = {f['beta']:.2f} (diffusive: 1), the hexatic order is lost (|ψ6| = {s['final_psi6']:.2f}); as in the reduced run some cells are stretched into strips (negative junction tension
 where ω has drifted beyond ≈ 4), which the paper's snapshots do not show. Movie S3{'' if done else ' (to t = %.0f)' % T}:
 [`figures/movie_s3.mp4`](figures/movie_s3.mp4) (`mpfield movie runs/paper_fluid.h5 -o movie_s3.mp4 --every 3 --width 480 --fps 8`).
 <!-- /fluid-full -->"""

@@ -18,7 +18,7 @@ mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif --fps 4 --width 480
 run configs/paper_solid.toml -o runs/paper_solid.h5
 run configs/paper_fluid.toml -o runs/paper_fluid.h5
 for k in solid fluid; do
-  mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json
+  mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json --csv docs/figures/paper_$k.series.csv
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
 python benchmarks/report_fluid.py > /dev/null        # the fluid block of docs/reproduction.md §2
@@ -79,6 +79,9 @@ mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/f
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
+# SI: production stability, sigma = 1.5, tau = 1e3 at full length (box 75: about 6.3 h on one core)
+run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
+mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
 
 # Sensitivity to the open choices (reduced runs)
 F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
