@@ -300,6 +300,40 @@ def test_sbatch_and_run_one(tmp_path):
     assert [r.status for r in sweep.read_manifest(d)[1]] == ["complete"] * 4
 
 
+def test_only_runs_the_selected_points(tmp_path):
+    d = tmp_path / "sel"
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.tau" = [10.0, 1000.0]\n'
+                      '"adhesion.sigma" = {lin = [0.1, 1.5], num = 8}\nseeds = [0, 1]\n')
+    sweep.plan(spec, d)
+    _, rows = sweep.read_manifest(d)
+    assert len(rows) == 32
+    picked = sweep.select(d, {"adhesion.sigma": 1.1000000000000003, "seed": 1})   # rounded as ids are
+    assert [(r.values["adhesion.sigma"], r.seed) for r in picked] == [(1.1, 1), (1.1, 1)]
+    assert sorted(r.values["adhesion.tau"] for r in picked) == [10.0, 1000.0]
+    assert sweep.select(d, {}) == rows
+    # errors: a key that is not swept, a value that is not on the grid (one line, exit 2, nothing run)
+    r = invoke("sweep", "run", d, "--only", "model.kappa=1", "--quiet")
+    assert r.exit_code == 2 and "does not sweep model.kappa" in r.stderr and "adhesion.tau, adhesion.sigma" in r.stderr
+    r = invoke("sweep", "run", d, "--only", "adhesion.sigma=1.2", "--quiet")
+    assert r.exit_code == 2 and "matches no run" in r.stderr and "1.1" in r.stderr
+    assert not any((d / "runs").rglob("out.h5"))
+    # SLURM: the array lists the selected manifest indices
+    r = invoke("sweep", "run", d, "--executor", "slurm", "--only", "adhesion.sigma=1.1", "--only", "seed=1",
+               "--jobs", "2")
+    assert r.exit_code == 0, r.stderr
+    array = [ln for ln in (d / "sweep.sbatch").read_text().splitlines() if "--array=" in ln]
+    assert array == ["#SBATCH --array=" + ",".join(str(r.index) for r in picked) + "%2"]
+    invoke("sweep", "run", d, "--executor", "slurm")
+    assert "#SBATCH --array=0-31%32" in (d / "sweep.sbatch").read_text()
+    # local: only the two selected runs are run; the others stay pending
+    r = invoke("sweep", "run", d, "--only", "adhesion.sigma=1.1", "--only", "seed=1", "--jobs", "1", "--quiet")
+    assert r.exit_code == 0, r.stderr
+    ran = {r.id for r in picked}
+    status = {r.id: r.status for r in sweep.read_manifest(d)[1]}
+    assert all(status[i] == "complete" for i in ran)
+    assert all(st == "pending" for i, st in status.items() if i not in ran)
+
+
 def test_failed_runs_are_retried_only_on_request(tmp_path):
     d = tmp_path / "bad"
     spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5]\n',

@@ -27,14 +27,14 @@ curve), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
 
 from ..errors import ConfigError
 from .runner import (Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads, run, run_one,
-                     status, summarise_run, write_sbatch)
+                     select, status, summarise_run, write_sbatch)
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
                    refresh_manifest, round_sig, run_dir, run_status, write_manifest)
 from .peak import PEAK, Peak, locate_peak, peaks
 from .cli import sweep_cli
 
-__all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "analyse", "status",
+__all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",
            "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
            "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
            "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",

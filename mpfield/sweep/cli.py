@@ -13,7 +13,7 @@ import click
 from ..config import parse_override
 from ..errors import ConfigError, SchemaError, SimulationError
 from .peak import PEAK, PEAK_COLUMNS, peaks
-from .runner import SweepInterrupted, analyse, run, run_one, status
+from .runner import SweepInterrupted, analyse, run, run_one, select, status
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, read_manifest, run_dir,
                    run_status)
 
@@ -74,23 +74,27 @@ def plan_cmd(spec, directory, overrides):
 @click.option("--account", help="slurm: --account")
 @click.option("--setup", multiple=True, help="slurm: shell line before the run (e.g. 'module load python')")
 @click.option("--sbatch-option", "extra", multiple=True, help="slurm: extra #SBATCH option, e.g. --qos=long")
+@click.option("--only", "only", multiple=True, metavar="KEY=VALUE",
+              help="run only the points with this swept value (or seed=N); repeatable: all must match")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @_errors
 def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,
-            setup, extra, quiet):
+            setup, extra, only, quiet):
     """Run every run of DIR that is not complete, or (slurm) write DIR/sweep.sbatch."""
     _logging()
+    only = dict(parse_override(s) for s in only)
     sb = dict(time=time_, mem=mem, partition=partition, account=account, setup=setup, extra=extra,
               retry_failed=retry_failed)
     if executor == "slurm":
-        p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb)
+        p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb, only=only)
         return click.echo(f"mpfield: wrote {p}; submit with: sbatch {p}", err=True)
     from tqdm import tqdm
-    rows = read_manifest(directory)[1]
+    rows = select(directory, only)
     n_done = sum(run_status(run_dir(directory, r.id)) == COMPLETE for r in rows)
     with tqdm(total=len(rows), initial=n_done, unit="run", disable=quiet, file=sys.stderr) as bar:
         rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
-                  retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)))
+                  retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)),
+                  only=only)
     click.echo(f"mpfield: {rep.summary()}", err=True)
     if rep.count(FAILED):
         raise SystemExit(1)

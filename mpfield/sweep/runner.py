@@ -23,7 +23,7 @@ from ..errors import ConfigError, MpfieldError, SimulationError
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PENDING, RUNNING,
                    SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
-                   failure_reason, read_manifest, refresh_manifest, run_dir, run_status, write_manifest)
+                   failure_reason, read_manifest, refresh_manifest, round_sig, run_dir, run_status, write_manifest)
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +140,28 @@ def local_threads(jobs: int, threads: int | None) -> int:
         raise ConfigError(f"--threads = {threads} is invalid with --jobs {jobs}: jobs * threads must be <= "
                           f"{n} cores")
     return threads
+
+
+def select(directory, only: dict | None) -> list[Row]:
+    """The manifest rows whose swept values (and ``seed``) equal every ``only`` item (floats compared
+    after rounding to 12 significant digits, as ids are); all rows if ``only`` is empty. An unknown
+    key, or a selection that matches no run, is a ConfigError."""
+    keys, rows = read_manifest(directory)
+    if not only:
+        return rows
+    for k in only:
+        if k not in keys and k != "seed":
+            raise ConfigError(f"--only {k}: {directory} does not sweep {k}; its swept keys are "
+                              f"{', '.join(keys)} (and seed)")
+    want = {k: round_sig(v) for k, v in only.items()}
+    picked = [r for r in rows if all(round_sig(r.seed if k == "seed" else r.values[k]) == v
+                                     for k, v in want.items())]
+    if not picked:
+        sel = ", ".join(f"{k}={v}" for k, v in only.items())
+        values = "; ".join(f"{k}: {', '.join(sorted({str(r.seed if k == 'seed' else r.values[k]) for r in rows}))}"
+                           for k in only)
+        raise ConfigError(f"--only {sel} matches no run of {directory} (values: {values})")
+    return picked
 
 
 def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], list[Outcome]]:
@@ -271,9 +293,10 @@ def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, 
 
 def run(directory, *, executor: str = "local", jobs: int | None = None, threads: int | None = None,
         scheduler=None, retry_failed: bool = False, on_finished: Callable[[Outcome], None] | None = None,
-        sbatch_options: dict | None = None) -> SweepReport | Path:
+        sbatch_options: dict | None = None, only: dict | None = None) -> SweepReport | Path:
     """Run every run of a planned sweep that is not complete (local / dask), or write the SLURM
-    array script (slurm, returns its path; nothing is submitted).
+    array script (slurm, returns its path; nothing is submitted). ``only`` (e.g.
+    ``{"adhesion.sigma": 1.1}``) restricts both to the matching runs (:func:`select`), in manifest order.
 
     ``on_finished(outcome)`` is called in the coordinator after each attempted run; the manifest is
     rewritten (atomically) after each. Raises SweepInterrupted after a SIGTERM/SIGINT (local).
@@ -282,9 +305,10 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     if executor not in EXECUTORS:
         raise ConfigError(f"--executor {executor!r} is invalid; choose from {', '.join(EXECUTORS)}")
     keys, rows = read_manifest(directory)
+    picked = select(directory, only)
     if executor == "slurm":
-        return write_sbatch(directory, jobs=jobs, threads=threads, **(sbatch_options or {}))
-    todo, outcomes = _todo(directory, rows, retry_failed)
+        return write_sbatch(directory, jobs=jobs, threads=threads, only=only, **(sbatch_options or {}))
+    todo, outcomes = _todo(directory, picked, retry_failed)
     for o in outcomes:
         logger.warning("%s: %s: %s", o.id, o.status, o.message)
 
@@ -319,15 +343,18 @@ def status(directory) -> SweepReport:
 def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = None, time: str | None = None,
                  mem: str | None = None, partition: str | None = None, account: str | None = None,
                  job_name: str = "mpfield-sweep", setup: tuple = (), extra: tuple = (),
-                 command: str | None = None, retry_failed: bool = False) -> Path:
-    """Write DIR/sweep.sbatch: a job array ``--array=0-(n-1)%K`` whose task i runs
-    ``mpfield sweep run-one DIR i``; logs in DIR/logs/%A_%a.{out,err}. Nothing is submitted.
+                 command: str | None = None, retry_failed: bool = False, only: dict | None = None) -> Path:
+    """Write DIR/sweep.sbatch: a job array ``--array=0-(n-1)%K`` (with ``only``: the matching
+    manifest indices, ``--array=2,6,10%K``) whose task i runs ``mpfield sweep run-one DIR i``; logs in
+    DIR/logs/%A_%a.{out,err}. Nothing is submitted.
 
     SLURM sends SIGTERM 120 s before the time limit (``--signal=B:TERM@120``); the run then writes
     its checkpoint, and resubmitting the same script resumes it (complete runs exit at once)."""
     directory = Path(directory).resolve()
     _, rows = read_manifest(directory)
-    n = len(rows)
+    picked = select(directory, only)
+    n = len(picked)
+    array = f"0-{len(rows) - 1}" if len(picked) == len(rows) else ",".join(str(r.index) for r in picked)
     jobs = n if jobs is None else jobs
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
@@ -335,7 +362,7 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     if command is None:
         command = f"{shlex.quote(sys.executable)} -m mpfield.cli"
     logs = directory / "logs"
-    opt = [f"--job-name={job_name}", f"--array=0-{n - 1}%{jobs}", f"--output={logs}/%A_%a.out",
+    opt = [f"--job-name={job_name}", f"--array={array}%{jobs}", f"--output={logs}/%A_%a.out",
            f"--error={logs}/%A_%a.err", "--ntasks=1", f"--cpus-per-task={threads}", "--signal=B:TERM@120"]
     opt += [f"--{k}={v}" for k, v in (("time", time), ("mem", mem), ("partition", partition),
                                       ("account", account)) if v]
