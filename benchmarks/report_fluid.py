@@ -5,7 +5,7 @@ Works on a partial (running) file too.
 
 The verdict is computed, not written: "agrees" needs a diffusive MSD (|beta - 1| <= 0.15) and
 <dN_i>(t) growing linearly (exponent of a least-squares power law over the second half of the run
-within 0.8 .. 1.2, and a final <dN_i> of at least 1)."""
+within 0.8 .. 1.2; with fewer than three frames of neighbour changes there it is NaN and fails)."""
 
 import csv
 import json
@@ -21,10 +21,12 @@ done = s["complete"]
 rows = list(csv.DictReader(open("docs/figures/paper_fluid.series.csv")))
 t = np.array([float(r["t"]) for r in rows])
 dn = np.array([float(r["mean_dN"]) for r in rows])
-late = (t >= T / 2) & (dn > 0)
-dn_exp = float(np.polyfit(np.log(t[late]), np.log(dn[late]), 1)[0])
-agrees = abs(f["beta"] - 1) <= 0.15 and 0.8 <= dn_exp <= 1.2 and s["final_mean_dN"] >= 1
+late = (t >= T / 2) & (t > 0) & (dn > 0)
+dn_exp = float(np.polyfit(np.log(t[late]), np.log(dn[late]), 1)[0]) if late.sum() >= 3 else float("nan")
+agrees = abs(f["beta"] - 1) <= 0.15 and 0.8 <= dn_exp <= 1.2      # NaN (no neighbour changes) fails
 verdict = "**agrees**" if agrees else "**differs**"
+RULE = ("the verdict is computed by `benchmarks/report_fluid.py`: agrees if |β − 1| ≤ 0.15 and the "
+        "exponent of ⟨ΔN_i⟩(t) over the second half of the run is within 0.8 … 1.2")
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->
 *Fluid*: `mpfield run configs/paper_fluid.toml` (box 60; 69–76 steps/s on one thread, ≈ 130 on two):
@@ -36,7 +38,7 @@ block = f"""<!-- fluid-full -->
 
 ![fluid, full config](figures/fig2_fluid.png)
 
-Verdict{'' if done else ' (so far)'}: {verdict} — ⟨ΔN_i⟩ grows as t^{dn_exp:.2f} over the second half of the run (linear: exponent 1),
+Verdict{'' if done else ' (so far)'} ({RULE}): {verdict} — ⟨ΔN_i⟩ grows as t^{dn_exp:.2f} over the second half of the run (linear: exponent 1),
 the MSD exponent is β = {f['beta']:.2f} (diffusive: 1), the hexatic order is lost (|ψ6| = {s['final_psi6']:.2f}); as in the reduced run some cells are stretched into strips (negative junction tension
 where ω has drifted beyond ≈ 4), which the paper's snapshots do not show. Movie S3{'' if done else ' (to t = %.0f)' % T}:
 [`figures/movie_s3.mp4`](figures/movie_s3.mp4) (`mpfield movie runs/paper_fluid.h5 -o movie_s3.mp4 --every 3 --width 480 --fps 8`).

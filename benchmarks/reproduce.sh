@@ -43,7 +43,7 @@ done
 
 # Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
 mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6
-mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS"
+mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (leaks: see the report)
 mpfield sweep analyse runs/scan_6x6
 mpfield plot runs/scan_6x6 --kind heatmap -o docs/figures/fig3_heatmaps.png
 mpfield plot runs/scan_6x6 --kind lines -o docs/figures/figS1_lines.png
@@ -57,7 +57,7 @@ mpfield analyse runs/retry_sigma1.5_tau1000_s0_box75.h5 --json docs/figures/retr
 
 # Fig. S2: MSD exponents at tau = 1e4 (reduced: 6 x 6 cells, T = 2e4)
 mpfield sweep plan configs/reproduce/s2_6x6.toml -d runs/s2_6x6
-mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS"
+mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (leaks: see the report)
 mpfield sweep analyse runs/s2_6x6
 mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
 cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
@@ -72,9 +72,13 @@ for k in scan_long s2_long; do
   cp runs/${k}_6x6/summary.csv docs/figures/${k}_6x6_summary.csv
 done
 # tau* of D_diff per sigma (exits 2 while fewer than three tau have complete runs: then no peak file yet)
-if mpfield sweep analyse runs/scan_long_6x6 --peak adhesion.tau > docs/figures/scan_long_6x6_peak.txt; then
-  cp runs/scan_long_6x6/peak.csv docs/figures/scan_long_6x6_peak.csv
-fi
+rc=0; mpfield sweep analyse runs/scan_long_6x6 --peak adhesion.tau > runs/scan_long_6x6/peak.txt || rc=$?
+case $rc in
+  0) cp runs/scan_long_6x6/peak.txt docs/figures/scan_long_6x6_peak.txt
+     cp runs/scan_long_6x6/peak.csv docs/figures/scan_long_6x6_peak.csv ;;
+  2) ;;                                   # not three tau with complete runs yet: no peak
+  *) exit $rc ;;
+esac
 mpfield plot runs/scan_long_6x6 --kind heatmap -o docs/figures/fig3_heatmaps_long.png
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png

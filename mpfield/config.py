@@ -442,10 +442,11 @@ def parse_value(raw: str) -> Any:
         return raw
 
 
-def parse_override(item: str) -> tuple[str, Any]:
-    """Parse ``key.path=value``; the value is read as a TOML value (bare words become strings)."""
+def parse_override(item: str, option: str = "--set") -> tuple[str, Any]:
+    """Parse ``key.path=value``; the value is read as a TOML value (bare words become strings).
+    ``option`` names the command-line option in the error message."""
     if "=" not in item:
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. adhesion.sigma=1.1")
+        raise ConfigError(f"{option} {item!r}: expected KEY=VALUE, e.g. adhesion.sigma=1.1")
     key, raw = item.split("=", 1)
     return key.strip(), parse_value(raw.strip())
 

@@ -322,16 +322,32 @@ def test_only_runs_the_selected_points(tmp_path):
                "--jobs", "2")
     assert r.exit_code == 0, r.stderr
     array = [ln for ln in (d / "sweep.sbatch").read_text().splitlines() if "--array=" in ln]
-    assert array == ["#SBATCH --array=" + ",".join(str(r.index) for r in picked) + "%2"]
+    assert array == ["#SBATCH --array=11,27%2"]          # tau slowest, then 8 sigma, then 2 seeds
+    invoke("sweep", "run", d, "--executor", "slurm", "--only", "adhesion.tau=10")
+    assert "#SBATCH --array=0-15%16" in (d / "sweep.sbatch").read_text()      # contiguous: a range
     invoke("sweep", "run", d, "--executor", "slurm")
     assert "#SBATCH --array=0-31%32" in (d / "sweep.sbatch").read_text()
-    # local: only the two selected runs are run; the others stay pending
+    # values as typed on the command line: 1e3 and 1000 are the float 1000.0, seed=1.0 is seed 1
+    assert [r.index for r in sweep.select(d, {"adhesion.tau": 1e3, "seed": 1.0, "adhesion.sigma": 1.1})] == [27]
+    assert [r.index for r in sweep.select(d, {"adhesion.tau": 1000, "seed": 1, "adhesion.sigma": 1.1})] == [27]
+    for bad, msg in ((["seed=true"], "takes numbers"), (["adhesion.sigma=.5"], "not read as one"),
+                     (["seed=1", "seed=0"], "given twice"), (["adhesion.sigma"], "--only 'adhesion.sigma': expected")):
+        r = invoke("sweep", "run", d, *[x for b in bad for x in ("--only", b)], "--quiet")
+        assert r.exit_code == 2 and msg in r.stderr and r.stderr.startswith("mpfield: error:"), (bad, r.stderr)
+    # local: only the two selected runs are run; the others stay pending. A failed run outside the
+    # selection neither changes the exit status nor appears in the report.
+    other = rows[0]
+    (d / "runs" / other.id / "error.txt").write_text("[init] from: missing.h5 not found\n")
     r = invoke("sweep", "run", d, "--only", "adhesion.sigma=1.1", "--only", "seed=1", "--jobs", "1", "--quiet")
     assert r.exit_code == 0, r.stderr
+    assert "2 runs: 2 complete" in r.stderr and "failed" not in r.stderr
     ran = {r.id for r in picked}
     status = {r.id: r.status for r in sweep.read_manifest(d)[1]}
-    assert all(status[i] == "complete" for i in ran)
-    assert all(st == "pending" for i, st in status.items() if i not in ran)
+    assert all(status[i] == "complete" for i in ran) and status[other.id] == "failed"
+    assert all(st == "pending" for i, st in status.items() if i not in ran and i != other.id)
+    assert invoke("sweep", "run", d, "--only", f"adhesion.sigma={other.values['adhesion.sigma']}", "--only",
+                  f"adhesion.tau={other.values['adhesion.tau']}", "--only", f"seed={other.seed}",
+                  "--quiet").exit_code == 1                   # ... but it does when selected
 
 
 def test_failed_runs_are_retried_only_on_request(tmp_path):

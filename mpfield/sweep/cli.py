@@ -82,7 +82,7 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
             setup, extra, only, quiet):
     """Run every run of DIR that is not complete, or (slurm) write DIR/sweep.sbatch."""
     _logging()
-    only = dict(parse_override(s) for s in only)
+    only = _only(only)
     sb = dict(time=time_, mem=mem, partition=partition, account=account, setup=setup, extra=extra,
               retry_failed=retry_failed)
     if executor == "slurm":
@@ -98,6 +98,18 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
     click.echo(f"mpfield: {rep.summary()}", err=True)
     if rep.count(FAILED):
         raise SystemExit(1)
+
+
+def _only(items) -> dict:
+    """--only KEY=VALUE items as a dict; a key given twice is an error (not a silent last-one-wins)."""
+    out = {}
+    for item in items:
+        k, v = parse_override(item, "--only")
+        if k in out:
+            raise ConfigError(f"--only {k} is given twice ({out[k]!r} and {v!r}): each key selects one value; "
+                              "run the sweep once per value")
+        out[k] = v
+    return out
 
 
 @sweep_cli.command("run-one")
@@ -137,7 +149,7 @@ def status_cmd(directory):
 def analyse_cmd(directory, along, metric, linear):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
     if along is None and (metric != "D_diff" or linear):
-        raise click.UsageError("--metric and --linear only apply with --peak KEY")
+        raise ConfigError("--metric and --linear only apply with --peak KEY")
     _logging()
     s = analyse(directory)
     click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",

@@ -153,15 +153,30 @@ def select(directory, only: dict | None) -> list[Row]:
         if k not in keys and k != "seed":
             raise ConfigError(f"--only {k}: {directory} does not sweep {k}; its swept keys are "
                               f"{', '.join(keys)} (and seed)")
+    value = lambda r, k: r.seed if k == "seed" else r.values[k]  # noqa: E731
+    for k, v in only.items():
+        numeric = all(isinstance(value(r, k), (int, float)) and not isinstance(value(r, k), bool) for r in rows)
+        if isinstance(v, bool) or (numeric and not isinstance(v, (int, float))):
+            raise ConfigError(f"--only {k}={v!r}: {k} takes numbers in {directory}; {v!r} is not read as one")
     want = {k: round_sig(v) for k, v in only.items()}
-    picked = [r for r in rows if all(round_sig(r.seed if k == "seed" else r.values[k]) == v
-                                     for k, v in want.items())]
+    picked = [r for r in rows if all(round_sig(value(r, k)) == v for k, v in want.items())]
     if not picked:
         sel = ", ".join(f"{k}={v}" for k, v in only.items())
-        values = "; ".join(f"{k}: {', '.join(sorted({str(r.seed if k == 'seed' else r.values[k]) for r in rows}))}"
-                           for k in only)
+        values = "; ".join(f"{k}: {', '.join(str(x) for x in sorted({value(r, k) for r in rows}))}" for k in only)
         raise ConfigError(f"--only {sel} matches no run of {directory} (values: {values})")
     return picked
+
+
+def _index_ranges(indices: list[int]) -> str:
+    """``[0, 1, 2, 5, 7, 8]`` -> ``"0-2,5,7-8"`` (a SLURM --array list)."""
+    parts, i = [], 0
+    while i < len(indices):
+        j = i
+        while j + 1 < len(indices) and indices[j + 1] == indices[j] + 1:
+            j += 1
+        parts.append(str(indices[i]) if i == j else f"{indices[i]}-{indices[j]}")
+        i = j + 1
+    return ",".join(parts)
 
 
 def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], list[Outcome]]:
@@ -296,7 +311,8 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         sbatch_options: dict | None = None, only: dict | None = None) -> SweepReport | Path:
     """Run every run of a planned sweep that is not complete (local / dask), or write the SLURM
     array script (slurm, returns its path; nothing is submitted). ``only`` (e.g.
-    ``{"adhesion.sigma": 1.1}``) restricts both to the matching runs (:func:`select`), in manifest order.
+    ``{"adhesion.sigma": 1.1}``) restricts both to the matching runs (:func:`select`), in manifest order;
+    the report (statuses, failures) then covers the selection only.
 
     ``on_finished(outcome)`` is called in the coordinator after each attempted run; the manifest is
     rewritten (atomically) after each. Raises SweepInterrupted after a SIGTERM/SIGINT (local).
@@ -329,7 +345,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     write_manifest(directory, keys, rows)
     if signum is not None:
         raise SweepInterrupted(signum, directory)
-    statuses = {r.id: run_status(run_dir(directory, r.id)) for r in rows}
+    statuses = {r.id: run_status(run_dir(directory, r.id)) for r in picked}     # the selection's
     return SweepReport(directory, statuses, outcomes)
 
 
@@ -354,7 +370,7 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     _, rows = read_manifest(directory)
     picked = select(directory, only)
     n = len(picked)
-    array = f"0-{len(rows) - 1}" if len(picked) == len(rows) else ",".join(str(r.index) for r in picked)
+    array = _index_ranges([r.index for r in picked])
     jobs = n if jobs is None else jobs
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
