@@ -348,6 +348,12 @@ def test_only_runs_the_selected_points(tmp_path):
     assert invoke("sweep", "run", d, "--only", f"adhesion.sigma={other.values['adhesion.sigma']}", "--only",
                   f"adhesion.tau={other.values['adhesion.tau']}", "--only", f"seed={other.seed}",
                   "--quiet").exit_code == 1                   # ... but it does when selected
+    sel = ["--only", f"adhesion.tau={other.values['adhesion.tau']}", "--only", f"seed={other.seed}"]
+    r = invoke("sweep", "run", d, *sel, "--only", f"adhesion.sigma={other.values['adhesion.sigma']}",
+               "--retry-failed", "--quiet")                 # --retry-failed acts on the selection
+    assert r.exit_code == 0 and "1 runs: 1 complete" in r.stderr, r.stderr
+    status = {r.id: r.status for r in sweep.read_manifest(d)[1]}
+    assert status[other.id] == "complete" and sum(st == "complete" for st in status.values()) == 3
 
 
 def test_failed_runs_are_retried_only_on_request(tmp_path):
