@@ -66,7 +66,7 @@ def test_bootstrap_fraction_matches_the_combinatorics():
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_estimate_and_band_lie_in_the_bracket(seed):
+def test_grid_maximum_and_band_on_noisy_curves(seed):
     rng = np.random.default_rng(seed)
     taus = np.logspace(1, 5, 5)
     vals = [10 ** rng.normal(-3 - 0.3 * (np.log10(t) - 3) ** 2, 0.3, size=3) for t in taus]

@@ -32,9 +32,8 @@ import numpy as np
 
 from ..config import parse_value
 from ..errors import ConfigError
-from .spec import METRICS, SUMMARY, _atomic_write, _canon, _csv_text, read_manifest
+from .spec import METRICS, PEAK, SUMMARY, _atomic_write, _canon, _csv_text, read_manifest
 
-PEAK = "peak.csv"
 PEAK_COLUMNS = ("n_values", "n_runs", "x_max", "interior", "estimate", "bracket_lo", "bracket_hi", "lo", "hi",
                 "p_interior")
 logger = logging.getLogger("mpfield")

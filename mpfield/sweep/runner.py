@@ -21,8 +21,8 @@ import numpy as np
 from ..config import Config
 from ..errors import ConfigError, MpfieldError, SimulationError
 from ..signals import StopSignals
-from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PENDING, RUNNING,
-                   SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
+                   RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
                    failure_reason, read_manifest, refresh_manifest, round_sig, run_dir, run_status, write_manifest)
 
 logger = logging.getLogger(__name__)
@@ -445,7 +445,7 @@ def analyse(directory) -> Summary:
             x = np.array([d[q] for d in g], dtype=np.float64)
             m[q], m[q + "_sem"] = float(np.mean(x)), _sem(x)
         means.append(m)
-    (directory / "peak.csv").unlink(missing_ok=True)     # located on the old summary: stale now
+    (directory / PEAK).unlink(missing_ok=True)     # located on the old summary: stale now
     h1 = ["id", *keys, "seed", *METRICS]
     _atomic_write(directory / SUMMARY, _csv_text(h1, [[d[k] for k in h1] for d in out]))
     h2 = [*keys, "n_seeds", *[x for q in METRICS for x in (q, q + "_sem")]]

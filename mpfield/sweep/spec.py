@@ -24,6 +24,7 @@ logger = logging.getLogger(__name__)
 SIG_DIGITS = 12
 SEED_KEY = "seeds"
 MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.csv"
+PEAK = "peak.csv"                  # mpfield.sweep.peak.peaks
 SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
