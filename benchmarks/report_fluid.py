@@ -10,8 +10,11 @@ within 0.8 .. 1.2; with fewer than three frames of neighbour changes there it is
 import csv
 import json
 import re
+import sys
+from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report_verdicts import dn_exponent, fluid_agrees          # noqa: E402  (the rule lives in one place)
 
 R = "docs/reproduction.md"
 s = json.load(open("docs/figures/paper_fluid.analysis.json"))
@@ -19,12 +22,8 @@ f = s["fit"]
 T = s["T"]
 done = s["complete"]
 rows = list(csv.DictReader(open("docs/figures/paper_fluid.series.csv")))
-t = np.array([float(r["t"]) for r in rows])
-dn = np.array([float(r["mean_dN"]) for r in rows])
-late = (t >= T / 2) & (t > 0) & (dn > 0)
-dn_exp = float(np.polyfit(np.log(t[late]), np.log(dn[late]), 1)[0]) if late.sum() >= 3 else float("nan")
-agrees = abs(f["beta"] - 1) <= 0.15 and 0.8 <= dn_exp <= 1.2      # NaN (no neighbour changes) fails
-verdict = "**agrees**" if agrees else "**differs**"
+dn_exp = dn_exponent([float(r["t"]) for r in rows], [float(r["mean_dN"]) for r in rows], T)
+verdict = "**agrees**" if fluid_agrees(f["beta"], dn_exp) else "**differs**"
 RULE = ("the verdict is computed by `benchmarks/report_fluid.py`: agrees if |β − 1| ≤ 0.15 and the "
         "exponent of ⟨ΔN_i⟩(t) over the second half of the run is within 0.8 … 1.2")
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"

@@ -82,10 +82,17 @@ esac
 mpfield plot runs/scan_long_6x6 --kind heatmap -o docs/figures/fig3_heatmaps_long.png
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
+# Fig. S2 at sigma = 1.1, tau = 1e4, T = 10 tau: the time-averaged MSD's exponent
+mpfield analyse "$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s0-*)/out.h5" --window \
+  --json docs/figures/scan_long_sigma1.1_tau1e4_window.analysis.json
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
-# SI: production stability, sigma = 1.5, tau = 1e3 at full length (box 75: about 6.3 h on one core)
+# SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core)
+run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5
+mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
+mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
+# and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
 
@@ -95,3 +102,6 @@ run configs/reproduce/fig2_solid_6x6.toml --set model.velocity=cell --set time.d
 run "$F" --set model.kappa=0.75 -o runs/sens_fluid_kappa075.h5
 run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
 python benchmarks/sensitivity.py > docs/figures/sensitivity.txt
+
+# The verdicts, computed from the outputs above (docs/figures/verdicts.md; rules in the script)
+python benchmarks/report_verdicts.py > /dev/null
