@@ -189,7 +189,7 @@ def test_local_end_to_end(local_sweep):
     keys, rows = sweep.read_manifest(local_sweep)
     assert [r.status for r in rows] == ["complete"] * 4
     s = (local_sweep / "summary.csv").read_text().splitlines()
-    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final"
+    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides"
     assert len(s) == 5
     for r in rows:
         with open_trajectory(local_sweep / "runs" / r.id / "out.h5") as tr:
@@ -374,6 +374,55 @@ def test_failed_runs_are_retried_only_on_request(tmp_path):
     o = sweep.run_one(d, 0, retry_failed=True)
     assert o.status == "failed" and err.stat().st_mtime_ns != stamp
     assert sweep.read_manifest(d)[1][0].status == "failed"
+
+
+def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path, caplog):
+    """A point that leaked is rerun with a larger box (--retry-failed --set box.size=...): bitwise the
+    run of the planned config with that change; recorded in overrides.toml and summary.csv, kept by a
+    re-plan; points not selected, or not failed, keep their config."""
+    from mpfield import simulate
+    from mpfield.config import Config
+    from runhelpers import assert_same_datasets
+    d = tmp_path / "leaky"
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n', base=BASE.replace("size = 40", "size = 24"))
+    sweep.plan(spec, d)
+    rows = sweep.read_manifest(d)[1]
+    planned = {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}
+    r = invoke("sweep", "run", d, "--quiet")
+    assert r.exit_code == 1 and "2 failed" in r.stderr
+    assert all("outgrew its 24 x 24 box" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
+    skipped = sweep.run(d).outcomes                                        # skipped runs say how to retry
+    assert len(skipped) == 2 and all("--retry-failed" in o.message and "--set KEY=VALUE" in o.message for o in skipped)
+    for bad, msg in ((["--set", "box.size=40"], "needs --retry-failed"),
+                     (["--retry-failed", "--set", "adhesion.sigma=0.7"], "is swept"),
+                     (["--retry-failed", "--set", "run.seed=3"], "set by the sweep"),
+                     (["--retry-failed", "--set", "box.size=-1"], "[box] size = -1 is invalid"),
+                     (["--retry-failed", "--set", "box.size"], "expected KEY=VALUE")):
+        r = invoke("sweep", "run", d, *bad, "--quiet")
+        assert r.exit_code == 2 and msg in r.stderr and r.stderr.startswith("mpfield: error:"), (bad, r.stderr)
+    assert all((d / "runs" / i / "config.toml").read_text() == t for i, t in planned.items())   # nothing written
+    assert not list(d.rglob("overrides.toml"))
+    low, high = rows
+    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.size=40", "--only", "adhesion.sigma=0.5", "--quiet")
+    assert r.exit_code == 0 and "1 runs: 1 complete" in r.stderr, r.stderr
+    st = {x.id: x.status for x in sweep.read_manifest(d)[1]}
+    assert st == {low.id: "complete", high.id: "failed"}
+    assert (d / "runs" / high.id / "config.toml").read_text() == planned[high.id]
+    direct = tmp_path / "direct.h5"
+    simulate.run(Config.from_toml_text(planned[low.id]).replace({"box.size": 40}), direct, base_dir=d / "runs" / low.id)
+    assert_same_datasets(d / "runs" / low.id / "out.h5", direct)
+    res = sweep.plan(spec, d)                                              # re-plan keeps the change
+    assert low.id in res.kept and Config.from_toml(d / "runs" / low.id / "config.toml").box.size == 40
+    summary = sweep.analyse(d)
+    assert [(x["id"], x["overrides"]) for x in summary.rows] == [(low.id, "box.size=40")]
+    assert (d / "summary.csv").read_text().splitlines()[1].endswith(",box.size=40")
+    # a second change merges with the first
+    invoke("sweep", "run", d, "--retry-failed", "--set", "box.size=40", "--quiet")
+    caplog.clear()
+    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.leak=0.002", "--quiet")
+    assert r.exit_code == 0                                                # nothing failed: a warning, no change
+    assert "no failed run" in caplog.text and "0.002" not in (d / "runs" / low.id / "config.toml").read_text()
+    assert "leak = 0.002" not in (d / "runs" / low.id / "overrides.toml").read_text()
 
 
 def test_local_jobs_and_threads_fit_the_cores():

@@ -76,17 +76,22 @@ def plan_cmd(spec, directory, overrides):
 @click.option("--sbatch-option", "extra", multiple=True, help="slurm: extra #SBATCH option, e.g. --qos=long")
 @click.option("--only", "only", multiple=True, metavar="KEY=VALUE",
               help="run only the points with this swept value (or seed=N); repeatable: all must match")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="with --retry-failed: change this config value of the failed runs first (e.g. box.size=75 "
+                   "after a leak); recorded in the run's overrides.toml and summary.csv (repeatable)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @_errors
 def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,
-            setup, extra, only, quiet):
+            setup, extra, only, overrides, quiet):
     """Run every run of DIR that is not complete, or (slurm) write DIR/sweep.sbatch."""
     _logging()
     only = _only(only)
+    overrides = dict(parse_override(s) for s in overrides)
     sb = dict(time=time_, mem=mem, partition=partition, account=account, setup=setup, extra=extra,
               retry_failed=retry_failed)
     if executor == "slurm":
-        p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb, only=only)
+        p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb, only=only,
+                retry_failed=retry_failed, overrides=overrides)
         return click.echo(f"mpfield: wrote {p}; submit with: sbatch {p}", err=True)
     from tqdm import tqdm
     rows = select(directory, only)
@@ -94,7 +99,7 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
     with tqdm(total=len(rows), initial=n_done, unit="run", disable=quiet, file=sys.stderr) as bar:
         rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
                   retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)),
-                  only=only)
+                  only=only, overrides=overrides)
     click.echo(f"mpfield: {rep.summary()}", err=True)
     if rep.count(FAILED):
         raise SystemExit(1)

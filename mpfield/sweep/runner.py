@@ -21,9 +21,10 @@ import numpy as np
 from ..config import Config
 from ..errors import ConfigError, MpfieldError, SimulationError
 from ..signals import StopSignals
-from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
-                   RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
-                   failure_reason, read_manifest, refresh_manifest, round_sig, run_dir, run_status, write_manifest)
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, OVERRIDES, PEAK,
+                   PENDING, RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
+                   failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
+                   run_overrides, run_status, write_manifest, write_overrides)
 
 logger = logging.getLogger(__name__)
 
@@ -179,6 +180,39 @@ def _index_ranges(indices: list[int]) -> str:
     return ",".join(parts)
 
 
+def override_failed(directory, rows: list[Row], overrides: dict) -> list[str]:
+    """Change the config of the failed runs among ``rows`` by ``overrides`` (dotted keys, e.g.
+    ``{"box.size": 75}`` after a leak) before they are retried: each one's config.toml is rewritten
+    and the change recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, the
+    summary lists it). Swept keys, the seed and the output path cannot be changed this way. All runs
+    are validated before any is written. Returns the ids changed."""
+    keys, _ = read_manifest(directory)
+    for k in overrides:
+        if k in keys:
+            raise ConfigError(f"--set {k}: {k} is swept in {directory}; a run's swept values are its identity "
+                              "(plan a sweep with the new values instead)")
+        if k in ("run.seed", "output.path"):
+            raise ConfigError(f"--set {k}: a sweep run's {k.split('.')[1]} is set by the sweep and cannot be changed")
+    new = {}
+    for r in rows:
+        rdir = run_dir(directory, r.id)
+        if run_status(rdir) != FAILED:
+            continue
+        try:
+            new[r.id] = Config.from_toml(rdir / CONFIG).replace(overrides)
+        except ConfigError as e:
+            raise ConfigError(f"--set on run {r.id}: {e}") from None
+    for rid, cfg in new.items():
+        rdir = run_dir(directory, rid)
+        write_overrides(rdir, {**run_overrides(rdir), **overrides})
+        _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
+    if not new:
+        logger.warning("--set %s: no failed run in the selection; nothing changed", format_overrides(overrides))
+    else:
+        logger.info("--set %s: %d failed runs changed", format_overrides(overrides), len(new))
+    return sorted(new)
+
+
 def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], list[Outcome]]:
     todo, skipped = [], []
     for r in rows:
@@ -187,7 +221,8 @@ def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], li
             todo.append(r)
         elif st == FAILED:
             skipped.append(Outcome(r.id, FAILED, failure_reason(run_dir(directory, r.id))
-                                   + " (use --retry-failed to run it again)"))
+                                   + " (use --retry-failed to run it again; add --set KEY=VALUE, e.g. "
+                                     "box.size=75 after a leak, to change its config)"))
         elif st == RUNNING:
             skipped.append(Outcome(r.id, RUNNING, "being written by another process; skipped"))
     return todo, skipped
@@ -308,11 +343,13 @@ def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, 
 
 def run(directory, *, executor: str = "local", jobs: int | None = None, threads: int | None = None,
         scheduler=None, retry_failed: bool = False, on_finished: Callable[[Outcome], None] | None = None,
-        sbatch_options: dict | None = None, only: dict | None = None) -> SweepReport | Path:
+        sbatch_options: dict | None = None, only: dict | None = None,
+        overrides: dict | None = None) -> SweepReport | Path:
     """Run every run of a planned sweep that is not complete (local / dask), or write the SLURM
     array script (slurm, returns its path; nothing is submitted). ``only`` (e.g.
     ``{"adhesion.sigma": 1.1}``) restricts both to the matching runs (:func:`select`), in manifest order;
-    the report (statuses, failures) then covers the selection only.
+    the report (statuses, failures) then covers the selection only. ``overrides`` (with
+    ``retry_failed`` only) change the config of the selected failed runs first (:func:`override_failed`).
 
     ``on_finished(outcome)`` is called in the coordinator after each attempted run; the manifest is
     rewritten (atomically) after each. Raises SweepInterrupted after a SIGTERM/SIGINT (local).
@@ -322,6 +359,11 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         raise ConfigError(f"--executor {executor!r} is invalid; choose from {', '.join(EXECUTORS)}")
     keys, rows = read_manifest(directory)
     picked = select(directory, only)
+    if overrides:
+        if not retry_failed:
+            raise ConfigError("--set changes the config of failed runs and needs --retry-failed; to change "
+                              "every run, edit the spec and plan again")
+        override_failed(directory, picked, overrides)
     if executor == "slurm":
         return write_sbatch(directory, jobs=jobs, threads=threads, only=only, **(sbatch_options or {}))
     todo, outcomes = _todo(directory, picked, retry_failed)
@@ -422,7 +464,8 @@ def _sem(x: np.ndarray) -> float:
 
 
 def analyse(directory) -> Summary:
-    """Analyse every complete run; write DIR/summary.csv (one row per run) and DIR/summary_mean.csv
+    """Analyse every complete run; write DIR/summary.csv (one row per run, with the config changes
+    of a retried run in its ``overrides`` column) and DIR/summary_mean.csv
     (mean over seeds and its standard error std/sqrt(n), NaN for a single seed). A DIR/peak.csv
     (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary."""
     directory = Path(directory)
@@ -433,7 +476,8 @@ def analyse(directory) -> Summary:
         if run_status(rdir) != COMPLETE:
             missing.append(r.id)
             continue
-        out.append({"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT)})
+        out.append({"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
+                    "overrides": format_overrides(run_overrides(rdir))})
     means = []
     groups: dict = {}
     for d in out:
@@ -446,7 +490,7 @@ def analyse(directory) -> Summary:
             m[q], m[q + "_sem"] = float(np.mean(x)), _sem(x)
         means.append(m)
     (directory / PEAK).unlink(missing_ok=True)     # located on the old summary: stale now
-    h1 = ["id", *keys, "seed", *METRICS]
+    h1 = ["id", *keys, "seed", *METRICS, "overrides"]
     _atomic_write(directory / SUMMARY, _csv_text(h1, [[d[k] for k in h1] for d in out]))
     h2 = [*keys, "n_seeds", *[x for q in METRICS for x in (q, q + "_sem")]]
     _atomic_write(directory / SUMMARY_MEAN, _csv_text(h2, [[d[k] for k in h2] for d in means]))

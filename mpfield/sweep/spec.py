@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, apply_overrides, parse_override, parse_toml, read_text, read_toml
+from ..config import Config, apply_overrides, dump_toml, parse_override, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
 
 logger = logging.getLogger(__name__)
@@ -26,6 +26,7 @@ SEED_KEY = "seeds"
 MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.csv"
 PEAK = "peak.csv"                  # mpfield.sweep.peak.peaks
 SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
+OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --retry-failed --set), kept on re-plan
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
@@ -257,6 +258,29 @@ def failure_reason(rdir) -> str:
         return ""
 
 
+def run_overrides(rdir) -> dict:
+    """The dotted-key config changes recorded for one run (``{"box.size": 75}``), {} when none."""
+    p = Path(rdir) / OVERRIDES
+    if not p.exists():
+        return {}
+    data = read_toml(p)
+    return {f"{t}.{k}": v for t, tab in data.items() for k, v in tab.items()}
+
+
+def format_overrides(ov: dict) -> str:
+    """``box.size=75 box.leak=0.01`` (sorted), '' when none: the summary's ``overrides`` column."""
+    return " ".join(f"{k}={_fmt(v)}" for k, v in sorted(ov.items()))
+
+
+def write_overrides(rdir, ov: dict) -> None:
+    tables: dict = {}
+    for k, v in sorted(ov.items()):
+        t, key = k.split(".", 1)
+        tables.setdefault(t, {})[key] = v
+    _atomic_write(Path(rdir) / OVERRIDES, "# written by mpfield sweep run --retry-failed --set; kept on re-plan\n"
+                  + dump_toml(tables))
+
+
 # ---- manifest ----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Row:
@@ -348,9 +372,17 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     points = expand(spec)
     directory = Path(directory)
     new, kept, updated = [], [], []
+    configs = {}                      # id -> the config to write: the point's, plus the run's own overrides
+    for p in points:
+        ov = run_overrides(run_dir(directory, p.id))
+        try:
+            configs[p.id] = p.config.replace(ov) if ov else p.config
+        except ConfigError as e:
+            raise ConfigError(f"sweep point {p.index} ({p.describe()}), run {p.id}: its recorded overrides "
+                              f"({format_overrides(ov)}, in {OVERRIDES}) no longer apply: {e}") from None
     for p in points:
         cpath = run_dir(directory, p.id) / CONFIG
-        text = p.config.to_toml(include_output_path=True)
+        text = configs[p.id].to_toml(include_output_path=True)
         if not cpath.exists():
             new.append(p.id)
             continue
@@ -360,7 +392,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
             continue
         if (cpath.parent / OUT).exists() and run_status(cpath.parent) != FAILED:
             try:
-                check_resumable(Config.from_toml_text(old, source=str(cpath)), p.config, cpath.parent / OUT)
+                check_resumable(Config.from_toml_text(old, source=str(cpath)), configs[p.id], cpath.parent / OUT)
             except ConfigError as e:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
@@ -371,7 +403,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     for p in points:
         if p.id in new or p.id in updated:
             run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
-            _atomic_write(run_dir(directory, p.id) / CONFIG, p.config.to_toml(include_output_path=True))
+            _atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
     _atomic_write(directory / SPEC_COPY, spec.text)
     write_manifest(directory, spec.keys, [Row(p.index, p.id, dict(p.values), p.seed, PENDING) for p in points])
     res = PlanResult(directory, points, new, kept, updated, unlisted)
