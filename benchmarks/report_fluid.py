@@ -24,7 +24,7 @@ done = s["complete"]
 rows = list(csv.DictReader(open("docs/figures/paper_fluid.series.csv")))
 dn_exp = dn_exponent([float(r["t"]) for r in rows], [float(r["mean_dN"]) for r in rows], T)
 verdict = "**agrees**" if fluid_agrees(f["beta"], dn_exp) else "**differs**"
-RULE = ("the verdict is computed by `benchmarks/report_fluid.py`: agrees if |β − 1| ≤ 0.15 and the "
+RULE = ("the verdict is computed by the rule of `benchmarks/report_verdicts.py`: agrees if |β − 1| ≤ 0.15 and the "
         "exponent of ⟨ΔN_i⟩(t) over the second half of the run is within 0.8 … 1.2")
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->

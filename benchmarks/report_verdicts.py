@@ -7,21 +7,27 @@ paper's, the rule that decides and the verdict. A statement whose inputs are not
 still queued) is "not run", never guessed. `--check` writes nothing and exits 1 if the committed
 file differs from what the inputs give (tests/test_report_verdicts.py runs this).
 
-The rules (one place; tolerances chosen before looking at the numbers they judge):
+The rules (one place; tolerances fixed in session 4 before the runs they judge finished):
 - solid (Fig. 2): no neighbour change, |psi6| >= 0.9, bounded MSD (beta < 0.3), sqrt(MSD(T)) < R.
 - fluid (Fig. 2): |beta - 1| <= 0.15 and <dN_i>(t) ~ t^a over the second half with 0.8 <= a <= 1.2.
-- D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau.
-- non-monotonic in tau: `mpfield sweep analyse --peak` finds an interior maximum for some sigma.
-- MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance).
-- production stability (SI): the sigma = 1.5, tau = 1e3 run is complete at the paper's T = 1.8e5.
-- sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5.
+- D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau; a
+  planned point with no complete run makes it "partial"; the seeds behind each mean are shown.
+- non-monotonic in tau (`mpfield sweep analyse --peak`): "agrees" needs an interior maximum, every
+  tau with >= 2 complete seeds and the seed bootstrap's fraction of interior maxima >= 0.8; "differs"
+  needs no interior maximum on the complete grid with that fraction <= 0.2; else "partial" (runs
+  missing) or "undecided".
+- MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
+  (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report).
+- production stability (SI): a run at sigma = 1.5, tau = 1e3 complete at the paper's T = 1.8e5
+  ("differs" if it failed or was configured shorter).
+- sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows).
+Only complete runs count; a run that is still going is "partial".
 """
 
 import argparse
 import csv
 import json
 import math
-import re
 import sys
 import tomllib
 from dataclasses import dataclass
@@ -92,33 +98,45 @@ def _csv(name):
     return list(csv.DictReader(p.open())) if p.exists() else None
 
 
+def _spec(path):
+    return tomllib.loads((ROOT / path).read_text())
+
+
 def _spec_T(path):
     """T (time.duration) of a sweep's base table."""
-    return float(tomllib.loads((ROOT / path).read_text())["base"]["time"]["duration"])
+    return float(_spec(path)["base"]["time"]["duration"])
 
 
-def seed_means(rows, extra=()):
-    """{(tau, sigma): mean D_diff over seeds} from summary rows plus extra (tau, sigma, seed, D) rows
-    (the retried points); a retried seed replaces nothing, since failed runs have no summary row."""
+def planned(path):
+    """{(tau, sigma): number of seeds} of a tau-sigma sweep spec."""
+    sw = _spec(path)["sweep"]
+    n = len(sw.get("seeds", [0]))
+    return {(float(t), float(g)): n for t in sw["adhesion.tau"] for g in sw["adhesion.sigma"]}
+
+
+def seed_means(rows):
+    """{(tau, sigma): (mean D_diff over the seeds, number of seeds)} from summary rows."""
     per = {}
     for r in rows:
         per.setdefault((float(r["adhesion.tau"]), float(r["adhesion.sigma"])), {})[int(r["seed"])] = float(r["D_diff"])
-    for tau, sigma, seed, d in extra:
-        per.setdefault((tau, sigma), {})[seed] = d
-    return {k: float(np.mean(list(v.values()))) for k, v in per.items()}
+    return {k: (float(np.mean(list(v.values()))), len(v)) for k, v in per.items()}
 
 
-def _retries():
-    out = []
-    for p in sorted(FIG.glob("retry_sigma*_tau*_s*_box*.analysis.json")):
-        m = re.match(r"retry_sigma([\d.]+)_tau([\d.e+]+)_s(\d+)_box\d+", p.name)
-        s = json.loads(p.read_text())
-        if m and s["complete"]:
-            out.append((float(m.group(2)), float(m.group(1)), int(m.group(3)), s["D_diff"]))
-    return out
+def peak_verdict(interior, p_interior, min_seeds, complete_grid):
+    """The non-monotonicity rule of the module docstring (p_interior NaN: one seed, no bootstrap)."""
+    sure = not math.isnan(p_interior) and min_seeds >= 2
+    if interior and sure and p_interior >= 0.8:
+        return "agrees"
+    if not interior and complete_grid and sure and p_interior <= 0.2:
+        return "differs"
+    return "partial" if not complete_grid or min_seeds < 2 else "undecided"
 
 
 # ---- the statements ------------------------------------------------------------------------------
+
+def _state(s):
+    return "partial" if not s["complete"] else None
+
 
 def fig2():
     out = []
@@ -130,7 +148,7 @@ def fig2():
         out.append(Verdict("2", "solid: no neighbour changes, |ψ6| near 1, bounded MSD",
                            f"ΔN = {s['final_mean_dN']:.2g}, |ψ6| = {s['final_psi6']:.3f}, β = {s['fit']['beta']:.2f}, "
                            f"√MSD(T) = {math.sqrt(s['final_msd']):.2f} at T = {s['T']:.0f}",
-                           word(ok) if s["complete"] else "partial", "paper_solid.analysis.json"))
+                           _state(s) or word(ok), "paper_solid.analysis.json"))
     f, rows = _json("paper_fluid.analysis.json"), _csv("paper_fluid.series.csv")
     if f is None or rows is None:
         out.append(Verdict("2", "fluid: ⟨ΔN_i⟩ grows linearly, diffusive MSD (β ≈ 1)", "—", "not run", "paper_fluid.analysis.json"))
@@ -138,48 +156,68 @@ def fig2():
         a = dn_exponent([r["t"] for r in rows], [r["mean_dN"] for r in rows], f["T"])
         out.append(Verdict("2", "fluid: ⟨ΔN_i⟩ grows linearly, diffusive MSD (β ≈ 1)",
                            f"β = {f['fit']['beta']:.2f}, ⟨ΔN_i⟩ ∝ t^{a:.2f}, |ψ6| = {f['final_psi6']:.2f} at T = {f['T']:.0f}",
-                           word(fluid_agrees(f["fit"]["beta"], a)) if f["complete"] else "partial",
+                           _state(f) or word(fluid_agrees(f["fit"]["beta"], a)),
                            "paper_fluid.analysis.json, paper_fluid.series.csv"))
     return out
 
 
-def _sigma_growth(means, label, source):
+def _sigma_growth(rows, plan, label, source):
+    means = seed_means(rows)
     out = []
-    for tau in sorted({t for t, _ in means}):
-        sig = sorted(s for t, s in means if t == tau)
-        d = [means[(tau, s)] for s in sig]
-        if len(sig) < 2:
+    for tau in sorted({t for t, _ in plan}):
+        sig = sorted(g for t, g in plan if t == tau)
+        got = [g for g in sig if (tau, g) in means]
+        if not got:
             continue
-        out.append(Verdict("3", f"D_diff grows with σ ({label}, τ = {tau:g})",
-                           ", ".join(f"σ = {s:g}: {v:.3g}" for s, v in zip(sig, d)), word(increasing(d)), source))
+        d = [means[(tau, g)][0] for g in got]
+        ours = ", ".join(f"σ = {g:g}: {means[(tau, g)][0]:.3g} ({means[(tau, g)][1]}/{plan[(tau, g)]} seeds)"
+                         for g in got)
+        missing = [g for g in sig if g not in got]
+        if missing:
+            ours += "; no complete run at σ = " + ", ".join(f"{g:g}" for g in missing)
+        verdict = "partial" if missing or len(got) < 2 else word(increasing(d))
+        out.append(Verdict("3", f"D_diff grows with σ ({label}, τ = {tau:g})", ours, verdict, source))
     return out
+
+
+def _true(x):
+    return str(x).strip().lower() == "true"
 
 
 def fig3():
     out = []
     rows = _csv("scan_6x6_summary.csv")
     if rows is not None:
-        out += _sigma_growth(seed_means(rows, _retries()), "reduced scan, T = 1e4",
-                             "scan_6x6_summary.csv, retry_*.analysis.json")
+        out += _sigma_growth(rows, planned("configs/reproduce/scan_6x6.toml"), "reduced scan, T = 1e4",
+                             "scan_6x6_summary.csv")
     long = _csv("scan_long_6x6_summary.csv")
+    plan_long = planned("configs/reproduce/scan_long_6x6.toml")
     if long is not None:
-        out += _sigma_growth(seed_means(long), "long scan, T = 1e5", "scan_long_6x6_summary.csv")
+        out += _sigma_growth(long, plan_long, "long scan, T = 1e5", "scan_long_6x6_summary.csv")
     peak = _csv("scan_long_6x6_peak.csv")
     if peak is None:
         out.append(Verdict("3", "D_diff non-monotonic in τ", "—", "not run", "scan_long_6x6_peak.csv"))
+    means = seed_means(long or [])
     for p in peak or []:
-        band = "" if p["lo"] == "nan" else f", seed bootstrap 16–84 %: {float(p['lo']):.2g} … {float(p['hi']):.2g} (interior in {float(p['p_interior']):.0%})"
-        ours = (f"σ = {float(p['adhesion.sigma']):g}: grid maximum at τ = {float(p['x_max']):g}"
-                + (f", τ* = {float(p['estimate']):.2g} in ({float(p['bracket_lo']):g}, {float(p['bracket_hi']):g}){band}; {p['n_runs']} runs"
-                   if p["interior"] == "true" else " (an end of the grid)"))
+        sigma = float(p["adhesion.sigma"])
+        taus = sorted(t for t, g in plan_long if g == sigma)
+        seeds = [means.get((t, sigma), (0, 0))[1] for t in taus]
+        complete_grid = all(n == plan_long[(t, sigma)] for t, n in zip(taus, seeds))
+        interior, frac = _true(p["interior"]), float(p["p_interior"])
+        band = "" if math.isnan(float(p["lo"])) else (f", seed bootstrap 16–84 %: {float(p['lo']):.2g} … "
+                                                       f"{float(p['hi']):.2g}, interior in {frac:.0%} of resamples")
+        ours = (f"σ = {sigma:g}: grid maximum at τ = {float(p['x_max']):g}"
+                + (f", τ* = {float(p['estimate']):.2g} in ({float(p['bracket_lo']):g}, {float(p['bracket_hi']):g}){band}"
+                   if interior else " (an end of the grid)")
+                + "; seeds per τ: " + ", ".join(f"{t:g}: {n}/{plan_long[(t, sigma)]}" for t, n in zip(taus, seeds)))
         out.append(Verdict("3", "D_diff non-monotonic in τ (long scan, T = 1e5)", ours,
-                           word(p["interior"] == "true"), "scan_long_6x6_peak.csv"))
+                           peak_verdict(interior, frac, min(seeds), complete_grid), "scan_long_6x6_peak.csv"))
     return out
 
 
 def figS2():
     out = []
-    for name, label in (("s2_6x6_summary.csv", "T = 2τ"), ("s2_long_6x6_summary.csv", "T = 10τ"),
+    for name, label in (("s2_6x6_summary.csv", "T = 2τ, biased by persistence"), ("s2_long_6x6_summary.csv", "T = 10τ"),
                         ("scan_long_6x6_summary.csv", "T = 10τ")):
         for r in _csv(name) or []:
             sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
@@ -189,7 +227,7 @@ def figS2():
             out.append(Verdict("4", f"β = {S2_PAPER[sigma]} at σ = {sigma:g}, τ = 1e4",
                                f"β = {b:.2f} ({label}, MSD from t = 0)", word(beta_agrees(b, S2_PAPER[sigma])), name))
     w = _json("scan_long_sigma1.1_tau1e4_window.analysis.json")
-    if w is not None:
+    if w is not None and w["complete"]:
         b = w["fit"]["beta"]
         out.append(Verdict("4", f"β = {S2_PAPER[1.1]} at σ = 1.1, τ = 1e4",
                            f"β = {b:.2f} ± {w['fit']['beta_stderr_boot']:.2f} (T = 10τ, time-averaged MSD)",
@@ -197,15 +235,27 @@ def figS2():
     return out
 
 
+def stability_verdict(run_state, complete, T):
+    if run_state == "failed":
+        return "differs"
+    if not complete:
+        return "partial"
+    return "agrees" if T >= T_PAPER else "differs"          # complete but shorter than the paper's T
+
+
 def stability():
-    s = _json("fluid_s15_6x6.analysis.json")
-    st = "production stability: one full-length run at σ = 1.5, τ = 1e3 with the regularised adhesion"
-    if s is None:
-        return [Verdict("5", st, "—", "not run", "fluid_s15_6x6.analysis.json")]
-    full = s["complete"] and s["T"] >= T_PAPER
-    return [Verdict("5", st, f"6 × 6, box 75: {s['run_state']} at T = {s['T']:.0f} (D_diff = {s['D_diff']:.3g}, β = {s['fit']['beta']:.2f})",
-                    "agrees" if full else ("differs" if s["run_state"] == "failed" else "partial"),
-                    "fluid_s15_6x6.analysis.json")]
+    out = []
+    for name, tissue in (("fluid_s15_6x6.analysis.json", "6 × 6, box 75"), ("paper_fluid_s15.analysis.json", "10 × 10, box 75")):
+        s = _json(name)
+        st = f"production stability: a full-length run at σ = 1.5, τ = 1e3 ({tissue}) stays healthy"
+        if s is None:
+            out.append(Verdict("5", st, "—", "not run", name))
+            continue
+        ours = f"{s['run_state']} at T = {s['T']:.0f}"
+        if s["fit"]:
+            ours += f" (D_diff = {s['D_diff']:.3g}, β = {s['fit']['beta']:.2f}, √MSD(T) = {math.sqrt(s['final_msd']) / R:.1f} R)"
+        out.append(Verdict("5", st, ours, stability_verdict(s["run_state"], s["complete"], s["T"]), name))
+    return out
 
 
 def statements():
@@ -213,8 +263,10 @@ def statements():
     s = _json("paper_solid.analysis.json")
     if s is not None:
         r = math.sqrt(s["final_msd"])
-        out.append(Verdict("7", "solid: √MSD(T) < R", f"{r:.2f} < {R:g} at T = {s['T']:.0f}", word(r < R), "paper_solid.analysis.json"))
-    rows = [r for r in _csv("s2_long_6x6_summary.csv") or [] if float(r["adhesion.sigma"]) == 1.5 and float(r["adhesion.tau"]) == 1e4]
+        out.append(Verdict("7", "solid: √MSD(T) < R", f"{r:.2f} < {R:g} at T = {s['T']:.0f}",
+                           _state(s) or word(r < R), "paper_solid.analysis.json"))
+    rows = [r for r in _csv("s2_long_6x6_summary.csv") or []
+            if float(r["adhesion.sigma"]) == 1.5 and float(r["adhesion.tau"]) == 1e4 and int(r["seed"]) == 0]
     st = "τ = 1e4, σ = 1.5: √MSD(T) > 4R"
     if not rows:
         out.append(Verdict("7", st, "—", "not run", "s2_long_6x6_summary.csv"))
@@ -222,8 +274,15 @@ def statements():
         T = _spec_T("configs/reproduce/s2_long_6x6.toml")
         r = math.sqrt(4 * float(rows[0]["D_diff"]) * T)
         out.append(Verdict("7", st, f"√MSD(T) = {r:.1f} = {r / R:.1f} R at T = {T:.0f} (6 × 6; the paper's T = 1.8e5)",
-                           word(r > 4 * R), "s2_long_6x6_summary.csv"))
+                           four_r_verdict(r, T), "s2_long_6x6_summary.csv"))
     return out
+
+
+def four_r_verdict(root_msd, T):
+    """> 4R agrees; below it only at the paper's T differs (MSD still grows at shorter T)."""
+    if root_msd > 4 * R:
+        return "agrees"
+    return "differs" if T >= T_PAPER else "undecided"
 
 
 def all_verdicts():

@@ -83,17 +83,17 @@ mpfield plot runs/scan_long_6x6 --kind heatmap -o docs/figures/fig3_heatmaps_lon
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
 # Fig. S2 at sigma = 1.1, tau = 1e4, T = 10 tau: the time-averaged MSD's exponent
-mpfield analyse "$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s0-*)/out.h5" --window \
-  --json docs/figures/scan_long_sigma1.1_tau1e4_window.analysis.json
+W=$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s0-*)/out.h5
+if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_window.analysis.json; fi
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
-# SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core)
-run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5
+# SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core at 113 steps/s)
+run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a leak): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
 # and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
-run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
+run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
 
 # Sensitivity to the open choices (reduced runs)

@@ -30,9 +30,9 @@ def test_solid_rule_fails_on_each_condition():
     assert not rv.solid_agrees(0.0, 0.99, 0.05, 8.0 ** 2)        # sqrt(MSD) = R is not below R
 
 
-def test_dn_exponent_recovers_a_power_law_from_the_second_half_only():
+def test_dn_exponent_uses_the_second_half_only():
     t = np.linspace(0, 1e5, 101)
-    dn = np.where(t < 5e4, 0.0, 3e-3 * t ** 0.9)                  # nothing in the first half
+    dn = np.where(t < 5e4, 1e-6 * t ** 2, 3e-3 * t ** 0.9)                # a different law in the first half
     assert rv.dn_exponent(t, dn, 1e5) == pytest.approx(0.9, abs=1e-9)
     assert math.isnan(rv.dn_exponent(t, np.zeros_like(t), 1e5))
 
@@ -44,12 +44,43 @@ def test_fluid_rule():
     assert not rv.fluid_agrees(1.0, float("nan"))                # no neighbour changes: not a fluid
 
 
+def _row(tau, sigma, seed, d):
+    return {"adhesion.tau": str(tau), "adhesion.sigma": str(sigma), "seed": str(seed), "D_diff": str(d)}
+
+
 def test_increasing_and_seed_means():
     assert rv.increasing([1, 2, 3]) and not rv.increasing([1, 3, 2]) and not rv.increasing([1])
-    rows = [{"adhesion.tau": "10", "adhesion.sigma": "0.5", "seed": "0", "D_diff": "1"},
-            {"adhesion.tau": "10", "adhesion.sigma": "0.5", "seed": "1", "D_diff": "3"}]
-    assert rv.seed_means(rows) == {(10.0, 0.5): 2.0}
-    assert rv.seed_means(rows[:1], [(10.0, 0.5, 1, 5.0)]) == {(10.0, 0.5): 3.0}   # a retried seed joins
+    assert rv.seed_means([_row(10, 0.5, 0, 1), _row(10, 0.5, 1, 3)]) == {(10.0, 0.5): (2.0, 2)}
+
+
+def test_sigma_growth_is_partial_with_a_missing_point_and_shows_seeds():
+    plan = {(10.0, 0.5): 2, (10.0, 1.1): 2, (10.0, 1.5): 2}
+    rows = [_row(10, 0.5, 0, 1), _row(10, 0.5, 1, 1), _row(10, 1.1, 0, 2), _row(10, 1.5, 1, 3)]
+    (v,) = rv._sigma_growth(rows, plan, "x", "f.csv")
+    assert v.verdict == "agrees" and "(1/2 seeds)" in v.ours and "(2/2 seeds)" in v.ours
+    (v,) = rv._sigma_growth(rows[:3], plan, "x", "f.csv")
+    assert v.verdict == "partial" and "no complete run at σ = 1.5" in v.ours
+    (v,) = rv._sigma_growth(rows[:3] + [_row(10, 1.5, 0, 1.5)], plan, "x", "f.csv")
+    assert v.verdict == "differs"
+
+
+def test_peak_rule_needs_seeds_and_a_sure_bootstrap():
+    nan = float("nan")
+    assert rv.peak_verdict(True, 0.9, 2, True) == "agrees"
+    assert rv.peak_verdict(True, nan, 1, False) == "partial"        # one seed: no bootstrap
+    assert rv.peak_verdict(True, 0.6, 2, True) == "undecided"
+    assert rv.peak_verdict(False, 0.1, 2, True) == "differs"
+    assert rv.peak_verdict(False, 0.1, 2, False) == "partial"
+
+
+def test_stability_and_four_r_rules():
+    assert rv.stability_verdict("complete", True, 180000.0) == "agrees"
+    assert rv.stability_verdict("failed", False, 3654.0) == "differs"     # a leak is a result, not "not run"
+    assert rv.stability_verdict("running", False, 9e4) == "partial"
+    assert rv.stability_verdict("complete", True, 1e4) == "differs"       # configured shorter than the paper
+    assert rv.four_r_verdict(33.0, 1e5) == "agrees"
+    assert rv.four_r_verdict(30.0, 1e5) == "undecided"                   # MSD still grows to the paper's T
+    assert rv.four_r_verdict(30.0, 1.8e5) == "differs"
 
 
 def test_render_escapes_pipes_in_cells():
