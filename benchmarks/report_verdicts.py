@@ -215,23 +215,29 @@ def fig3():
     return out
 
 
+def _beta_row(sigma, betas, label, source):
+    """One S2 row from the betas of the seeds at (sigma, tau = 1e4): judged on their mean."""
+    b = float(np.mean(betas))
+    seeds = "" if len(betas) == 1 else " (mean of seeds " + ", ".join(f"{x:.2f}" for x in betas) + ")"
+    return Verdict("4", f"β = {S2_PAPER[sigma]} at σ = {sigma:g}, τ = 1e4", f"β = {b:.2f}{seeds} ({label})",
+                   word(beta_agrees(b, S2_PAPER[sigma])), source)
+
+
 def figS2():
     out = []
     for name, label in (("s2_6x6_summary.csv", "T = 2τ, biased by persistence"), ("s2_long_6x6_summary.csv", "T = 10τ"),
                         ("scan_long_6x6_summary.csv", "T = 10τ")):
+        by_sigma = {}
         for r in _csv(name) or []:
             sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
-            if tau != 1e4 or sigma not in S2_PAPER or int(r["seed"]) != 0:
-                continue
-            b = float(r["beta"])
-            out.append(Verdict("4", f"β = {S2_PAPER[sigma]} at σ = {sigma:g}, τ = 1e4",
-                               f"β = {b:.2f} ({label}, MSD from t = 0)", word(beta_agrees(b, S2_PAPER[sigma])), name))
-    w = _json("scan_long_sigma1.1_tau1e4_window.analysis.json")
-    if w is not None and w["complete"]:
-        b = w["fit"]["beta"]
-        out.append(Verdict("4", f"β = {S2_PAPER[1.1]} at σ = 1.1, τ = 1e4",
-                           f"β = {b:.2f} ± {w['fit']['beta_stderr_boot']:.2f} (T = 10τ, time-averaged MSD)",
-                           word(beta_agrees(b, S2_PAPER[1.1])), "scan_long_sigma1.1_tau1e4_window.analysis.json"))
+            if tau == 1e4 and sigma in S2_PAPER:
+                by_sigma.setdefault(sigma, []).append(float(r["beta"]))
+        out += [_beta_row(g, b, label + ", MSD from t = 0", name) for g, b in sorted(by_sigma.items())]
+    files = sorted(FIG.glob("scan_long_sigma1.1_tau1e4_s*_window.analysis.json"))
+    done = [json.loads(p.read_text()) for p in files]
+    betas = [w["fit"]["beta"] for w in done if w["complete"] and w["fit"]]
+    if betas:
+        out.append(_beta_row(1.1, betas, "T = 10τ, time-averaged MSD", "scan_long_sigma1.1_tau1e4_s*_window.analysis.json"))
     return out
 
 

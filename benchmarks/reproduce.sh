@@ -82,9 +82,11 @@ esac
 mpfield plot runs/scan_long_6x6 --kind heatmap -o docs/figures/fig3_heatmaps_long.png
 mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.png
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
-# Fig. S2 at sigma = 1.1, tau = 1e4, T = 10 tau: the time-averaged MSD's exponent
-W=$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s0-*)/out.h5
-if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_window.analysis.json; fi
+# Fig. S2 at sigma = 1.1, tau = 1e4, T = 10 tau: the time-averaged MSD's exponent, per seed
+for s in 0 1; do
+  W=$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s${s}-*)/out.h5
+  if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_s${s}_window.analysis.json; fi
+done
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
