@@ -378,51 +378,76 @@ def test_failed_runs_are_retried_only_on_request(tmp_path):
 
 def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path, caplog):
     """A point that leaked is rerun with a larger box (--retry-failed --set box.size=...): bitwise the
-    run of the planned config with that change; recorded in overrides.toml and summary.csv, kept by a
-    re-plan; points not selected, or not failed, keep their config."""
-    from mpfield import simulate
+    run that plan --set box.size=... gives; recorded in overrides.toml and summary.csv, kept by a
+    re-plan; points not selected, or not failed, keep their config; bad options write nothing."""
     from mpfield.config import Config
     from runhelpers import assert_same_datasets
     d = tmp_path / "leaky"
     spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n', base=BASE.replace("size = 40", "size = 24"))
     sweep.plan(spec, d)
     rows = sweep.read_manifest(d)[1]
-    planned = {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}
+    cfgs = lambda: {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}  # noqa: E731
+    planned = cfgs()
     r = invoke("sweep", "run", d, "--quiet")
     assert r.exit_code == 1 and "2 failed" in r.stderr
     assert all("outgrew its 24 x 24 box" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
     skipped = sweep.run(d).outcomes                                        # skipped runs say how to retry
     assert len(skipped) == 2 and all("--retry-failed" in o.message and "--set KEY=VALUE" in o.message for o in skipped)
     for bad, msg in ((["--set", "box.size=40"], "needs --retry-failed"),
-                     (["--retry-failed", "--set", "adhesion.sigma=0.7"], "is swept"),
-                     (["--retry-failed", "--set", "run.seed=3"], "set by the sweep"),
+                     (["--retry-failed", "--set", "adhesion.sigma=0.7"], "only numerical settings"),
+                     (["--retry-failed", "--set", "model.mu=100"], "only numerical settings"),
+                     (["--retry-failed", "--set", "run.seed=3"], "only numerical settings"),
                      (["--retry-failed", "--set", "box.size=-1"], "[box] size = -1 is invalid"),
-                     (["--retry-failed", "--set", "box.size"], "expected KEY=VALUE")):
+                     (["--retry-failed", "--set", "box.size"], "expected KEY=VALUE"),
+                     (["--retry-failed", "--set", "box.size=40", "--jobs", "99"], "--jobs = 99 is invalid"),
+                     (["--retry-failed", "--set", "box.size=40", "--executor", "dask"], "--executor dask needs")):
         r = invoke("sweep", "run", d, *bad, "--quiet")
         assert r.exit_code == 2 and msg in r.stderr and r.stderr.startswith("mpfield: error:"), (bad, r.stderr)
-    assert all((d / "runs" / i / "config.toml").read_text() == t for i, t in planned.items())   # nothing written
-    assert not list(d.rglob("overrides.toml"))
+        assert cfgs() == planned and not list(d.rglob("overrides.toml")), bad          # nothing written
     low, high = rows
-    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.size=40", "--only", "adhesion.sigma=0.5", "--quiet")
+    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.size=40.0", "--only", "adhesion.sigma=0.5", "--quiet")
     assert r.exit_code == 0 and "1 runs: 1 complete" in r.stderr, r.stderr
-    st = {x.id: x.status for x in sweep.read_manifest(d)[1]}
-    assert st == {low.id: "complete", high.id: "failed"}
-    assert (d / "runs" / high.id / "config.toml").read_text() == planned[high.id]
-    direct = tmp_path / "direct.h5"
-    simulate.run(Config.from_toml_text(planned[low.id]).replace({"box.size": 40}), direct, base_dir=d / "runs" / low.id)
-    assert_same_datasets(d / "runs" / low.id / "out.h5", direct)
-    res = sweep.plan(spec, d)                                              # re-plan keeps the change
+    assert {x.id: x.status for x in sweep.read_manifest(d)[1]} == {low.id: "complete", high.id: "failed"}
+    assert cfgs()[high.id] == planned[high.id]
+    assert sweep.spec.run_overrides(d / "runs" / low.id) == {"box.size": 40}          # as validated: an int
+    ref = tmp_path / "ref"                                                  # what planning the change gives
+    sweep.plan(spec, ref, overrides={"box.size": 40})
+    sweep.run_one(ref, 0)
+    assert_same_datasets(d / "runs" / low.id / "out.h5", ref / "runs" / low.id / "out.h5")
+    caplog.clear()
+    res = sweep.plan(spec, d)                                              # re-plan keeps the change, and says so
     assert low.id in res.kept and Config.from_toml(d / "runs" / low.id / "config.toml").box.size == 40
+    assert f"run {low.id} keeps its own box.size=40" in caplog.text
     summary = sweep.analyse(d)
     assert [(x["id"], x["overrides"]) for x in summary.rows] == [(low.id, "box.size=40")]
     assert (d / "summary.csv").read_text().splitlines()[1].endswith(",box.size=40")
-    # a second change merges with the first
-    invoke("sweep", "run", d, "--retry-failed", "--set", "box.size=40", "--quiet")
     caplog.clear()
-    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.leak=0.002", "--quiet")
-    assert r.exit_code == 0                                                # nothing failed: a warning, no change
-    assert "no failed run" in caplog.text and "0.002" not in (d / "runs" / low.id / "config.toml").read_text()
-    assert "leak = 0.002" not in (d / "runs" / low.id / "overrides.toml").read_text()
+    r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.sise=40", "--quiet")   # a typo, checked anyway
+    assert r.exit_code == 2 and "sise" in r.stderr
+
+
+def test_retry_set_merges_and_validates_every_run_before_writing(tmp_path):
+    """A second --set merges with the first; a value invalid for one failed run (box 22 < 2R + 4 lam
+    = 24 for R = 8) writes nothing, even for the run it suits (R = 6: 20)."""
+    d = tmp_path / "two"
+    base = BASE.replace("size = 40", "size = 24")
+    spec = write_spec(tmp_path / "s.toml", '"cells.R" = [6.0, 8.0]\n', base=base)
+    sweep.plan(spec, d)
+    rows = sweep.read_manifest(d)[1]
+    for r in rows:                                   # both failed (a run-time error), nothing run
+        (d / "runs" / r.id / "error.txt").write_text("failed: made up for the test\n")
+    before = {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}
+    with pytest.raises(sweep.ConfigError, match="box.*22"):
+        sweep.override_failed(d, rows, {"box.size": 22})
+    assert {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows} == before
+    assert not list(d.rglob("overrides.toml"))
+    assert sweep.override_failed(d, rows, {"box.size": 40}) == sorted(r.id for r in rows)
+    assert sweep.override_failed(d, rows[:1], {"box.leak": 0.002}) == [rows[0].id]
+    assert sweep.spec.run_overrides(d / "runs" / rows[0].id) == {"box.size": 40, "box.leak": 0.002}
+    assert sweep.spec.run_overrides(d / "runs" / rows[1].id) == {"box.size": 40}
+    from mpfield.config import Config
+    c = Config.from_toml(d / "runs" / rows[0].id / "config.toml")
+    assert (c.box.size, c.box.leak, c.cells.R) == (40, 0.002, 6.0)
 
 
 def test_local_jobs_and_threads_fit_the_cores():

@@ -71,7 +71,8 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     if st == RUNNING:
         return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
     if st == FAILED and not retry_failed:
-        return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again)")
+        return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again; "
+                       "mpfield sweep run DIR --retry-failed --set KEY=VALUE changes a numerical setting first)")
     simulate.set_threads(threads)
     cfg = Config.from_toml(rdir / CONFIG)
     fresh = st == FAILED and out.exists()
@@ -180,31 +181,43 @@ def _index_ranges(indices: list[int]) -> str:
     return ",".join(parts)
 
 
+NUMERICAL_KEYS = ("box.size", "box.leak", "time.substeps", "output.fields_every", "output.checkpoint_seconds")
+
+
 def override_failed(directory, rows: list[Row], overrides: dict) -> list[str]:
-    """Change the config of the failed runs among ``rows`` by ``overrides`` (dotted keys, e.g.
-    ``{"box.size": 75}`` after a leak) before they are retried: each one's config.toml is rewritten
-    and the change recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, the
-    summary lists it). Swept keys, the seed and the output path cannot be changed this way. All runs
-    are validated before any is written. Returns the ids changed."""
-    keys, _ = read_manifest(directory)
+    """Change a numerical setting of the failed runs among ``rows`` (``{"box.size": 75}`` after a
+    leak; only :data:`NUMERICAL_KEYS`, on which no other default depends, so the result equals planning
+    the run with that change) before they are retried: each one's config.toml is rewritten and the
+    change recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, summary.csv
+    lists it). Physical parameters cannot be changed this way: seed means would mix runs of different
+    models. Every run is validated (and the overrides checked on the first selected run, failed or
+    not, so a typo is caught) before any is written. Returns the ids changed."""
     for k in overrides:
-        if k in keys:
-            raise ConfigError(f"--set {k}: {k} is swept in {directory}; a run's swept values are its identity "
-                              "(plan a sweep with the new values instead)")
-        if k in ("run.seed", "output.path"):
-            raise ConfigError(f"--set {k}: a sweep run's {k.split('.')[1]} is set by the sweep and cannot be changed")
+        if k not in NUMERICAL_KEYS:
+            raise ConfigError(f"--set {k}: only numerical settings of a sweep's runs can be changed "
+                              f"({', '.join(NUMERICAL_KEYS)}); a physical parameter changed on some runs would be "
+                              "averaged with the others: plan a new sweep instead")
+    if rows:
+        try:
+            Config.from_toml(run_dir(directory, rows[0].id) / CONFIG).replace(overrides)
+        except ConfigError as e:
+            raise ConfigError(f"--set: {e}") from None
     new = {}
     for r in rows:
         rdir = run_dir(directory, r.id)
         if run_status(rdir) != FAILED:
             continue
         try:
-            new[r.id] = Config.from_toml(rdir / CONFIG).replace(overrides)
+            cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
+            merged = {**run_overrides(rdir), **overrides}
         except ConfigError as e:
-            raise ConfigError(f"--set on run {r.id}: {e}") from None
-    for rid, cfg in new.items():
+            raise ConfigError(f"--set on failed run {r.id}: {e}") from None
+        d = cfg.to_dict()
+        merged = {k: d[k.split(".")[0]][k.split(".")[1]] for k in merged}      # as validated (75.0 -> 75)
+        new[r.id] = (cfg, merged)
+    for rid, (cfg, merged) in new.items():
         rdir = run_dir(directory, rid)
-        write_overrides(rdir, {**run_overrides(rdir), **overrides})
+        write_overrides(rdir, merged)
         _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
     if not new:
         logger.warning("--set %s: no failed run in the selection; nothing changed", format_overrides(overrides))
@@ -221,8 +234,8 @@ def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], li
             todo.append(r)
         elif st == FAILED:
             skipped.append(Outcome(r.id, FAILED, failure_reason(run_dir(directory, r.id))
-                                   + " (use --retry-failed to run it again; add --set KEY=VALUE, e.g. "
-                                     "box.size=75 after a leak, to change its config)"))
+                                   + " (use --retry-failed to run it again, with --set KEY=VALUE to change a "
+                                     "numerical setting first, e.g. --set box.size=N after a leak)"))
         elif st == RUNNING:
             skipped.append(Outcome(r.id, RUNNING, "being written by another process; skipped"))
     return todo, skipped
@@ -310,15 +323,20 @@ def _dask_task(directory: str, run_id: str, threads: int | None, retry_failed: b
     return run_one(directory, run_id, threads=threads or 1, retry_failed=retry_failed, handle_signals=False)
 
 
-def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, retry_failed: bool, done) -> None:
+def _check_dask(scheduler) -> None:
     try:
-        from distributed import Client, as_completed as dask_completed
+        import distributed  # noqa: F401
     except ImportError:
         raise ConfigError("--executor dask needs dask.distributed: pip install 'mpfield[dask]'") from None
-    if not todo:
-        return
     if scheduler is None:
         raise ConfigError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+
+
+def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, retry_failed: bool, done) -> None:
+    if not todo:
+        return
+    _check_dask(scheduler)
+    from distributed import Client, as_completed as dask_completed
     own = not hasattr(scheduler, "submit")
     client = Client(scheduler) if own else scheduler
     token = os.urandom(4).hex()
@@ -359,10 +377,16 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         raise ConfigError(f"--executor {executor!r} is invalid; choose from {', '.join(EXECUTORS)}")
     keys, rows = read_manifest(directory)
     picked = select(directory, only)
+    if overrides and not retry_failed:
+        raise ConfigError("--set changes the config of failed runs and needs --retry-failed; to change "
+                          "every run, edit the spec and plan again")
+    # every option is checked before --set writes anything
+    if jobs is not None and jobs < 1:
+        raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
+    lthreads = local_threads(jobs or 1, threads) if executor == "local" else None
+    if executor == "dask":
+        _check_dask(scheduler)
     if overrides:
-        if not retry_failed:
-            raise ConfigError("--set changes the config of failed runs and needs --retry-failed; to change "
-                              "every run, edit the spec and plan again")
         override_failed(directory, picked, overrides)
     if executor == "slurm":
         return write_sbatch(directory, jobs=jobs, threads=threads, only=only, **(sbatch_options or {}))
@@ -381,7 +405,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     signum = None
     if executor == "local":
         jobs = jobs or 1
-        signum = _run_local(directory, todo, jobs, local_threads(jobs, threads), retry_failed, done)
+        signum = _run_local(directory, todo, jobs, lthreads, retry_failed, done)
     else:
         _run_dask(directory, todo, scheduler, threads, retry_failed, done)
     write_manifest(directory, keys, rows)
@@ -496,6 +520,10 @@ def analyse(directory) -> Summary:
     _atomic_write(directory / SUMMARY_MEAN, _csv_text(h2, [[d[k] for k in h2] for d in means]))
     if missing:
         logger.warning("%d runs are not complete and were left out of %s", len(missing), SUMMARY)
+    changed = [d["id"] for d in out if d["overrides"]]
+    if changed:
+        logger.warning("%d runs ran with their own numerical settings (summary.csv, column overrides): %s",
+                       len(changed), ", ".join(changed))
     return Summary(keys, out, means, missing)
 
 

@@ -263,7 +263,7 @@ def run_overrides(rdir) -> dict:
     p = Path(rdir) / OVERRIDES
     if not p.exists():
         return {}
-    data = read_toml(p)
+    data = read_toml(p, "run overrides file")
     return {f"{t}.{k}": v for t, tab in data.items() for k, v in tab.items()}
 
 
@@ -397,6 +397,10 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
         updated.append(p.id)
+    own = {p.id: run_overrides(run_dir(directory, p.id)) for p in points}
+    for rid, ov in own.items():
+        if ov:
+            logger.warning("run %s keeps its own %s (%s) over the planned values", rid, format_overrides(ov), OVERRIDES)
     ids = {p.id for p in points}
     rd = directory / RUNS
     unlisted = sorted(d.name for d in rd.iterdir() if d.is_dir() and d.name not in ids) if rd.is_dir() else []
