@@ -94,6 +94,7 @@ python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
 run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a leak): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
+python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
 # and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json

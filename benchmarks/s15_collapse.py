@@ -1,0 +1,79 @@
+"""How the full-length sigma = 1.5 run (configs/reproduce/fluid_s15_6x6.toml) stops: replay, bitwise,
+the steps from its previous checkpoint to the failed health check and draw the vanishing cell
+(docs/reproduction.md §5). Run by benchmarks/reproduce.sh after that run has failed:
+
+    python benchmarks/s15_collapse.py [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_collapse.png]
+
+Prints the failure it reproduces (it must be the step and cell of the stored status) and the cell's area and
+phi range along the way; exits 1 if the run did not fail, or the replay does not fail the same way."""
+
+import argparse
+import re
+import sys
+
+import numpy as np
+
+from mpfield import Config
+from mpfield.errors import SimulationError
+from mpfield.io.checkpoint import read_checkpoint
+from mpfield.io.trajectory import open_trajectory
+from mpfield.simulation import Simulation
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="runs/fluid_s15_6x6.h5")
+    ap.add_argument("-o", "--figure", default="docs/figures/fluid_s15_6x6_collapse.png")
+    ap.add_argument("--panels", type=int, default=5)
+    a = ap.parse_args(argv)
+    with open_trajectory(a.out) as tr:
+        status, cfg = tr.status, tr.config
+    m = re.search(r"step (\d+) \(t = [\d.e+-]+\): cell (\d+)", status or "")
+    if not status.startswith("failed") or m is None:
+        print(f"{a.out}: not a failed run with a cell health check ({status!r})", file=sys.stderr)
+        return 1
+    fail_step, cell = int(m.group(1)), int(m.group(2))
+    ck = read_checkpoint(a.out.replace(".h5", ".ckpt.h5.prev"))
+    sim = Simulation.from_state(cfg, ck.state)
+    start = sim.step_index
+    marks = np.linspace(start, fail_step - 1, a.panels).round().astype(int)
+    print(f"replaying steps {start} .. {fail_step} (t = {sim.t:.1f} ..) for cell {cell}")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    Lx, Ly, R2 = cfg.domain.Lx, cfg.domain.Ly, np.pi * cfg.cells.R ** 2
+    fig, axes = plt.subplots(1, a.panels, figsize=(3.0 * a.panels, 3.0))
+    for ax, k in zip(axes, marks):
+        sim.advance(k - sim.step_index)
+        f = sim.fields()
+        c = sim.centres()[cell]
+        sh = (int(Lx / 2 - c[0]), int(Ly / 2 - c[1]))
+        others, mine = np.roll(f.sum(0) - f[cell], sh, (0, 1)), np.roll(f[cell], sh, (0, 1))
+        ax.imshow(others.T, origin="lower", cmap="Greys", vmin=0, vmax=1.2)
+        ax.contourf(mine.T, levels=[0.5, 2], colors=["tab:red"], alpha=0.7)
+        area = sim.areas()[cell] / R2
+        print(f"  t = {sim.t:.1f}: A = {area:.3f} pi R^2, phi in [{f[cell].min():.3f}, {f[cell].max():.3f}], "
+              f"all phi in [{f.min():.3f}, {f.max():.3f}]")
+        ax.set_title(f"t = {sim.t:.0f}: A = {area:.2f} πR²", fontsize=9)
+        ax.set_xlim(Lx / 2 - 25, Lx / 2 + 25)
+        ax.set_ylim(Ly / 2 - 25, Ly / 2 + 25)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    try:
+        sim.advance(fail_step + 1 - sim.step_index)
+    except SimulationError as e:
+        same = f"step {fail_step} " in str(e) and f"cell {cell} " in str(e)
+        print(f"replay: {e} ({'the stored failure, bitwise' if same else 'NOT the stored failure'})")
+    else:
+        same = False
+        print("replay: no failure (NOT the stored run)")
+    fig.suptitle(f"σ = {cfg.adhesion.sigma:g}, τ = {cfg.adhesion.tau:g}: cell {cell} (red, φ > 1/2) before the run "
+                 f"stops at step {fail_step}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(a.figure, dpi=80)
+    print(f"wrote {a.figure}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
