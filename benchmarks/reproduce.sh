@@ -44,16 +44,14 @@ done
 # Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
 mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6
 mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (leaks: see the report)
+# the points that leaked out of the scan's 48-site boxes, rerun in the sweep with larger boxes (docs/reproduction.md §3)
+mpfield sweep run runs/scan_6x6 --retry-failed --set box.size=60 --only adhesion.sigma=1.1 --only adhesion.tau=1000 --jobs "$JOBS" || [ $? -eq 1 ]
+mpfield sweep run runs/scan_6x6 --retry-failed --set box.size=75 --only adhesion.sigma=1.5 --jobs "$JOBS" || [ $? -eq 1 ]
 mpfield sweep analyse runs/scan_6x6
 mpfield plot runs/scan_6x6 --kind heatmap -o docs/figures/fig3_heatmaps.png
 mpfield plot runs/scan_6x6 --kind lines -o docs/figures/figS1_lines.png
 cp runs/scan_6x6/summary.csv docs/figures/scan_6x6_summary.csv
 cp runs/scan_6x6/summary_mean.csv docs/figures/scan_6x6_summary_mean.csv
-# the points that leaked out of the scan's 48-site boxes, rerun with larger boxes (docs/reproduction.md §3)
-run "$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s1-*)/config.toml" --set box.size=60 -o runs/retry_sigma1.1_tau1000_s1_box60.h5
-mpfield analyse runs/retry_sigma1.1_tau1000_s1_box60.h5 --json docs/figures/retry_sigma1.1_tau1000_s1_box60.analysis.json
-run "$(ls -d runs/scan_6x6/runs/sigma1.5_tau1000.0_s0-*)/config.toml" --set box.size=75 -o runs/retry_sigma1.5_tau1000_s0_box75.h5
-mpfield analyse runs/retry_sigma1.5_tau1000_s0_box75.h5 --json docs/figures/retry_sigma1.5_tau1000_s0_box75.analysis.json
 
 # Fig. S2: MSD exponents at tau = 1e4 (reduced: 6 x 6 cells, T = 2e4)
 mpfield sweep plan configs/reproduce/s2_6x6.toml -d runs/s2_6x6
@@ -94,7 +92,7 @@ python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
 run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a leak): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
-python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
+python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
 # and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json

@@ -4,8 +4,8 @@ the steps from its previous checkpoint to the failed health check and draw the v
 
     python benchmarks/s15_collapse.py [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_collapse.png]
 
-Prints the failure it reproduces (it must be the step and cell of the stored status) and the cell's area and
-phi range along the way; exits 1 if the run did not fail, or the replay does not fail the same way."""
+Prints the failure it reproduces (it must be the stored status message, word for word), the cell's area,
+phi range and junction omegas at the panel times and the phi range over every replayed step; exits 1 if the run did not fail, or the replay does not fail the same way."""
 
 import argparse
 import re
@@ -43,8 +43,15 @@ def main(argv=None):
     import matplotlib.pyplot as plt
     Lx, Ly, R2 = cfg.domain.Lx, cfg.domain.Ly, np.pi * cfg.cells.R ** 2
     fig, axes = plt.subplots(1, a.panels, figsize=(3.0 * a.panels, 3.0))
+    lo, hi = np.inf, -np.inf                        # phi range over every replayed step, all cells
+
+    def track(_):
+        nonlocal lo, hi
+        phi = sim.state()["phi"]
+        lo, hi = min(lo, phi.min()), max(hi, phi.max())
+
     for ax, k in zip(axes, marks):
-        sim.advance(k - sim.step_index)
+        sim.advance(k - sim.step_index, on_step=track)
         f = sim.fields()
         c = sim.centres()[cell]
         sh = (int(Lx / 2 - c[0]), int(Ly / 2 - c[1]))
@@ -52,18 +59,21 @@ def main(argv=None):
         ax.imshow(others.T, origin="lower", cmap="Greys", vmin=0, vmax=1.2)
         ax.contourf(mine.T, levels=[0.5, 2], colors=["tab:red"], alpha=0.7)
         area = sim.areas()[cell] / R2
+        p, w = sim.neighbour_pairs(), sim.omega()
+        mine_ = (p == cell).any(axis=1)
         print(f"  t = {sim.t:.1f}: A = {area:.3f} pi R^2, phi in [{f[cell].min():.3f}, {f[cell].max():.3f}], "
-              f"all phi in [{f.min():.3f}, {f.max():.3f}]")
+              f"{mine_.sum()} neighbours, omega on its junctions {np.round(w[mine_], 2).tolist()}")
         ax.set_title(f"t = {sim.t:.0f}: A = {area:.2f} πR²", fontsize=9)
         ax.set_xlim(Lx / 2 - 25, Lx / 2 + 25)
         ax.set_ylim(Ly / 2 - 25, Ly / 2 + 25)
         ax.set_xticks([])
         ax.set_yticks([])
     try:
-        sim.advance(fail_step + 1 - sim.step_index)
+        sim.advance(fail_step + 1 - sim.step_index, on_step=track)
     except SimulationError as e:
-        same = f"step {fail_step} " in str(e) and f"cell {cell} " in str(e)
-        print(f"replay: {e} ({'the stored failure, bitwise' if same else 'NOT the stored failure'})")
+        same = str(e) in status                     # the stored message, word for word (area to 4 digits)
+        print(f"replay: {e} ({'the stored failure' if same else 'NOT the stored failure'})")
+        print(f"phi over every replayed step, all cells: [{lo:.3f}, {hi:.3f}]")
     else:
         same = False
         print("replay: no failure (NOT the stored run)")
