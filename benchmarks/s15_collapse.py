@@ -15,7 +15,7 @@ import numpy as np
 
 from mpfield import Config
 from mpfield.errors import SimulationError
-from mpfield.io.checkpoint import read_checkpoint
+from mpfield.io.checkpoint import previous_path, read_checkpoint
 from mpfield.io.trajectory import open_trajectory
 from mpfield.simulation import Simulation
 
@@ -33,7 +33,7 @@ def main(argv=None):
         print(f"{a.out}: not a failed run with a cell health check ({status!r})", file=sys.stderr)
         return 1
     fail_step, cell = int(m.group(1)), int(m.group(2))
-    ck = read_checkpoint(a.out.replace(".h5", ".ckpt.h5.prev"))
+    ck = read_checkpoint(previous_path(a.out))
     sim = Simulation.from_state(cfg, ck.state)
     start = sim.step_index
     marks = np.linspace(start, fail_step - 1, a.panels).round().astype(int)
