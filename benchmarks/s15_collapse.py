@@ -13,7 +13,6 @@ import sys
 
 import numpy as np
 
-from mpfield import Config
 from mpfield.errors import SimulationError
 from mpfield.io.checkpoint import previous_path, read_checkpoint
 from mpfield.io.trajectory import open_trajectory

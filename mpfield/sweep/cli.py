@@ -14,7 +14,7 @@ from ..config import parse_override
 from ..errors import ConfigError, SchemaError, SimulationError
 from .peak import PEAK, PEAK_COLUMNS, peaks
 from .runner import SweepInterrupted, analyse, run, run_one, select, status
-from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, read_manifest, run_dir,
+from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, run_dir,
                    run_status)
 
 def _errors(fn):
@@ -77,8 +77,9 @@ def plan_cmd(spec, directory, overrides):
 @click.option("--only", "only", multiple=True, metavar="KEY=VALUE",
               help="run only the points with this swept value (or seed=N); repeatable: all must match")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="with --retry-failed: change this config value of the failed runs first (e.g. box.size=75 "
-                   "after a leak); recorded in the run's overrides.toml and summary.csv (repeatable)")
+              help="with --retry-failed: change a numerical setting (box.size, box.leak, time.substeps, "
+                   "output.fields_every, output.checkpoint_seconds) of the failed runs first, e.g. box.size=75 "
+                   "after a leak; recorded in the run's overrides.toml and summary.csv (repeatable)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @_errors
 def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,

@@ -21,8 +21,8 @@ import numpy as np
 from ..config import Config
 from ..errors import ConfigError, MpfieldError, SimulationError
 from ..signals import StopSignals
-from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, OVERRIDES, PEAK,
-                   PENDING, RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
+                   RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
                    failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
                    run_overrides, run_status, write_manifest, write_overrides)
 
@@ -209,12 +209,11 @@ def override_failed(directory, rows: list[Row], overrides: dict) -> list[str]:
             continue
         try:
             cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
-            merged = {**run_overrides(rdir), **overrides}
+            keys = {**run_overrides(rdir), **overrides}
         except ConfigError as e:
             raise ConfigError(f"--set on failed run {r.id}: {e}") from None
         d = cfg.to_dict()
-        merged = {k: d[k.split(".")[0]][k.split(".")[1]] for k in merged}      # as validated (75.0 -> 75)
-        new[r.id] = (cfg, merged)
+        new[r.id] = (cfg, {k: d[k.split(".")[0]][k.split(".")[1]] for k in keys})   # as validated (75.0 -> 75)
     for rid, (cfg, merged) in new.items():
         rdir = run_dir(directory, rid)
         write_overrides(rdir, merged)

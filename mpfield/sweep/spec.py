@@ -373,8 +373,9 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     directory = Path(directory)
     new, kept, updated = [], [], []
     configs = {}                      # id -> the config to write: the point's, plus the run's own overrides
+    own = {p.id: run_overrides(run_dir(directory, p.id)) for p in points}
     for p in points:
-        ov = run_overrides(run_dir(directory, p.id))
+        ov = own[p.id]
         try:
             configs[p.id] = p.config.replace(ov) if ov else p.config
         except ConfigError as e:
@@ -397,7 +398,6 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
         updated.append(p.id)
-    own = {p.id: run_overrides(run_dir(directory, p.id)) for p in points}
     for rid, ov in own.items():
         if ov:
             logger.warning("run %s keeps its own %s (%s) over the planned values", rid, format_overrides(ov), OVERRIDES)
