@@ -393,8 +393,11 @@ def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path
     assert all("outgrew its 24 x 24 box" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
     skipped = sweep.run(d).outcomes                                        # skipped runs say how to retry
     assert len(skipped) == 2 and all("--retry-failed" in o.message and "--set KEY=VALUE" in o.message for o in skipped)
-    for bad, msg in ((["--set", "box.size=40"], "needs --retry-failed"),
-                     (["--retry-failed", "--set", "adhesion.sigma=0.7"], "only numerical settings"),
+    caplog.clear()
+    r = invoke("sweep", "run", d, "--set", "box.size=40", "--quiet")      # without --retry-failed: not the failed
+    assert r.exit_code == 1 and "nothing changed (failed runs change only with --retry-failed)" in caplog.text
+    assert cfgs() == planned and not list(d.rglob("overrides.toml"))
+    for bad, msg in ((["--retry-failed", "--set", "adhesion.sigma=0.7"], "only numerical settings"),
                      (["--retry-failed", "--set", "model.mu=100"], "only numerical settings"),
                      (["--retry-failed", "--set", "run.seed=3"], "only numerical settings"),
                      (["--retry-failed", "--set", "box.size=-1"], "[box] size = -1 is invalid"),
@@ -438,16 +441,43 @@ def test_retry_set_merges_and_validates_every_run_before_writing(tmp_path):
         (d / "runs" / r.id / "error.txt").write_text("failed: made up for the test\n")
     before = {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}
     with pytest.raises(sweep.ConfigError, match="box.*22"):
-        sweep.override_failed(d, rows, {"box.size": 22})
+        sweep.override_runs(d, rows, {"box.size": 22}, retry_failed=True)
     assert {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows} == before
     assert not list(d.rglob("overrides.toml"))
-    assert sweep.override_failed(d, rows, {"box.size": 40}) == sorted(r.id for r in rows)
-    assert sweep.override_failed(d, rows[:1], {"box.leak": 0.002}) == [rows[0].id]
+    assert sweep.override_runs(d, rows, {"box.size": 40}) == []          # failed: only with retry_failed
+    assert not list(d.rglob("overrides.toml"))
+    assert sweep.override_runs(d, rows, {"box.size": 40}, retry_failed=True) == sorted(r.id for r in rows)
+    assert sweep.override_runs(d, rows[:1], {"box.leak": 0.002}, retry_failed=True) == [rows[0].id]
     assert sweep.spec.run_overrides(d / "runs" / rows[0].id) == {"box.size": 40, "box.leak": 0.002}
     assert sweep.spec.run_overrides(d / "runs" / rows[1].id) == {"box.size": 40}
     from mpfield.config import Config
     c = Config.from_toml(d / "runs" / rows[0].id / "config.toml")
     assert (c.box.size, c.box.leak, c.cells.R) == (40, 0.002, 6.0)
+
+
+def test_set_changes_the_runs_not_started_and_never_a_started_one(tmp_path, caplog):
+    """A point known to need a larger box gets it before it runs (sweep run --set, no --retry-failed):
+    its config.toml becomes the one plan --set gives, recorded in overrides.toml; a complete run and
+    one that has a checkpoint (started) keep theirs."""
+    d, ref = tmp_path / "pend", tmp_path / "ref"
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n')
+    sweep.plan(spec, d)
+    sweep.plan(spec, ref, overrides={"box.size": 48})
+    done, todo = sweep.read_manifest(d)[1]
+    text = lambda root, r: (root / "runs" / r.id / "config.toml").read_text()  # noqa: E731
+    assert sweep.run_one(d, done.id).status == "complete"
+    planned_done = text(d, done)
+    ckpt = d / "runs" / todo.id / "out.ckpt.h5"
+    ckpt.write_bytes(b"")                                # as if started: never changed under a resume
+    assert sweep.override_runs(d, [done, todo], {"box.size": 48}) == []
+    ckpt.unlink()
+    r = invoke("sweep", "run", d, "--set", "box.size=48", "--quiet")
+    assert r.exit_code == 0 and "2 runs: 2 complete" in r.stderr, r.stderr
+    assert "--set box.size=48: 1 not-started runs changed" in caplog.text
+    assert text(d, done) == planned_done and not (d / "runs" / done.id / "overrides.toml").exists()
+    assert text(d, todo) == text(ref, todo)              # what planning the change gives
+    assert sweep.spec.run_overrides(d / "runs" / todo.id) == {"box.size": 48}
+    assert [x["overrides"] for x in sweep.analyse(d).rows] == ["", "box.size=48"]
 
 
 def test_local_jobs_and_threads_fit_the_cores():

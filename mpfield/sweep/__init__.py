@@ -9,8 +9,8 @@ A sweep directory ``DIR`` holds::
     DIR/runs/<id>/config.toml  the resolved, validated config of one point (output.path = out.h5)
     DIR/runs/<id>/out.h5       its trajectory; out.ckpt.h5 its checkpoint; out.h5.lock its lock
     DIR/runs/<id>/error.txt    why the run could not start (a config error at run time), if so
-    DIR/runs/<id>/overrides.toml  numerical settings changed on this failed run before a retry
-                               (``run --retry-failed --set``), kept on re-plan
+    DIR/runs/<id>/overrides.toml  numerical settings changed on this run before it started or before
+                               a retry (``run --set``, ``run --retry-failed --set``), kept on re-plan
     DIR/summary.csv            one row per complete run (``analyse``)
     DIR/summary_mean.csv       averages over seeds with standard errors (``analyse``)
     DIR/sweep.sbatch           the SLURM job array (``run --executor slurm``)
@@ -29,7 +29,7 @@ curve), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
 
 from ..errors import ConfigError
 from .runner import (NUMERICAL_KEYS, Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads,
-                     override_failed, run, run_one, select, status, summarise_run, write_sbatch)
+                     override_runs, run, run_one, select, status, summarise_run, write_sbatch)
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
                    refresh_manifest, round_sig, run_dir, run_status, write_manifest)
@@ -37,7 +37,7 @@ from .peak import PEAK, Peak, locate_peak, peaks
 from .cli import sweep_cli
 
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",
-           "override_failed", "NUMERICAL_KEYS",
+           "override_runs", "NUMERICAL_KEYS",
            "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
            "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
            "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",

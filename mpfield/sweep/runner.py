@@ -20,6 +20,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ConfigError, MpfieldError, SimulationError
+from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
                    RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
@@ -184,14 +185,16 @@ def _index_ranges(indices: list[int]) -> str:
 NUMERICAL_KEYS = ("box.size", "box.leak", "time.substeps", "output.fields_every", "output.checkpoint_seconds")
 
 
-def override_failed(directory, rows: list[Row], overrides: dict) -> list[str]:
-    """Change a numerical setting of the failed runs among ``rows`` (``{"box.size": 75}`` after a
-    leak; only :data:`NUMERICAL_KEYS`, on which no other default depends, so the result equals planning
-    the run with that change) before they are retried: each one's config.toml is rewritten and the
-    change recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, summary.csv
-    lists it). Physical parameters cannot be changed this way: seed means would mix runs of different
-    models. Every run is validated (and the overrides checked on the first selected run, failed or
-    not, so a typo is caught) before any is written. Returns the ids changed."""
+def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: bool = False) -> list[str]:
+    """Change a numerical setting of the runs among ``rows`` that have not started (``{"box.size": 75}``
+    for a point known to need a larger box) and, with ``retry_failed``, of the failed ones (after a
+    leak), before they run. Only :data:`NUMERICAL_KEYS`, on which no other default depends, so the
+    result equals planning the run with that change; each run's config.toml is rewritten and the change
+    recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, summary.csv lists
+    it). Runs in progress or complete keep their config: a changed box or step mid-run would not be
+    the run that a resume continues. Physical parameters cannot be changed this way: seed means would
+    mix runs of different models. Every run is validated (and the overrides checked on the first
+    selected run, whatever its state, so a typo is caught) before any is written. Returns the ids changed."""
     for k in overrides:
         if k not in NUMERICAL_KEYS:
             raise ConfigError(f"--set {k}: only numerical settings of a sweep's runs can be changed "
@@ -202,26 +205,31 @@ def override_failed(directory, rows: list[Row], overrides: dict) -> list[str]:
             Config.from_toml(run_dir(directory, rows[0].id) / CONFIG).replace(overrides)
         except ConfigError as e:
             raise ConfigError(f"--set: {e}") from None
+    changeable = (PENDING, FAILED) if retry_failed else (PENDING,)
     new = {}
     for r in rows:
         rdir = run_dir(directory, r.id)
-        if run_status(rdir) != FAILED:
+        st = run_status(rdir)
+        if st not in changeable or (st == PENDING and checkpoint_path(rdir / OUT).exists()):
             continue
         try:
             cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
             keys = {**run_overrides(rdir), **overrides}
         except ConfigError as e:
-            raise ConfigError(f"--set on failed run {r.id}: {e}") from None
+            raise ConfigError(f"--set on {st} run {r.id}: {e}") from None
         d = cfg.to_dict()
         new[r.id] = (cfg, {k: d[k.split(".")[0]][k.split(".")[1]] for k in keys})   # as validated (75.0 -> 75)
     for rid, (cfg, merged) in new.items():
         rdir = run_dir(directory, rid)
         write_overrides(rdir, merged)
         _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
+    which = "not-started or failed" if retry_failed else "not-started"
     if not new:
-        logger.warning("--set %s: no failed run in the selection; nothing changed", format_overrides(overrides))
+        hint = "" if retry_failed else " (failed runs change only with --retry-failed)"
+        logger.warning("--set %s: no %s run in the selection; nothing changed%s",
+                       format_overrides(overrides), which, hint)
     else:
-        logger.info("--set %s: %d failed runs changed", format_overrides(overrides), len(new))
+        logger.info("--set %s: %d %s runs changed", format_overrides(overrides), len(new), which)
     return sorted(new)
 
 
@@ -365,8 +373,9 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     """Run every run of a planned sweep that is not complete (local / dask), or write the SLURM
     array script (slurm, returns its path; nothing is submitted). ``only`` (e.g.
     ``{"adhesion.sigma": 1.1}``) restricts both to the matching runs (:func:`select`), in manifest order;
-    the report (statuses, failures) then covers the selection only. ``overrides`` (with
-    ``retry_failed`` only) change the config of the selected failed runs first (:func:`override_failed`).
+    the report (statuses, failures) then covers the selection only. ``overrides`` change
+    a numerical setting of the selected runs that have not started and, with ``retry_failed``, of
+    the failed ones, first (:func:`override_runs`).
 
     ``on_finished(outcome)`` is called in the coordinator after each attempted run; the manifest is
     rewritten (atomically) after each. Raises SweepInterrupted after a SIGTERM/SIGINT (local).
@@ -376,9 +385,6 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         raise ConfigError(f"--executor {executor!r} is invalid; choose from {', '.join(EXECUTORS)}")
     keys, rows = read_manifest(directory)
     picked = select(directory, only)
-    if overrides and not retry_failed:
-        raise ConfigError("--set changes the config of failed runs and needs --retry-failed; to change "
-                          "every run, edit the spec and plan again")
     # every option is checked before --set writes anything
     if jobs is not None and jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
@@ -386,7 +392,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     if executor == "dask":
         _check_dask(scheduler)
     if overrides:
-        override_failed(directory, picked, overrides)
+        override_runs(directory, picked, overrides, retry_failed=retry_failed)
     if executor == "slurm":
         return write_sbatch(directory, jobs=jobs, threads=threads, only=only, **(sbatch_options or {}))
     todo, outcomes = _todo(directory, picked, retry_failed)

@@ -26,7 +26,7 @@ SEED_KEY = "seeds"
 MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.csv"
 PEAK = "peak.csv"                  # mpfield.sweep.peak.peaks
 SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
-OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --retry-failed --set), kept on re-plan
+OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set), kept on re-plan
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
@@ -277,7 +277,7 @@ def write_overrides(rdir, ov: dict) -> None:
     for k, v in sorted(ov.items()):
         t, key = k.split(".", 1)
         tables.setdefault(t, {})[key] = v
-    _atomic_write(Path(rdir) / OVERRIDES, "# written by mpfield sweep run --retry-failed --set; kept on re-plan\n"
+    _atomic_write(Path(rdir) / OVERRIDES, "# written by mpfield sweep run --set; kept on re-plan\n"
                   + dump_toml(tables))
 
 
