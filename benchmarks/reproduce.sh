@@ -63,6 +63,9 @@ cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
 # Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across sessions
 mpfield sweep plan configs/reproduce/scan_long_6x6.toml -d runs/scan_long_6x6
 mpfield sweep run runs/scan_long_6x6 --only adhesion.sigma=1.1 --only seed=0 --jobs "$JOBS" || [ $? -eq 1 ]   # tau* first
+mpfield sweep plan configs/reproduce/s2_long_6x6.toml -d runs/s2_long_6x6
+# sigma = 1.5 gets the larger box before it starts (at tau = 1e3 it leaked out of 60: docs/reproduction.md §3)
+mpfield sweep run runs/s2_long_6x6 --set box.size=75 --only adhesion.sigma=1.5 --jobs 1 --threads "$JOBS" || [ $? -eq 1 ]
 for k in scan_long s2_long; do
   mpfield sweep plan configs/reproduce/${k}_6x6.toml -d runs/${k}_6x6
   mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: some points failed (leaks are reported); anything else stops
