@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import sys
 import tomllib
 from dataclasses import dataclass
@@ -233,11 +234,14 @@ def figS2():
             if tau == 1e4 and sigma in S2_PAPER:
                 by_sigma.setdefault(sigma, []).append(float(r["beta"]))
         out += [_beta_row(g, b, label + ", MSD from t = 0", name) for g, b in sorted(by_sigma.items())]
-    files = sorted(FIG.glob("scan_long_sigma1.1_tau1e4_s*_window.analysis.json"))
-    done = [json.loads(p.read_text()) for p in files]
-    betas = [w["fit"]["beta"] for w in done if w["complete"] and w["fit"]]
-    if betas:
-        out.append(_beta_row(1.1, betas, "T = 10τ, time-averaged MSD", "scan_long_sigma1.1_tau1e4_s*_window.analysis.json"))
+    for prefix in ("scan_long", "s2_long"):                 # T = 10τ, the time-averaged MSD, per sigma
+        by_sigma = {}
+        for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
+            sigma, w = float(re.match(rf"{prefix}_sigma([\d.]+)_tau", p.name).group(1)), json.loads(p.read_text())
+            if w["complete"] and w["fit"] and sigma in S2_PAPER:
+                by_sigma.setdefault(sigma, []).append(w["fit"]["beta"])
+        out += [_beta_row(g, b, "T = 10τ, time-averaged MSD", f"{prefix}_sigma{g:g}_tau1e4_s*_window.analysis.json")
+                for g, b in sorted(by_sigma.items())]
     return out
 
 

@@ -88,6 +88,11 @@ for s in 0 1; do
   W=$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s${s}-*)/out.h5
   if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_s${s}_window.analysis.json; fi
 done
+# ... and at the other sigma of Fig. S2 (s2_long_6x6.toml, seed 0)
+for g in 0.9 1.3 1.5; do
+  W=$(ls -d runs/s2_long_6x6/runs/sigma${g}_tau10000.0_s0-*)/out.h5
+  if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/s2_long_sigma${g}_tau1e4_s0_window.analysis.json; fi
+done
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
