@@ -85,13 +85,15 @@ mpfield plot runs/scan_long_6x6 --kind lines -o docs/figures/figS1_lines_long.pn
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd_long.png
 # Fig. S2 at sigma = 1.1, tau = 1e4, T = 10 tau: the time-averaged MSD's exponent, per seed
 for s in 0 1; do
-  W=$(ls -d runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s${s}-*)/out.h5
-  if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_s${s}_window.analysis.json; fi
+  for W in runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s${s}-*/out.h5; do
+    if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_s${s}_window.analysis.json; fi
+  done
 done
 # ... and at the other sigma of Fig. S2 (s2_long_6x6.toml, seed 0)
 for g in 0.9 1.3 1.5; do
-  W=$(ls -d runs/s2_long_6x6/runs/sigma${g}_tau10000.0_s0-*)/out.h5
-  if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/s2_long_sigma${g}_tau1e4_s0_window.analysis.json; fi
+  for W in runs/s2_long_6x6/runs/sigma${g}_tau10000.0_s0-*/out.h5; do
+    if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/s2_long_sigma${g}_tau1e4_s0_window.analysis.json; fi
+  done
 done
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)

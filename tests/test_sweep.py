@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -467,10 +468,21 @@ def test_set_changes_the_runs_not_started_and_never_a_started_one(tmp_path, capl
     text = lambda root, r: (root / "runs" / r.id / "config.toml").read_text()  # noqa: E731
     assert sweep.run_one(d, done.id).status == "complete"
     planned_done = text(d, done)
-    ckpt = d / "runs" / todo.id / "out.ckpt.h5"
-    ckpt.write_bytes(b"")                                # as if started: never changed under a resume
-    assert sweep.override_runs(d, [done, todo], {"box.size": 48}) == []
-    ckpt.unlink()
+    rdir = d / "runs" / todo.id
+    other = f"{os.getppid()} {socket.gethostname()}\n"  # a live process that is not this one
+    for started, status in (({"out.h5": b""}, "interrupted"),                 # unreadable output, no writer
+                            ({"out.h5.lock": other.encode()}, "running"),     # another process took it
+                            ({"out.ckpt.h5": b""}, "pending")):               # a checkpoint alone: kept too
+        for name, data in started.items():
+            (rdir / name).write_bytes(data)
+        assert sweep.run_status(rdir) == status
+        caplog.clear()
+        assert sweep.override_runs(d, [done, todo], {"box.size": 48}) == [], status
+        assert text(d, todo) == text(ref, todo).replace("size = 48", "size = 40") != text(ref, todo)
+        assert f"1 complete, 1 {status}: they keep their config" in caplog.text
+        for name in started:
+            (rdir / name).unlink()
+        assert holder(rdir / "out.h5") is None
     r = invoke("sweep", "run", d, "--set", "box.size=48", "--quiet")
     assert r.exit_code == 0 and "2 runs: 2 complete" in r.stderr, r.stderr
     assert "--set box.size=48: 1 not-started runs changed" in caplog.text

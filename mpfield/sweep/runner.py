@@ -61,25 +61,29 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     alone unless ``retry_failed`` (then started afresh). A run held by a live process is skipped.
     """
     from .. import simulate
-    from ..io.lock import holder
+    from ..io.lock import acquire, holder, release
     directory = Path(directory)
     row = _row(directory, index_or_id)
     rdir = run_dir(directory, row.id)
     out = rdir / OUT
-    st = run_status(rdir)
-    if st == COMPLETE:
-        return Outcome(row.id, COMPLETE, "already complete")
-    if st == RUNNING:
+    if run_status(rdir) == RUNNING:
         return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
-    if st == FAILED and not retry_failed:
-        return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again; "
-                       "mpfield sweep run DIR --retry-failed --set KEY=VALUE changes a numerical setting first)")
     simulate.set_threads(threads)
-    cfg = Config.from_toml(rdir / CONFIG)
-    fresh = st == FAILED and out.exists()
-    (rdir / ERROR).unlink(missing_ok=True)
-    command = f"mpfield sweep run-one {directory} {row.index}"
     try:
+        acquire(out)                 # before reading the config: sweep run --set rewrites it under this lock
+    except ConfigError as e:
+        return Outcome(row.id, RUNNING, str(e))
+    try:
+        st = run_status(rdir)        # under the lock (ours does not count)
+        if st == COMPLETE:
+            return Outcome(row.id, COMPLETE, "already complete")
+        if st == FAILED and not retry_failed:
+            return Outcome(row.id, FAILED, failure_reason(rdir) + " (use --retry-failed to run it again; "
+                           "mpfield sweep run DIR --retry-failed --set KEY=VALUE changes a numerical setting first)")
+        cfg = Config.from_toml(rdir / CONFIG)
+        fresh = st == FAILED and out.exists()
+        (rdir / ERROR).unlink(missing_ok=True)
+        command = f"mpfield sweep run-one {directory} {row.index}"
         simulate.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
                      handle_signals=handle_signals, on_progress=on_progress)
     except simulate.RunInterrupted as e:
@@ -87,10 +91,10 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     except SimulationError as e:
         return Outcome(row.id, FAILED, str(e))
     except ConfigError as e:
-        if holder(out) is not None:
-            return Outcome(row.id, RUNNING, str(e))
         _atomic_write(rdir / ERROR, f"{e}\n")
         return Outcome(row.id, FAILED, str(e))
+    finally:
+        release(out)
     return Outcome(row.id, COMPLETE, "")
 
 
@@ -205,31 +209,46 @@ def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: 
             Config.from_toml(run_dir(directory, rows[0].id) / CONFIG).replace(overrides)
         except ConfigError as e:
             raise ConfigError(f"--set: {e}") from None
+    from ..io.lock import acquire, release
     changeable = (PENDING, FAILED) if retry_failed else (PENDING,)
-    new = {}
-    for r in rows:
-        rdir = run_dir(directory, r.id)
-        st = run_status(rdir)
-        if st not in changeable or (st == PENDING and checkpoint_path(rdir / OUT).exists()):
-            continue
-        try:
-            cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
-            keys = {**run_overrides(rdir), **overrides}
-        except ConfigError as e:
-            raise ConfigError(f"--set on {st} run {r.id}: {e}") from None
-        d = cfg.to_dict()
-        new[r.id] = (cfg, {k: d[k.split(".")[0]][k.split(".")[1]] for k in keys})   # as validated (75.0 -> 75)
-    for rid, (cfg, merged) in new.items():
-        rdir = run_dir(directory, rid)
-        write_overrides(rdir, merged)
-        _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
+    new, held, skipped = {}, [], {}
+    try:
+        for r in rows:
+            rdir = run_dir(directory, r.id)
+            st = run_status(rdir)
+            if st in changeable:
+                try:
+                    held.append(acquire(rdir / OUT))   # no run_one can start it while it is rewritten
+                except ConfigError:
+                    st = RUNNING
+                else:
+                    st = run_status(rdir)              # again, under the lock (ours does not count)
+            if st not in changeable or (st == PENDING and checkpoint_path(rdir / OUT).exists()):
+                skipped[st] = skipped.get(st, 0) + 1
+                continue
+            try:
+                cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
+                keys = {**run_overrides(rdir), **overrides}
+            except ConfigError as e:
+                raise ConfigError(f"--set on {st} run {r.id}: {e}") from None
+            d = cfg.to_dict()
+            new[r.id] = (cfg, {k: d[k.split(".")[0]][k.split(".")[1]] for k in keys})   # as validated (75.0 -> 75)
+        for rid, (cfg, merged) in new.items():
+            rdir = run_dir(directory, rid)
+            _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
+            write_overrides(rdir, merged)
+    finally:
+        for lock in held:
+            release(lock.with_suffix(""))
     which = "not-started or failed" if retry_failed else "not-started"
+    kept = ", ".join(f"{n} {st}" for st, n in sorted(skipped.items()))
     if not new:
-        hint = "" if retry_failed else " (failed runs change only with --retry-failed)"
-        logger.warning("--set %s: no %s run in the selection; nothing changed%s",
-                       format_overrides(overrides), which, hint)
+        hint = " (failed runs change only with --retry-failed)" if FAILED in skipped and not retry_failed else ""
+        logger.warning("--set %s: no %s run in the selection (%s: they keep their config); nothing changed%s",
+                       format_overrides(overrides), which, kept or "none selected", hint)
     else:
-        logger.info("--set %s: %d %s runs changed", format_overrides(overrides), len(new), which)
+        logger.info("--set %s: %d %s runs changed: %s%s", format_overrides(overrides), len(new), which,
+                    ", ".join(sorted(new)), f" ({kept} kept their config)" if kept else "")
     return sorted(new)
 
 
@@ -394,7 +413,8 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     if overrides:
         override_runs(directory, picked, overrides, retry_failed=retry_failed)
     if executor == "slurm":
-        return write_sbatch(directory, jobs=jobs, threads=threads, only=only, **(sbatch_options or {}))
+        return write_sbatch(directory, jobs=jobs, threads=threads, only=only,
+                            **{"retry_failed": retry_failed, **(sbatch_options or {})})
     todo, outcomes = _todo(directory, picked, retry_failed)
     for o in outcomes:
         logger.warning("%s: %s: %s", o.id, o.status, o.message)
@@ -494,7 +514,7 @@ def _sem(x: np.ndarray) -> float:
 
 def analyse(directory) -> Summary:
     """Analyse every complete run; write DIR/summary.csv (one row per run, with the config changes
-    of a retried run in its ``overrides`` column) and DIR/summary_mean.csv
+    of a run that changed its numerical settings (``run --set``) in its ``overrides`` column) and DIR/summary_mean.csv
     (mean over seeds and its standard error std/sqrt(n), NaN for a single seed). A DIR/peak.csv
     (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary."""
     directory = Path(directory)

@@ -231,13 +231,17 @@ def run_status(rdir) -> str:
     from ..io.trajectory import open_trajectory
     rdir = Path(rdir)
     out = rdir / OUT
+
+    def locked() -> bool:                # by another process: this one's own lock is not a writer
+        h = holder(out)
+        return h is not None and h != os.getpid()
     if out.exists():
         try:
             with open_trajectory(out) as tr:
                 return tr.run_state
         except (SchemaError, OSError, KeyError):
-            return RUNNING if holder(out) is not None else INTERRUPTED
-    if holder(out) is not None:
+            return RUNNING if locked() else INTERRUPTED
+    if locked():
         return RUNNING
     return FAILED if (rdir / ERROR).exists() else PENDING
 
