@@ -103,6 +103,7 @@ run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
 python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
+python -u benchmarks/s15_mechanism.py -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
 # and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
