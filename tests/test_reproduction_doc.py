@@ -20,11 +20,10 @@ def _script_lines():
         m = re.match(r"\s*for (\w+) in ([^;]+); do", line)
         if m:
             loops[m.group(1)] = m.group(2).split()
-        var = next((v for v in re.finditer(r"\$\{?(\w+)\}?", line) if v.group(1) in loops), None)
-        if var:
-            yield from (line.replace(var.group(0), v) for v in loops[var.group(1)])
-        else:
-            yield line
+        lines = [line]
+        for name, values in loops.items():     # every loop variable of the line (nested loops: all values)
+            lines = [re.sub(rf"\$\{{?{name}\b\}}?", v, ln) for ln in lines for v in values]
+        yield from dict.fromkeys(lines)
 
 
 def _named_configs():
