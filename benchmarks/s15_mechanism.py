@@ -56,7 +56,7 @@ def replay(cfg, state, cell: int, t_end: float, label: str):
         print(f"  t = {ts[k]:.0f}: A = {area[k]:.3f} pi R^2, phi_max = {top[k]:.3f}")
     print(f"  end t = {ts[-1]:.1f}: A = {area[-1]:.3f} pi R^2, phi_max = {top[-1]:.3f}: "
           f"{ending if ending else 'survives'}")
-    return np.array(ts), np.array(area), ending, sim.step_index
+    return np.array(ts), np.array(area), ending
 
 
 def main(argv=None):
@@ -103,7 +103,7 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(5.5, 3.2))
-    for (name, (ts, area, end, _)), style in zip(runs.items(), ("-", "--", ":", "-.", (0, (5, 1)))):
+    for (name, (ts, area, end)), style in zip(runs.items(), ("-", "--", ":", "-.", (0, (5, 1)))):
         ax.plot(ts, area, linestyle=style, label=f"{name}: {'fails' if end else 'survives'}")
     ax.axvline(t_fail, color="grey", lw=0.8)
     ax.set_xlabel("t")

@@ -218,7 +218,8 @@ def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: 
             st = run_status(rdir)
             if st in changeable:
                 try:
-                    held.append(acquire(rdir / OUT))   # no run_one can start it while it is rewritten
+                    acquire(rdir / OUT)                # no run_one can start it while it is rewritten
+                    held.append(rdir / OUT)
                 except ConfigError:
                     st = RUNNING
                 else:
@@ -238,8 +239,8 @@ def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: 
             _atomic_write(rdir / CONFIG, cfg.to_toml(include_output_path=True))
             write_overrides(rdir, merged)
     finally:
-        for lock in held:
-            release(lock.with_suffix(""))
+        for out in held:
+            release(out)
     which = "not-started or failed" if retry_failed else "not-started"
     kept = ", ".join(f"{n} {st}" for st, n in sorted(skipped.items()))
     if not new:
