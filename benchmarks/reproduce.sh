@@ -96,6 +96,14 @@ for g in 0.9 1.3 1.5; do
   done
 done
 
+# Section 7, 4R at the paper's T: the sigma = 1.5, tau = 1e4 point continued from T = 1e5 to 1.8e5 (a copy,
+# resumed with the longer duration, the one change a resume accepts; about 1 h on one core at box 75)
+for S15 in runs/s2_long_6x6/runs/sigma1.5_tau10000.0_s0-*; do
+  [ -f runs/s2_s15_T18e4.h5 ] || { cp "$S15/out.h5" runs/s2_s15_T18e4.h5; cp "$S15/out.ckpt.h5" runs/s2_s15_T18e4.ckpt.h5; }
+  mpfield run "$S15/config.toml" --set time.duration=180000 -o runs/s2_s15_T18e4.h5 --resume
+  mpfield analyse runs/s2_s15_T18e4.h5 --json docs/figures/s2_s15_T18e4.analysis.json
+done
+
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
 # SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core at 113 steps/s)
