@@ -19,20 +19,28 @@ from mpfield.io.trajectory import open_trajectory
 from mpfield.simulation import Simulation
 
 
+def failed_run(out):
+    """(status, config, failed step, its t, cell, previous checkpoint) of a run stopped by a cell health
+    check, or None (with the reason on stderr) if ``out`` is not such a run. Also used by s15_mechanism.py."""
+    with open_trajectory(out) as tr:
+        status, cfg = tr.status, tr.config
+    m = re.search(r"step (\d+) \(t = ([\d.e+-]+)\): cell (\d+)", status or "")
+    if not (status or "").startswith("failed") or m is None:
+        print(f"{out}: not a failed run with a cell health check ({status!r})", file=sys.stderr)
+        return None
+    return status, cfg, int(m.group(1)), float(m.group(2)), int(m.group(3)), read_checkpoint(previous_path(out))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/fluid_s15_6x6.h5")
     ap.add_argument("-o", "--figure", default="docs/figures/fluid_s15_6x6_collapse.png")
     ap.add_argument("--panels", type=int, default=5)
     a = ap.parse_args(argv)
-    with open_trajectory(a.out) as tr:
-        status, cfg = tr.status, tr.config
-    m = re.search(r"step (\d+) \(t = [\d.e+-]+\): cell (\d+)", status or "")
-    if not status.startswith("failed") or m is None:
-        print(f"{a.out}: not a failed run with a cell health check ({status!r})", file=sys.stderr)
+    run = failed_run(a.out)
+    if run is None:
         return 1
-    fail_step, cell = int(m.group(1)), int(m.group(2))
-    ck = read_checkpoint(previous_path(a.out))
+    status, cfg, fail_step, _, cell, ck = run
     sim = Simulation.from_state(cfg, ck.state)
     start = sim.step_index
     marks = np.linspace(start, fail_step - 1, a.panels).round().astype(int)

@@ -23,15 +23,13 @@ health-check message, or survival to ``--extra`` time units past the stored fail
 run did not fail or the ``as run`` replay does not fail at the stored step."""
 
 import argparse
-import re
 import sys
 
 import numpy as np
 
 from mpfield.errors import SimulationError
-from mpfield.io.checkpoint import previous_path, read_checkpoint
-from mpfield.io.trajectory import open_trajectory
 from mpfield.simulation import Simulation
+from s15_collapse import failed_run        # benchmarks/ is on sys.path when this script runs
 
 CHUNK = 5.0           # time units between samples of the cell
 
@@ -65,14 +63,10 @@ def main(argv=None):
     ap.add_argument("-o", "--figure", default="docs/figures/fluid_s15_6x6_mechanism.png")
     ap.add_argument("--extra", type=float, default=500.0, help="time units past the stored failure")
     a = ap.parse_args(argv)
-    with open_trajectory(a.out) as tr:
-        status, cfg = tr.status, tr.config
-    m = re.search(r"step (\d+) \(t = ([\d.e+-]+)\): cell (\d+)", status or "")
-    if not (status or "").startswith("failed") or m is None:
-        print(f"{a.out}: not a failed run with a cell health check ({status!r})", file=sys.stderr)
+    run = failed_run(a.out)
+    if run is None:
         return 1
-    fail_step, t_fail, cell = int(m.group(1)), float(m.group(2)), int(m.group(3))
-    ck = read_checkpoint(previous_path(a.out))
+    status, cfg, fail_step, t_fail, cell, ck = run
     t0 = Simulation.from_state(cfg, ck.state).t
     print(f"replays from t = {t0:.1f} (previous checkpoint); stored failure at t = {t_fail} (step {fail_step}), "
           f"cell {cell}; D_phi = {cfg.model.D_phi}")
