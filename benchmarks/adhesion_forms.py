@@ -1,7 +1,8 @@
 """SI check of docs/reproduction.md: which adhesion forms survive constant omega (issue 6, item 5).
 
 Relaxed 4 x 4 tissue (60 x 52, box 48, 300 time units at omega = 0 from the hexagonal start), then
-every pair at a constant omega for ``--T`` time units (MODEL §2 measured at T = 300), for each form.
+every pair at a constant omega for ``--T`` time units (MODEL §2 measured at T = 300), for each form
+(and the linear form once more with the leak check relaxed to box.leak = 0.5).
 A run "fails" when a health check stops it (NaN, phi outside [-0.5, 1.5], area, leak); the time of
 failure is reported. Prints and optionally writes JSON.
 
@@ -30,8 +31,9 @@ def base(**over):
     return Config.from_dict(d)
 
 
-def trial(state, form, omega, T, substeps):
-    cfg = base(adhesion={"form": form, "mean": omega}, time={"substeps": substeps})
+def trial(state, form, omega, T, substeps, leak=None):
+    over = {"box": {"leak": leak}} if leak is not None else {}
+    cfg = base(adhesion={"form": form, "mean": omega}, time={"substeps": substeps}, **over)
     st = dict(state)
     st["step"] = np.int64(0)
     sim = Simulation.from_state(cfg, st)
@@ -46,7 +48,7 @@ def trial(state, form, omega, T, substeps):
     except SimulationError as e:
         res = {"ok": False, "t_fail": e.t, "cause": e.cause}
     a = sim.areas() / (np.pi * 64)
-    res.update(form=form, omega=omega, T=T, substeps=substeps, wall_s=time.perf_counter() - t0,
+    res.update(form=form, omega=omega, T=T, substeps=substeps, leak=cfg.box.leak, wall_s=time.perf_counter() - t0,
                area_min=float(a.min()), area_max=float(a.max()))
     return res
 
@@ -60,13 +62,15 @@ def main():
     relax.advance(1500)
     state = relax.state()
     rows = []
-    for form in ("regularised", "squared", "linear"):
+    # the linear form's mu does not vanish with phi_i, so at the default leak check it stops at once on a
+    # cropped box; with leak = 0.5 the check tolerates that and the adhesion's own stability shows
+    for form, leak in (("regularised", None), ("squared", None), ("linear", None), ("linear", 0.5)):
         for omegas in (POSITIVE, NEGATIVE):
             for om in omegas:
                 sub = 20 if abs(om) >= 5 else 5
-                r = trial(state, form, om, args.T, sub)
+                r = trial(state, form, om, args.T, sub, leak)
                 rows.append(r)
-                print(f"{form:12s} omega={om:6.2f} dt=1/{sub:<3d} "
+                print(f"{form:12s} leak={r['leak']:<6g} omega={om:6.2f} dt=1/{sub:<3d} "
                       + ("ok" if r["ok"] else f"FAILS at t={r['t_fail']:.1f} ({r['cause']})")
                       + f"  A/piR^2 in [{r['area_min']:.2f}, {r['area_max']:.2f}]", flush=True)
                 if not r["ok"]:

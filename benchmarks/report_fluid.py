@@ -29,7 +29,7 @@ RULE = ("the verdict is computed by the rule of `benchmarks/report_verdicts.py`:
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->
 *Fluid*: `mpfield run configs/paper_fluid.toml` (box 60; 1.05e6 steps at 69–76 steps/s on one thread and 107–130 on two, about 4 h of one core, resumed across sessions 2 and 3 from its checkpoints):
-{state}. `mpfield analyse runs/paper_fluid.h5` (JSON: [`figures/paper_fluid.analysis.json`](figures/paper_fluid.analysis.json), time series: [`figures/paper_fluid.series.csv`](figures/paper_fluid.series.csv)):
+{state}. `mpfield analyse runs/paper_fluid.h5 --json docs/figures/paper_fluid.analysis.json --csv docs/figures/paper_fluid.series.csv` and `mpfield plot runs/paper_fluid.h5 -o docs/figures/fig2_fluid.png` (JSON: [`figures/paper_fluid.analysis.json`](figures/paper_fluid.analysis.json), time series: [`figures/paper_fluid.series.csv`](figures/paper_fluid.series.csv)):
 
 | | T analysed | D_diff | β (least-squares s.e.; bootstrap) | final ⟨ΔN_i⟩ | final \\|ψ6\\| | √MSD(T) |
 |---|---|---|---|---|---|---|
@@ -40,7 +40,7 @@ block = f"""<!-- fluid-full -->
 Verdict{'' if done else ' (so far)'} ({RULE}): {verdict} — ⟨ΔN_i⟩ grows as t^{dn_exp:.2f} over the second half of the run (linear: exponent 1),
 the MSD exponent is β = {f['beta']:.2f} (diffusive: 1), the hexatic order is lost (|ψ6| = {s['final_psi6']:.2f}); as in the reduced run some cells are stretched into strips (negative junction tension
 where ω has drifted beyond ≈ 4; a few at T, most cells compact), which the paper's snapshots do not show. Movie S3{'' if done else ' (to t = %.0f)' % T}:
-[`figures/movie_s3.mp4`](figures/movie_s3.mp4) (`mpfield movie runs/paper_fluid.h5 -o movie_s3.mp4 --every 3 --width 480 --fps 8`).
+[`figures/movie_s3.mp4`](figures/movie_s3.mp4) (`mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 3 --width 480 --fps 8`).
 <!-- /fluid-full -->"""
 doc = open(R).read()
 if "FLUID_FULL" in doc:

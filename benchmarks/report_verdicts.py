@@ -7,7 +7,8 @@ paper's, the rule that decides and the verdict. A statement whose inputs are not
 still queued) is "not run", never guessed. `--check` writes nothing and exits 1 if the committed
 file differs from what the inputs give (tests/test_report_verdicts.py runs this).
 
-The rules (one place; tolerances fixed in session 4 before the runs they judge finished):
+The rules (one place; tolerances fixed in session 4, after the Fig. 2 and T = 2 tau runs had finished but
+before the long runs of sessions 4-6 did):
 - solid (Fig. 2): no neighbour change, |psi6| >= 0.9, bounded MSD (beta < 0.3), sqrt(MSD(T)) < R.
 - fluid (Fig. 2): |beta - 1| <= 0.15 and <dN_i>(t) ~ t^a over the second half with 0.8 <= a <= 1.2.
 - D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau; a
@@ -17,7 +18,8 @@ The rules (one place; tolerances fixed in session 4 before the runs they judge f
   needs no interior maximum on the complete grid with that fraction <= 0.2; else "partial" (runs
   missing) or "undecided".
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
-  (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report).
+  (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
+  those rows are marked "biased, not evidence").
 - production stability (SI): a run at sigma = 1.5, tau = 1e3 complete at the paper's T = 1.8e5
   ("differs" if it failed or was configured shorter).
 - sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows).
@@ -42,6 +44,7 @@ OUT = FIG / "verdicts.md"
 R = 8.0                      # cell radius of every config the report uses (cells.R)
 T_PAPER = 180000.0
 BETA_TOL = 0.15
+FOUR_R_EXTENSION = "s2_s15_T18e4.analysis.json"   # sigma = 1.5, tau = 1e4 of s2_long continued to T = 1.8e5
 S2_PAPER = {0.9: 1.03, 1.1: 1.04, 1.3: 0.86, 1.5: 1.09}   # beta at tau = 1e4 (paper, Fig. S2)
 
 
@@ -216,12 +219,14 @@ def fig3():
     return out
 
 
-def _beta_row(sigma, betas, label, source):
-    """One S2 row from the betas of the seeds at (sigma, tau = 1e4): judged on their mean."""
+def _beta_row(sigma, betas, label, source, biased=False):
+    """One S2 row from the betas of the seeds at (sigma, tau = 1e4): judged on their mean; a ``biased``
+    estimate (T = 2 tau) keeps its word but is marked as no evidence either way."""
     b = float(np.mean(betas))
     seeds = "" if len(betas) == 1 else " (mean of seeds " + ", ".join(f"{x:.2f}" for x in betas) + ")"
+    verdict = word(beta_agrees(b, S2_PAPER[sigma]))
     return Verdict("4", f"β = {S2_PAPER[sigma]} at σ = {sigma:g}, τ = 1e4", f"β = {b:.2f}{seeds} ({label})",
-                   word(beta_agrees(b, S2_PAPER[sigma])), source)
+                   f"{verdict} (biased, not evidence)" if biased else verdict, source)
 
 
 def figS2():
@@ -233,7 +238,8 @@ def figS2():
             sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
             if tau == 1e4 and sigma in S2_PAPER:
                 by_sigma.setdefault(sigma, []).append(float(r["beta"]))
-        out += [_beta_row(g, b, label + ", MSD from t = 0", name) for g, b in sorted(by_sigma.items())]
+        out += [_beta_row(g, b, label + ", MSD from t = 0", name, biased=name == "s2_6x6_summary.csv")
+                for g, b in sorted(by_sigma.items())]
     for prefix in ("scan_long", "s2_long"):                 # T = 10τ, the time-averaged MSD, per sigma
         by_sigma = {}
         for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
@@ -280,11 +286,18 @@ def statements():
     st = "τ = 1e4, σ = 1.5: √MSD(T) > 4R"
     if not rows:
         out.append(Verdict("7", st, "—", "not run", "s2_long_6x6_summary.csv"))
-    else:
-        T = _spec_T("configs/reproduce/s2_long_6x6.toml")
-        r = math.sqrt(4 * float(rows[0]["D_diff"]) * T)
-        out.append(Verdict("7", st, f"√MSD(T) = {r:.1f} = {r / R:.1f} R at T = {T:.0f} (6 × 6; the paper's T = 1.8e5)",
-                           four_r_verdict(r, T), "s2_long_6x6_summary.csv"))
+        return out
+    T = _spec_T("configs/reproduce/s2_long_6x6.toml")
+    r = math.sqrt(4 * float(rows[0]["D_diff"]) * T)
+    ours = f"√MSD(T) = {r:.1f} = {r / R:.1f} R at T = {T:.0f} (6 × 6; the paper's T = 1.8e5)"
+    ext = _json(FOUR_R_EXTENSION)                # the same run continued to the paper's T (reproduce.sh)
+    if ext is None:
+        out.append(Verdict("7", st, ours, four_r_verdict(r, T), "s2_long_6x6_summary.csv"))
+        return out
+    r_ext = math.sqrt(ext["final_msd"])
+    out.append(Verdict("7", st, f"√MSD(T) = {r_ext:.1f} = {r_ext / R:.1f} R at T = {ext['T']:.0f} "
+                                f"(the T = 1e5 run continued; {ours})",
+                       _state(ext) or four_r_verdict(r_ext, ext["T"]), f"{FOUR_R_EXTENSION}, s2_long_6x6_summary.csv"))
     return out
 
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every figure and number of docs/reproduction.md from the shipped configs.
-# Long: the full-length runs take 1.8 h (solid) and 3.8 h (fluid, box 60) on one core each; everything is resumable, so
+# Long: the full-length runs take 2.0 h (solid) and about 4 h (fluid, box 60) on one core each; everything is resumable, so
 # re-running this script after an interruption continues where it stopped (--resume).
 #   bash benchmarks/reproduce.sh [--jobs 2]
 set -euo pipefail
@@ -11,6 +11,7 @@ run() { mpfield run "$@" --resume --quiet; }
 
 # Fig. 1 / Movie S1: the T1 protocol
 run configs/paper_t1.toml -o runs/paper_t1.h5
+run configs/reproduce/t1_paper_protocol_4x4.toml -o runs/t1_paper_protocol_4x4.h5 || [ $? -eq 1 ]   # the paper's protocol: stopped by a health check (§1)
 for fr in 0 7 20; do mpfield plot runs/paper_t1.h5 --frame $fr -o docs/figures/fig1_t1_frame$fr.png; done
 mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif --fps 4 --width 480
 
@@ -33,7 +34,7 @@ PY
 mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 3 --width 480 --fps 8
 mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 3 --width 480 --fps 8
 
-# Fig. 2 reduced (6 x 6 cells, T = 2e4), this session's substitute while the full runs are resumed
+# Fig. 2 reduced (6 x 6 cells, T = 2e4; session 1, before the full-length runs had finished)
 run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
 for k in solid fluid; do
   run configs/reproduce/fig2_${k}_6x6.toml -o runs/fig2_${k}_6x6.h5
@@ -88,6 +89,9 @@ for s in 0 1; do
   for W in runs/scan_long_6x6/runs/sigma1.1_tau10000.0_s${s}-*/out.h5; do
     if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e4_s${s}_window.analysis.json; fi
   done
+  for W in runs/scan_long_6x6/runs/sigma1.1_tau1000.0_s${s}-*/out.h5; do     # and at tau = 1e3 (§3's table)
+    if [ -f "$W" ]; then mpfield analyse "$W" --window --json docs/figures/scan_long_sigma1.1_tau1e3_s${s}_window.analysis.json; fi
+  done
 done
 # ... and at the other sigma of Fig. S2 (s2_long_6x6.toml, seed 0)
 for g in 0.9 1.3 1.5; do
@@ -107,7 +111,7 @@ done
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
 # SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core at 113 steps/s)
-run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a leak): analysed and judged below
+run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a health check: here a cell vanished): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
 python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
@@ -119,7 +123,7 @@ mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.anal
 # Sensitivity to the open choices (reduced runs)
 F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
 run configs/reproduce/fig2_solid_6x6.toml --set model.velocity=cell --set time.duration=10000 -o runs/sens_solid_cell.h5
-run "$F" --set model.kappa=0.75 -o runs/sens_fluid_kappa075.h5
+run "$F" --set model.kappa=0.75 --set box.size=60 -o runs/sens_fluid_kappa075.h5   # with box 48 it leaks at t = 1921
 run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
 python benchmarks/sensitivity.py > docs/figures/sensitivity.txt
 

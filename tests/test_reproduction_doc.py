@@ -79,3 +79,12 @@ def test_readme_links_the_report_and_shows_the_fig2_pair():
     m = re.search(r"!\[[^\]]*\]\((docs/figures/fig2_pair\.png)\)", readme)
     assert m and (ROOT / m.group(1)).exists()
     assert "docs/figures/fig2_pair.png" in "\n".join(_script_lines())      # and reproduce.sh redraws it
+
+
+def test_committed_figures_stay_under_10_MB():
+    """Issue 6: the report's figures total under 10 MB (10**7 bytes: the strict reading)."""
+    files = [p for p in (ROOT / "docs/figures").rglob("*") if p.is_file()]
+    total = sum(p.stat().st_size for p in files)
+    biggest = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.2f} MB"
+                        for p in sorted(files, key=lambda p: -p.stat().st_size)[:3])
+    assert total < 10**7, f"docs/figures holds {total / 1e6:.2f} MB (largest: {biggest}); the limit is 10 MB"
