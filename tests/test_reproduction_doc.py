@@ -1,6 +1,7 @@
 """docs/reproduction.md names only configs that exist and validate (issue 6), and its figures exist."""
 
 import re
+import shlex
 import tomllib
 from pathlib import Path
 
@@ -88,3 +89,34 @@ def test_committed_figures_stay_under_10_MB():
     biggest = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.2f} MB"
                         for p in sorted(files, key=lambda p: -p.stat().st_size)[:3])
     assert total < 10**7, f"docs/figures holds {total / 1e6:.2f} MB (largest: {biggest}); the limit is 10 MB"
+
+
+def _cli_lines():
+    """(argv, line) of every mpfield command of reproduce.sh (its ``run`` function adds --resume --quiet),
+    cut at the shell's ||, |, >, ; and comments; a $variable becomes a placeholder."""
+    for line in _script_lines():
+        s = line.strip()
+        if not re.match(r"(mpfield|run) ", s):
+            continue
+        s = re.split(r"\s(?:\|\||\||>|;|#)\s", s)[0]
+        argv = ["X" if "$" in tok else tok for tok in shlex.split(s)]
+        argv = argv[1:] if argv[0] == "mpfield" else ["run", *argv[1:], "--resume", "--quiet"]
+        yield argv, line
+
+
+def test_every_mpfield_command_of_reproduce_sh_parses():
+    """Each command's subcommand and options exist (click parses all of them before --help answers)
+    and each ``run`` of a shipped config validates with its --set overrides, as the CLI applies them."""
+    from click.testing import CliRunner
+
+    from mpfield.cli import cli, load_config
+
+    commands = list(_cli_lines())
+    assert len(commands) >= 40
+    runner = CliRunner()
+    for argv, line in commands:
+        r = runner.invoke(cli, [*argv, "--help"])
+        assert r.exit_code == 0, f"reproduce.sh: {line.strip()}\n{r.output}"
+        if argv[0] == "run" and argv[1].startswith("configs/"):      # not a sweep point (made by the script)
+            sets = [argv[k + 1] for k, a in enumerate(argv) if a == "--set"]
+            load_config(ROOT / argv[1], sets)            # raises ConfigError naming the bad key or value
