@@ -20,9 +20,10 @@ before the long runs of sessions 4-6 did):
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
   those rows are marked "biased, not evidence").
-- production stability (SI): a run at sigma = 1.5, tau = 1e3 complete at the paper's T = 1.8e5
-  ("differs" if it failed or was configured shorter).
-- sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows).
+- production stability (SI): a run at sigma = 1.5 (tau = 1e3; and the tau = 1e4 run continued for the 4R
+  statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter).
+- sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows);
+  a run that failed is judged on the frames it wrote.
 Only complete runs count; a run that is still going is "partial".
 """
 
@@ -261,9 +262,11 @@ def stability_verdict(run_state, complete, T):
 
 def stability():
     out = []
-    for name, tissue in (("fluid_s15_6x6.analysis.json", "6 × 6, box 75"), ("paper_fluid_s15.analysis.json", "10 × 10, box 75")):
+    for name, tau, tissue in (("fluid_s15_6x6.analysis.json", "1e3", "6 × 6, box 75"),
+                              ("paper_fluid_s15.analysis.json", "1e3", "10 × 10, box 75"),
+                              (FOUR_R_EXTENSION, "1e4", "6 × 6, box 75, the §4 run continued")):
         s = _json(name)
-        st = f"production stability: a full-length run at σ = 1.5, τ = 1e3 ({tissue}) stays healthy"
+        st = f"production stability: a full-length run at σ = 1.5, τ = {tau} ({tissue}) stays healthy"
         if s is None:
             out.append(Verdict("5", st, "—", "not run", name))
             continue
@@ -295,10 +298,20 @@ def statements():
         out.append(Verdict("7", st, ours, four_r_verdict(r, T), "s2_long_6x6_summary.csv"))
         return out
     r_ext = math.sqrt(ext["final_msd"])
-    out.append(Verdict("7", st, f"√MSD(T) = {r_ext:.1f} = {r_ext / R:.1f} R at T = {ext['T']:.0f} "
+    ended = ", then the run failed" if ext["run_state"] == "failed" else ""
+    out.append(Verdict("7", st, f"√MSD(T) = {r_ext:.1f} = {r_ext / R:.1f} R at T = {ext['T']:.0f}{ended} "
                                 f"(the T = 1e5 run continued; {ours})",
-                       _state(ext) or four_r_verdict(r_ext, ext["T"]), f"{FOUR_R_EXTENSION}, s2_long_6x6_summary.csv"))
+                       four_r_extension_verdict(ext["run_state"], r_ext, ext["T"]),
+                       f"{FOUR_R_EXTENSION}, s2_long_6x6_summary.csv"))
     return out
+
+
+def four_r_extension_verdict(run_state, root_msd, T):
+    """A run still going (or stopped by a signal) is partial; a failed one is judged on the frames it wrote
+    (a displacement reached before a failure was reached), a complete one at its T."""
+    if run_state not in ("complete", "failed"):
+        return "partial"
+    return four_r_verdict(root_msd, T)
 
 
 def four_r_verdict(root_msd, T):

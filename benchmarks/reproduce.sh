@@ -104,7 +104,7 @@ done
 # resumed with the longer duration, the one change a resume accepts; about 1 h on one core at box 75)
 for S15 in runs/s2_long_6x6/runs/sigma1.5_tau10000.0_s0-*; do
   [ -f runs/s2_s15_T18e4.h5 ] || { cp "$S15/out.h5" runs/s2_s15_T18e4.h5; cp "$S15/out.ckpt.h5" runs/s2_s15_T18e4.ckpt.h5; }
-  mpfield run "$S15/config.toml" --set time.duration=180000 -o runs/s2_s15_T18e4.h5 --resume
+  mpfield run "$S15/config.toml" --set time.duration=180000 -o runs/s2_s15_T18e4.h5 --resume || [ $? -eq 1 ]   # 1: failed (here a cell vanished at t = 1.23e5, §5): analysed below
   mpfield analyse runs/s2_s15_T18e4.h5 --json docs/figures/s2_s15_T18e4.analysis.json
 done
 

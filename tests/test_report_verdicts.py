@@ -81,6 +81,12 @@ def test_stability_and_four_r_rules():
     assert rv.four_r_verdict(33.0, 1e5) == "agrees"
     assert rv.four_r_verdict(30.0, 1e5) == "undecided"                   # MSD still grows to the paper's T
     assert rv.four_r_verdict(30.0, 1.8e5) == "differs"
+    # the continued run: a displacement reached before a failure counts; a run still going does not
+    assert rv.four_r_extension_verdict("failed", 35.0, 1.225e5) == "agrees"
+    assert rv.four_r_extension_verdict("failed", 30.0, 1.225e5) == "undecided"
+    assert rv.four_r_extension_verdict("running", 35.0, 1.225e5) == "partial"
+    assert rv.four_r_extension_verdict("interrupted", 35.0, 1.225e5) == "partial"
+    assert rv.four_r_extension_verdict("complete", 30.0, 1.8e5) == "differs"
 
 
 def test_render_escapes_pipes_in_cells():
