@@ -8,6 +8,7 @@ warm); the end-to-end sweeps are module fixtures shared by the tests that compar
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -190,7 +191,7 @@ def test_local_end_to_end(local_sweep):
     keys, rows = sweep.read_manifest(local_sweep)
     assert [r.status for r in rows] == ["complete"] * 4
     s = (local_sweep / "summary.csv").read_text().splitlines()
-    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides"
+    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides,source"
     assert len(s) == 5
     for r in rows:
         with open_trajectory(local_sweep / "runs" / r.id / "out.h5") as tr:
@@ -215,6 +216,61 @@ def test_dask_gives_the_same_summary(local_sweep, tmp_path):
     sweep.analyse(d)
     # runs are deterministic: the same numbers, bitwise (the CSV holds repr() of every float)
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
+
+
+def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, caplog):
+    """--keep: rows of runs whose trajectories are gone come from an earlier summary.csv of the sweep
+    (marked in the source column), complete runs are analysed again, and a file that is not such a
+    summary is refused with a message naming the line."""
+    d = tmp_path / "small"
+    shutil.copytree(local_sweep, d)
+    old = tmp_path / "old_summary.csv"
+    shutil.copy(d / "summary.csv", old)
+    _, rows = sweep.read_manifest(d)
+    lost = rows[1]
+    shutil.rmtree(d / "runs" / lost.id)                          # a trajectory deleted (scratch purged)
+    without = sweep.analyse(d)
+    assert lost.id in without.missing and len(without.rows) == 3
+    caplog.clear()
+    r = invoke("sweep", "analyse", d, "--keep", old)
+    assert r.exit_code == 0, r.stderr
+    new = (d / "summary.csv").read_text().splitlines()
+    ref = (local_sweep / "summary.csv").read_text().splitlines()
+    assert len(new) == len(ref) == 5
+    for a, b in zip(new[1:], ref[1:]):
+        want = "kept:old_summary.csv" if a.startswith(lost.id) else "run"
+        assert a.rsplit(",", 1) == [b.rsplit(",", 1)[0], want]  # the same bits, carried or recomputed
+    assert (d / "summary_mean.csv").read_bytes() == (local_sweep / "summary_mean.csv").read_bytes()
+    assert f"carried over from {old}: {lost.id}" in caplog.text and "left out" not in caplog.text
+    # a kept row that disagrees with a complete run is named
+    text = old.read_text().splitlines()
+    i = next(k for k, line in enumerate(text) if line.startswith(rows[0].id))
+    f = text[i].split(",")
+    f[4] = repr(float(f[4]) * 2)
+    text[i] = ",".join(f)
+    bad = tmp_path / "changed.csv"
+    bad.write_text("\n".join(text) + "\n")
+    caplog.clear()
+    r = invoke("sweep", "analyse", d, "--keep", bad)
+    assert r.exit_code == 0 and f"differ from their rows in {bad} (analysed here; not the same bits): {rows[0].id}" \
+        in caplog.text
+    # refused: a row of another sweep, a file of other columns, a missing file, a non-number
+    other = tmp_path / "other.csv"
+    other.write_text(text[0] + "\n" + text[1].replace(rows[0].id, "sigma9_tau9_s0-00000000") + "\n")
+    r = invoke("sweep", "analyse", d, "--keep", other)
+    assert r.exit_code == 2 and "line 2" in r.stderr and "not planned" in r.stderr
+    r = invoke("sweep", "analyse", d, "--keep", d / "summary_mean.csv")
+    assert r.exit_code == 2 and "not a summary.csv of this sweep" in r.stderr
+    r = invoke("sweep", "analyse", d, "--keep", tmp_path / "nope.csv")
+    assert r.exit_code == 2 and "no such file" in r.stderr
+    f = old.read_text().splitlines()
+    cells = f[2].split(",")
+    cells[5] = "abc"                                             # beta
+    f[2] = ",".join(cells)
+    nan_file = tmp_path / "nan.csv"
+    nan_file.write_text("\n".join(f) + "\n")
+    r = invoke("sweep", "analyse", d, "--keep", nan_file)
+    assert r.exit_code == 2 and "line 3" in r.stderr and "not a number" in r.stderr
 
 
 def _alive(pid: int) -> bool:
@@ -424,7 +480,7 @@ def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path
     assert f"run {low.id} keeps its own box.size=40" in caplog.text
     summary = sweep.analyse(d)
     assert [(x["id"], x["overrides"]) for x in summary.rows] == [(low.id, "box.size=40")]
-    assert (d / "summary.csv").read_text().splitlines()[1].endswith(",box.size=40")
+    assert (d / "summary.csv").read_text().splitlines()[1].endswith(",box.size=40,run")
     caplog.clear()
     r = invoke("sweep", "run", d, "--retry-failed", "--set", "box.sise=40", "--quiet")   # a typo, checked anyway
     assert r.exit_code == 2 and "sise" in r.stderr

@@ -152,13 +152,16 @@ def status_cmd(directory):
 @click.option("--metric", type=click.Choice(METRICS), default="D_diff", show_default=True,
               help="the metric --peak maximises")
 @click.option("--linear", is_flag=True, help="--peak: fit the parabola on linear axes (default log-log)")
+@click.option("--keep", type=click.Path(path_type=Path), metavar="CSV",
+              help="an earlier summary.csv of this sweep: carry over its rows of runs whose trajectories are "
+                   "gone (marked kept:<file> in the source column); complete runs are analysed again")
 @_errors
-def analyse_cmd(directory, along, metric, linear):
+def analyse_cmd(directory, along, metric, linear, keep):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
     if along is None and (metric != "D_diff" or linear):
         raise ConfigError("--metric and --linear only apply with --peak KEY")
     _logging()
-    s = analyse(directory)
+    s = analyse(directory, keep=keep)
     click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",
                err=True)
     if along is None:

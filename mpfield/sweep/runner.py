@@ -3,6 +3,7 @@ script, and the analysis of every run (see :mod:`mpfield.sweep`)."""
 
 from __future__ import annotations
 
+import csv
 import ctypes
 import logging
 import math
@@ -24,7 +25,7 @@ from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
                    RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
-                   failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
+                   _parse_value, failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
                    run_overrides, run_status, write_manifest, write_overrides)
 
 logger = logging.getLogger(__name__)
@@ -513,21 +514,74 @@ def _sem(x: np.ndarray) -> float:
     return float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
 
 
-def analyse(directory) -> Summary:
+def read_kept_rows(directory, path) -> dict:
+    """The rows of an earlier ``summary.csv`` of this sweep (``analyse(..., keep=path)``), by run id,
+    checked against DIR's manifest: same columns, every id a planned run with the same swept values
+    and seed. The id names the grid point and seed, not the base config: the file must come from the
+    same spec (a copy of this sweep's own summary, e.g. kept when its trajectories were deleted)."""
+    keys, rows = read_manifest(directory)
+    by_id = {r.id: r for r in rows}
+    path = Path(path)
+    need = ["id", *keys, "seed", *METRICS, "overrides"]
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            header = reader.fieldnames or []
+            table = list(reader)
+    except FileNotFoundError:
+        raise ConfigError(f"--keep {path}: no such file") from None
+    if [h for h in header if h != "source"] != need:
+        raise ConfigError(f"--keep {path}: not a summary.csv of this sweep (columns {', '.join(header) or 'none'}; "
+                          f"expected {', '.join(need)})")
+    kept = {}
+    for n, t in enumerate(table, start=2):
+        r = by_id.get(t["id"])
+        if r is None:
+            raise ConfigError(f"--keep {path}, line {n}: run {t['id']!r} is not planned in {directory} "
+                              "(a summary of another sweep?)")
+        got = {k: _parse_value(t[k]) for k in keys}
+        if any(_canon(got[k]) != _canon(r.values[k]) for k in keys) or t["seed"] != str(r.seed):
+            raise ConfigError(f"--keep {path}, line {n}: run {t['id']} has swept values or seed that differ "
+                              f"from the manifest's")
+        if t["id"] in kept:
+            raise ConfigError(f"--keep {path}, line {n}: run {t['id']} appears twice")
+        try:
+            metrics = {q: float(t[q]) for q in METRICS}
+        except ValueError:
+            raise ConfigError(f"--keep {path}, line {n}: a metric of run {t['id']} is not a number") from None
+        kept[t["id"]] = {"id": r.id, **r.values, "seed": r.seed, **metrics, "overrides": t["overrides"],
+                         "source": f"kept:{path.name}"}
+    return kept
+
+
+def analyse(directory, *, keep=None) -> Summary:
     """Analyse every complete run; write DIR/summary.csv (one row per run, with the config changes
     of a run that changed its numerical settings (``run --set``) in its ``overrides`` column) and DIR/summary_mean.csv
     (mean over seeds and its standard error std/sqrt(n), NaN for a single seed). A DIR/peak.csv
-    (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary."""
+    (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary.
+
+    ``keep``: an earlier summary.csv of this sweep (:func:`read_kept_rows`); its row of a run that is
+    not complete in DIR (its trajectory deleted or lost) is carried over, marked ``kept:<file>`` in the
+    ``source`` column (``run`` for a row analysed here). A run complete in DIR is analysed again, and a
+    warning names it if its kept row differs (the same run gives the same bits)."""
     directory = Path(directory)
     keys, rows = read_manifest(directory)
-    out, missing = [], []
+    kept = read_kept_rows(directory, keep) if keep is not None else {}
+    out, missing, carried, differ = [], [], [], []
     for r in rows:
         rdir = run_dir(directory, r.id)
         if run_status(rdir) != COMPLETE:
-            missing.append(r.id)
+            if r.id in kept:
+                out.append(kept[r.id])
+                carried.append(r.id)
+            else:
+                missing.append(r.id)
             continue
-        out.append({"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
-                    "overrides": format_overrides(run_overrides(rdir))})
+        d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
+             "overrides": format_overrides(run_overrides(rdir)), "source": "run"}
+        if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in METRICS):
+            differ.append(r.id)
+        out.append(d)
     means = []
     groups: dict = {}
     for d in out:
@@ -540,12 +594,18 @@ def analyse(directory) -> Summary:
             m[q], m[q + "_sem"] = float(np.mean(x)), _sem(x)
         means.append(m)
     (directory / PEAK).unlink(missing_ok=True)     # located on the old summary: stale now
-    h1 = ["id", *keys, "seed", *METRICS, "overrides"]
+    h1 = ["id", *keys, "seed", *METRICS, "overrides", "source"]
     _atomic_write(directory / SUMMARY, _csv_text(h1, [[d[k] for k in h1] for d in out]))
     h2 = [*keys, "n_seeds", *[x for q in METRICS for x in (q, q + "_sem")]]
     _atomic_write(directory / SUMMARY_MEAN, _csv_text(h2, [[d[k] for k in h2] for d in means]))
     if missing:
         logger.warning("%d runs are not complete and were left out of %s", len(missing), SUMMARY)
+    if carried:
+        logger.warning("%d runs not complete here were carried over from %s: %s", len(carried), keep,
+                       ", ".join(carried))
+    if differ:
+        logger.warning("%d complete runs differ from their rows in %s (analysed here; not the same bits): %s",
+                       len(differ), keep, ", ".join(differ))
     changed = [d["id"] for d in out if d["overrides"]]
     if changed:
         logger.warning("%d runs ran with their own numerical settings (summary.csv, column overrides): %s",
