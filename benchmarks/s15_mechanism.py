@@ -96,7 +96,7 @@ def main(argv=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(5.5, 3.2))
+    fig, ax = plt.subplots(figsize=(5.5, 3.9))
     for (name, (ts, area, end)), style in zip(runs.items(), ("-", "--", ":", "-.", (0, (5, 1)))):
         ax.plot(ts, area, linestyle=style, label=f"{name}: {'fails' if end else 'survives'}")
     ax.axvline(t_fail, color="grey", lw=0.8)
@@ -104,9 +104,9 @@ def main(argv=None):
     ax.set_ylabel(f"area of cell {cell} / πR²")
     ax.set_title(f"σ = {cfg.adhesion.sigma:g}, τ = {cfg.adhesion.tau:g}: replays from the previous checkpoint",
                  fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, ncol=2, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.18))
     fig.tight_layout()
-    fig.savefig(a.figure, dpi=80)
+    fig.savefig(a.figure, dpi=80, bbox_inches="tight")     # the legend sits below the axes, on no curve
     print(f"wrote {a.figure}")
     return 0 if same else 1
 
