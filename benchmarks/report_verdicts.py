@@ -19,7 +19,9 @@ before the long runs of sessions 4-6 did):
   missing) or "undecided".
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
-  those rows are marked "biased, not evidence").
+  those rows are marked "biased, not evidence"). The dip at sigma = 1.3 (T = 10 tau, per estimator):
+  "agrees" if beta(1.3) is below both neighbours by more than the seed spread at sigma = 1.1, "differs"
+  if not below the lower one, else "undecided" (fixed in session 7, before the sigma = 1.3 run finished).
 - production stability (SI): a run at sigma = 1.5 (tau = 1e3; and the tau = 1e4 run continued for the 4R
   statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter).
 - sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows);
@@ -252,6 +254,53 @@ def figS2():
     return out
 
 
+def _s2_betas_long():
+    """{estimator: {sigma: [beta per seed]}} at tau = 1e4, T = 10 tau (s2_long and scan_long together):
+    "MSD from t = 0" from the summaries, "time-averaged MSD" from the window analyses."""
+    got = {"MSD from t = 0": {}, "time-averaged MSD": {}}
+    for name in ("s2_long_6x6_summary.csv", "scan_long_6x6_summary.csv"):
+        for r in _csv(name) or []:
+            sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
+            if tau == 1e4 and sigma in S2_PAPER:
+                got["MSD from t = 0"].setdefault(sigma, []).append(float(r["beta"]))
+    for prefix in ("scan_long", "s2_long"):
+        for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
+            sigma, w = float(re.match(rf"{prefix}_sigma([\d.]+)_tau", p.name).group(1)), json.loads(p.read_text())
+            if w["complete"] and w["fit"] and sigma in S2_PAPER:
+                got["time-averaged MSD"].setdefault(sigma, []).append(w["fit"]["beta"])
+    return got
+
+
+def beta_dip_verdict(b11, b13, b15, spread):
+    """The paper's dip of beta at sigma = 1.3 (1.04, 0.86, 1.09 at sigma = 1.1, 1.3, 1.5): "agrees" if
+    beta(1.3) lies below both neighbours by more than ``spread`` (the two seeds' difference at sigma =
+    1.1, the measured error of one tissue's beta), "differs" if it is not below the lower neighbour at
+    all, else "undecided" (a dip smaller than the seed spread). Fixed in session 7 before the sigma = 1.3
+    run had finished."""
+    lower = min(b11, b15)
+    if b13 < lower - spread:
+        return "agrees"
+    return "differs" if b13 >= lower else "undecided"
+
+
+def figS2_dip():
+    out = []
+    st = "β dips at σ = 1.3 (1.04, 0.86, 1.09 at σ = 1.1, 1.3, 1.5; τ = 1e4)"
+    for est, by in _s2_betas_long().items():
+        src = ("s2_long_6x6_summary.csv, scan_long_6x6_summary.csv" if est.startswith("MSD")
+               else "*_sigma*_tau1e4_s*_window.analysis.json")
+        if not all(g in by for g in (1.1, 1.3, 1.5)) or len(by[1.1]) < 2:
+            out.append(Verdict("4", st, f"T = 10τ, {est}: σ = 1.3 or the two seeds at σ = 1.1 not there yet",
+                               "not run", src))
+            continue
+        b = {g: float(np.mean(by[g])) for g in (1.1, 1.3, 1.5)}
+        spread = abs(by[1.1][0] - by[1.1][1])
+        ours = (f"T = 10τ, {est}: β = {b[1.1]:.2f}, {b[1.3]:.2f}, {b[1.5]:.2f}; seed spread at σ = 1.1: "
+                f"{spread:.2f}")
+        out.append(Verdict("4", st, ours, beta_dip_verdict(b[1.1], b[1.3], b[1.5], spread), src))
+    return out
+
+
 def stability_verdict(run_state, complete, T):
     if run_state == "failed":
         return "differs"
@@ -322,7 +371,7 @@ def four_r_verdict(root_msd, T):
 
 
 def all_verdicts():
-    return fig2() + fig3() + figS2() + stability() + statements()
+    return fig2() + fig3() + figS2() + figS2_dip() + stability() + statements()
 
 
 def render(verdicts):

@@ -93,3 +93,11 @@ def test_render_escapes_pipes_in_cells():
     text = rv.render([rv.Verdict("2", "|ψ6| near 1", "|ψ6| = 0.99", "agrees", "x.json")])
     row = text.strip().splitlines()[-1]
     assert row.replace("\\|", "").count("|") == 6                # five cells
+
+
+def test_beta_dip_rule_needs_a_dip_larger_than_the_seed_spread():
+    assert rv.beta_dip_verdict(1.04, 0.86, 1.09, 0.1) == "agrees"           # the paper's numbers
+    assert rv.beta_dip_verdict(1.04, 0.98, 1.09, 0.1) == "undecided"        # below, within the spread
+    assert rv.beta_dip_verdict(1.04, 1.04, 1.09, 0.1) == "differs"          # not below the lower side
+    assert rv.beta_dip_verdict(1.20, 1.10, 1.05, 0.0) == "differs"          # monotonic fall: no dip
+    assert rv.beta_dip_verdict(1.20, 0.90, 1.05, 0.1) == "agrees"
