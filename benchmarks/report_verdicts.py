@@ -20,8 +20,9 @@ before the long runs of sessions 4-6 did):
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
   those rows are marked "biased, not evidence"). The dip at sigma = 1.3 (T = 10 tau, per estimator):
-  "agrees" if beta(1.3) is below both neighbours by more than the seed spread at sigma = 1.1, "differs"
-  if not below the lower one, else "undecided" (fixed in session 7, before the sigma = 1.3 run finished).
+  "agrees" if beta(1.3) is below both neighbours by more than the seed range at sigma = 1.1, "differs"
+  if above the lower one by more than that, else "undecided" (fixed in session 7, before the sigma = 1.3
+  run finished).
 - production stability (SI): a run at sigma = 1.5 (tau = 1e3; and the tau = 1e4 run continued for the 4R
   statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter).
 - sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows);
@@ -255,32 +256,34 @@ def figS2():
 
 
 def _s2_betas_long():
-    """{estimator: {sigma: [beta per seed]}} at tau = 1e4, T = 10 tau (s2_long and scan_long together):
-    "MSD from t = 0" from the summaries, "time-averaged MSD" from the window analyses."""
+    """{estimator: {sigma: {seed: beta}}} at tau = 1e4, T = 10 tau (s2_long and scan_long together, one
+    entry per seed; NaN and incomplete runs left out): "MSD from t = 0" from the summaries,
+    "time-averaged MSD" from the window analyses (seed from the file name)."""
     got = {"MSD from t = 0": {}, "time-averaged MSD": {}}
     for name in ("s2_long_6x6_summary.csv", "scan_long_6x6_summary.csv"):
         for r in _csv(name) or []:
-            sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
-            if tau == 1e4 and sigma in S2_PAPER:
-                got["MSD from t = 0"].setdefault(sigma, []).append(float(r["beta"]))
+            sigma, tau, beta = float(r["adhesion.sigma"]), float(r["adhesion.tau"]), float(r["beta"])
+            if tau == 1e4 and sigma in S2_PAPER and math.isfinite(beta):
+                got["MSD from t = 0"].setdefault(sigma, {})[int(r["seed"])] = beta
     for prefix in ("scan_long", "s2_long"):
         for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
-            sigma, w = float(re.match(rf"{prefix}_sigma([\d.]+)_tau", p.name).group(1)), json.loads(p.read_text())
-            if w["complete"] and w["fit"] and sigma in S2_PAPER:
-                got["time-averaged MSD"].setdefault(sigma, []).append(w["fit"]["beta"])
+            m = re.match(rf"{prefix}_sigma([\d.]+)_tau1e4_s(\d+)_window", p.name)
+            sigma, seed, w = float(m.group(1)), int(m.group(2)), json.loads(p.read_text())
+            if w["complete"] and w["fit"] and sigma in S2_PAPER and math.isfinite(w["fit"]["beta"]):
+                got["time-averaged MSD"].setdefault(sigma, {})[seed] = w["fit"]["beta"]
     return got
 
 
 def beta_dip_verdict(b11, b13, b15, spread):
     """The paper's dip of beta at sigma = 1.3 (1.04, 0.86, 1.09 at sigma = 1.1, 1.3, 1.5): "agrees" if
-    beta(1.3) lies below both neighbours by more than ``spread`` (the two seeds' difference at sigma =
-    1.1, the measured error of one tissue's beta), "differs" if it is not below the lower neighbour at
-    all, else "undecided" (a dip smaller than the seed spread). Fixed in session 7 before the sigma = 1.3
-    run had finished."""
+    beta(1.3) lies below both neighbours by more than ``spread`` (the range of the seeds' betas at sigma
+    = 1.1, the measured error of one tissue's beta), "differs" if it lies above the lower neighbour by
+    more than ``spread`` (no dip), else "undecided". Fixed in session 7 before the sigma = 1.3 run had
+    finished."""
     lower = min(b11, b15)
     if b13 < lower - spread:
         return "agrees"
-    return "differs" if b13 >= lower else "undecided"
+    return "differs" if b13 > lower + spread else "undecided"
 
 
 def figS2_dip():
@@ -289,14 +292,16 @@ def figS2_dip():
     for est, by in _s2_betas_long().items():
         src = ("s2_long_6x6_summary.csv, scan_long_6x6_summary.csv" if est.startswith("MSD")
                else "*_sigma*_tau1e4_s*_window.analysis.json")
-        if not all(g in by for g in (1.1, 1.3, 1.5)) or len(by[1.1]) < 2:
-            out.append(Verdict("4", st, f"T = 10τ, {est}: σ = 1.3 or the two seeds at σ = 1.1 not there yet",
-                               "not run", src))
+        lack = [f"σ = {g:g}" for g in (1.1, 1.3, 1.5) if g not in by]
+        if 1.1 in by and len(by[1.1]) < 2:
+            lack.append("a second seed at σ = 1.1")
+        if lack:
+            out.append(Verdict("4", st, f"T = 10τ, {est}: no complete run yet for " + ", ".join(lack), "not run", src))
             continue
-        b = {g: float(np.mean(by[g])) for g in (1.1, 1.3, 1.5)}
-        spread = abs(by[1.1][0] - by[1.1][1])
-        ours = (f"T = 10τ, {est}: β = {b[1.1]:.2f}, {b[1.3]:.2f}, {b[1.5]:.2f}; seed spread at σ = 1.1: "
-                f"{spread:.2f}")
+        b = {g: float(np.mean(list(by[g].values()))) for g in (1.1, 1.3, 1.5)}
+        spread = float(np.ptp(list(by[1.1].values())))
+        ours = (f"T = 10τ, {est}: β = {b[1.1]:.2f}, {b[1.3]:.2f}, {b[1.5]:.2f} (seeds: "
+                + ", ".join(str(len(by[g])) for g in (1.1, 1.3, 1.5)) + f"); seed range at σ = 1.1: {spread:.2f}")
         out.append(Verdict("4", st, ours, beta_dip_verdict(b[1.1], b[1.3], b[1.5], spread), src))
     return out
 

@@ -2,6 +2,7 @@
 committed outputs it is computed from (issue 6: honest, computed verdicts)."""
 
 import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -98,6 +99,29 @@ def test_render_escapes_pipes_in_cells():
 def test_beta_dip_rule_needs_a_dip_larger_than_the_seed_spread():
     assert rv.beta_dip_verdict(1.04, 0.86, 1.09, 0.1) == "agrees"           # the paper's numbers
     assert rv.beta_dip_verdict(1.04, 0.98, 1.09, 0.1) == "undecided"        # below, within the spread
-    assert rv.beta_dip_verdict(1.04, 1.04, 1.09, 0.1) == "differs"          # not below the lower side
+    assert rv.beta_dip_verdict(1.04, 1.10, 1.09, 0.1) == "undecided"        # above, within the spread
+    assert rv.beta_dip_verdict(1.04, 1.20, 1.09, 0.1) == "differs"          # well above the lower side
     assert rv.beta_dip_verdict(1.20, 1.10, 1.05, 0.0) == "differs"          # monotonic fall: no dip
     assert rv.beta_dip_verdict(1.20, 0.90, 1.05, 0.1) == "agrees"
+
+
+def test_dip_reads_one_beta_per_seed_from_both_estimators(tmp_path, monkeypatch):
+    """figS2_dip: seeds deduplicated, NaN dropped, a missing sigma named; the spread is the seed range."""
+    head = "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides\n"
+    (tmp_path / "s2_long_6x6_summary.csv").write_text(
+        head + "a,10000.0,1.3,0,1,0.80,1,1,\nb,10000.0,1.5,0,1,nan,1,1,\n")
+    (tmp_path / "scan_long_6x6_summary.csv").write_text(
+        head + "c,10000.0,1.1,0,1,1.00,1,1,\nd,10000.0,1.1,1,1,1.10,1,1,\ne,1000.0,1.1,1,1,5.0,1,1,\n")
+    monkeypatch.setattr(rv, "FIG", tmp_path)
+    t0, win = rv.figS2_dip()
+    assert t0.verdict == "not run" and "σ = 1.5" in t0.ours                   # its only beta is NaN
+    assert win.verdict == "not run" and "σ = 1.1, σ = 1.3, σ = 1.5" in win.ours
+    (tmp_path / "s2_long_6x6_summary.csv").write_text(
+        head + "a,10000.0,1.3,0,1,0.80,1,1,\nb,10000.0,1.5,0,1,1.09,1,1,\n")
+    for sigma, seed, beta in ((1.1, 0, 1.05), (1.1, 1, 1.18), (1.3, 0, 1.2), (1.5, 0, 1.05)):
+        prefix = "scan_long" if sigma == 1.1 else "s2_long"
+        (tmp_path / f"{prefix}_sigma{sigma}_tau1e4_s{seed}_window.analysis.json").write_text(
+            json.dumps({"complete": True, "fit": {"beta": beta}}))
+    t0, win = rv.figS2_dip()
+    assert t0.verdict == "agrees" and "seed range at σ = 1.1: 0.10" in t0.ours    # 0.80 < 1.05 - 0.10
+    assert win.verdict == "differs" and "β = 1.11, 1.20, 1.05" in win.ours       # 1.20 > 1.05 + 0.13

@@ -220,8 +220,8 @@ def test_dask_gives_the_same_summary(local_sweep, tmp_path):
 
 def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, caplog):
     """--keep: rows of runs whose trajectories are gone come from an earlier summary.csv of the sweep
-    (marked in the source column), complete runs are analysed again, and a file that is not such a
-    summary is refused with a message naming the line."""
+    (marked in the source column), runs with a trajectory are analysed again (or left out, not carried,
+    if not complete), and a file that is not such a summary is refused with a message naming the line."""
     d = tmp_path / "small"
     shutil.copytree(local_sweep, d)
     old = tmp_path / "old_summary.csv"
@@ -234,31 +234,52 @@ def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, c
     caplog.clear()
     r = invoke("sweep", "analyse", d, "--keep", old)
     assert r.exit_code == 0, r.stderr
+    assert f"3 runs analysed and 1 carried over from {old}" in r.stderr
     new = (d / "summary.csv").read_text().splitlines()
     ref = (local_sweep / "summary.csv").read_text().splitlines()
     assert len(new) == len(ref) == 5
     for a, b in zip(new[1:], ref[1:]):
-        want = "kept:old_summary.csv" if a.startswith(lost.id) else "run"
+        want = f"kept:{old}" if a.startswith(lost.id) else "run"
         assert a.rsplit(",", 1) == [b.rsplit(",", 1)[0], want]  # the same bits, carried or recomputed
     assert (d / "summary_mean.csv").read_bytes() == (local_sweep / "summary_mean.csv").read_bytes()
     assert f"carried over from {old}: {lost.id}" in caplog.text and "left out" not in caplog.text
-    # a kept row that disagrees with a complete run is named
+    # carried again from that summary: the label of the first carry stays
+    again = tmp_path / "again.csv"
+    shutil.copy(d / "summary.csv", again)
+    assert invoke("sweep", "analyse", d, "--keep", again).exit_code == 0
+    assert (d / "summary.csv").read_text() == "\n".join(new) + "\n"
+    # a run with a trajectory that is not complete (here unreadable: interrupted) is not carried
+    (d / "runs" / lost.id).mkdir()
+    (d / "runs" / lost.id / "out.h5").write_bytes(b"not hdf5")
+    caplog.clear()
+    r = invoke("sweep", "analyse", d, "--keep", old)
+    assert r.exit_code == 0 and "3 runs analysed ->" in r.stderr
+    assert f"were not carried over: their trajectories are in DIR but not complete: {lost.id}" in caplog.text
+    assert len((d / "summary.csv").read_text().splitlines()) == 4
+    shutil.rmtree(d / "runs" / lost.id)
+    # a kept row that disagrees with a complete run is named; a NaN metric is read as NaN
     text = old.read_text().splitlines()
     i = next(k for k, line in enumerate(text) if line.startswith(rows[0].id))
     f = text[i].split(",")
     f[4] = repr(float(f[4]) * 2)
     text[i] = ",".join(f)
+    j = next(k for k, line in enumerate(text) if line.startswith(lost.id))
+    g = text[j].split(",")
+    g[5] = "nan"                                                 # beta of the lost run
+    text[j] = ",".join(g)
     bad = tmp_path / "changed.csv"
     bad.write_text("\n".join(text) + "\n")
     caplog.clear()
     r = invoke("sweep", "analyse", d, "--keep", bad)
     assert r.exit_code == 0 and f"differ from their rows in {bad} (analysed here; not the same bits): {rows[0].id}" \
         in caplog.text
-    # refused: a row of another sweep, a file of other columns, a missing file, a non-number
+    row = next(x for x in (d / "summary.csv").read_text().splitlines() if x.startswith(lost.id))
+    assert row.split(",")[5] == "nan"
+    # refused: a row of another sweep, a file of other columns, a missing file, a non-number, a short row
     other = tmp_path / "other.csv"
-    other.write_text(text[0] + "\n" + text[1].replace(rows[0].id, "sigma9_tau9_s0-00000000") + "\n")
+    other.write_text(text[0] + "\n\n" + text[1].replace(rows[0].id, "sigma9_tau9_s0-00000000") + "\n")
     r = invoke("sweep", "analyse", d, "--keep", other)
-    assert r.exit_code == 2 and "line 2" in r.stderr and "not planned" in r.stderr
+    assert r.exit_code == 2 and "line 3" in r.stderr and "not planned" in r.stderr   # the blank line counted
     r = invoke("sweep", "analyse", d, "--keep", d / "summary_mean.csv")
     assert r.exit_code == 2 and "not a summary.csv of this sweep" in r.stderr
     r = invoke("sweep", "analyse", d, "--keep", tmp_path / "nope.csv")
@@ -271,6 +292,10 @@ def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, c
     nan_file.write_text("\n".join(f) + "\n")
     r = invoke("sweep", "analyse", d, "--keep", nan_file)
     assert r.exit_code == 2 and "line 3" in r.stderr and "not a number" in r.stderr
+    short = tmp_path / "short.csv"
+    short.write_text("\n".join(old.read_text().splitlines()[:2]) + "\n" + old.read_text().splitlines()[2][:30] + "\n")
+    r = invoke("sweep", "analyse", d, "--keep", short)
+    assert r.exit_code == 2 and "line 3" in r.stderr and "truncated" in r.stderr
 
 
 def _alive(pid: int) -> bool:

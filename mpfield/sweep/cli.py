@@ -154,7 +154,8 @@ def status_cmd(directory):
 @click.option("--linear", is_flag=True, help="--peak: fit the parabola on linear axes (default log-log)")
 @click.option("--keep", type=click.Path(path_type=Path), metavar="CSV",
               help="an earlier summary.csv of this sweep: carry over its rows of runs whose trajectories are "
-                   "gone (marked kept:<file> in the source column); complete runs are analysed again")
+                   "not in DIR (marked kept:<file> in the source column); runs with a trajectory are analysed "
+                   "(or left out if not complete) as without it")
 @_errors
 def analyse_cmd(directory, along, metric, linear, keep):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
@@ -162,8 +163,9 @@ def analyse_cmd(directory, along, metric, linear, keep):
         raise ConfigError("--metric and --linear only apply with --peak KEY")
     _logging()
     s = analyse(directory, keep=keep)
-    click.echo(f"mpfield: {len(s.rows)} runs analysed -> {Path(directory) / SUMMARY}, {Path(directory) / SUMMARY_MEAN}",
-               err=True)
+    kept = f" and {len(s.carried)} carried over from {keep}" if s.carried else ""
+    click.echo(f"mpfield: {len(s.rows) - len(s.carried)} runs analysed{kept} -> {Path(directory) / SUMMARY}, "
+               f"{Path(directory) / SUMMARY_MEAN}", err=True)
     if along is None:
         return
     rows = peaks(directory, along, metric, log=not linear)

@@ -508,6 +508,7 @@ class Summary:
     rows: list            # dicts: id, keys..., seed, metrics
     means: list           # dicts: keys..., n_seeds, metric, metric_sem
     missing: list         # ids of runs not complete
+    carried: list = ()    # ids of runs whose rows came from analyse(keep=...)
 
 
 def _sem(x: np.ndarray) -> float:
@@ -527,14 +528,16 @@ def read_kept_rows(directory, path) -> dict:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
             header = reader.fieldnames or []
-            table = list(reader)
+            table = [(reader.line_num, t) for t in reader]
     except FileNotFoundError:
         raise ConfigError(f"--keep {path}: no such file") from None
     if [h for h in header if h != "source"] != need:
         raise ConfigError(f"--keep {path}: not a summary.csv of this sweep (columns {', '.join(header) or 'none'}; "
                           f"expected {', '.join(need)})")
     kept = {}
-    for n, t in enumerate(table, start=2):
+    for n, t in table:
+        if None in t or any(v is None for v in t.values()):
+            raise ConfigError(f"--keep {path}, line {n}: {len(need)} cells expected (a truncated or extended row)")
         r = by_id.get(t["id"])
         if r is None:
             raise ConfigError(f"--keep {path}, line {n}: run {t['id']!r} is not planned in {directory} "
@@ -549,8 +552,9 @@ def read_kept_rows(directory, path) -> dict:
             metrics = {q: float(t[q]) for q in METRICS}
         except ValueError:
             raise ConfigError(f"--keep {path}, line {n}: a metric of run {t['id']} is not a number") from None
+        earlier = t.get("source") or ""
         kept[t["id"]] = {"id": r.id, **r.values, "seed": r.seed, **metrics, "overrides": t["overrides"],
-                         "source": f"kept:{path.name}"}
+                         "source": earlier if earlier.startswith("kept:") else f"kept:{path}"}
     return kept
 
 
@@ -560,26 +564,30 @@ def analyse(directory, *, keep=None) -> Summary:
     (mean over seeds and its standard error std/sqrt(n), NaN for a single seed). A DIR/peak.csv
     (:func:`mpfield.sweep.peaks`) is removed: it was located on the previous summary.
 
-    ``keep``: an earlier summary.csv of this sweep (:func:`read_kept_rows`); its row of a run that is
-    not complete in DIR (its trajectory deleted or lost) is carried over, marked ``kept:<file>`` in the
-    ``source`` column (``run`` for a row analysed here). A run complete in DIR is analysed again, and a
-    warning names it if its kept row differs (the same run gives the same bits)."""
+    ``keep``: an earlier summary.csv of this sweep (:func:`read_kept_rows`); its row of a run whose
+    trajectory is not in DIR (deleted or lost) is carried over, marked ``kept:<file>`` in the ``source``
+    column (``run`` for a row analysed here; a row the file itself had carried keeps its label). A run
+    with a trajectory is never replaced by its kept row: complete, it is analysed again and a warning
+    names it if its kept row differs (the same run gives the same bits); not complete (running,
+    interrupted, failed, or extended by a re-plan), it is left out like any incomplete run and named."""
     directory = Path(directory)
     keys, rows = read_manifest(directory)
     kept = read_kept_rows(directory, keep) if keep is not None else {}
-    out, missing, carried, differ = [], [], [], []
+    out, missing, carried, differ, not_carried = [], [], [], [], []
     for r in rows:
         rdir = run_dir(directory, r.id)
         if run_status(rdir) != COMPLETE:
-            if r.id in kept:
+            if r.id in kept and not (rdir / OUT).exists():
                 out.append(kept[r.id])
                 carried.append(r.id)
             else:
                 missing.append(r.id)
+                if r.id in kept:
+                    not_carried.append(r.id)
             continue
         d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
              "overrides": format_overrides(run_overrides(rdir)), "source": "run"}
-        if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in METRICS):
+        if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in (*METRICS, "overrides")):
             differ.append(r.id)
         out.append(d)
     means = []
@@ -603,6 +611,9 @@ def analyse(directory, *, keep=None) -> Summary:
     if carried:
         logger.warning("%d runs not complete here were carried over from %s: %s", len(carried), keep,
                        ", ".join(carried))
+    if not_carried:
+        logger.warning("%d runs of %s were not carried over: their trajectories are in DIR but not complete: %s",
+                       len(not_carried), keep, ", ".join(not_carried))
     if differ:
         logger.warning("%d complete runs differ from their rows in %s (analysed here; not the same bits): %s",
                        len(differ), keep, ", ".join(differ))
@@ -610,6 +621,6 @@ def analyse(directory, *, keep=None) -> Summary:
     if changed:
         logger.warning("%d runs ran with their own numerical settings (summary.csv, column overrides): %s",
                        len(changed), ", ".join(changed))
-    return Summary(keys, out, means, missing)
+    return Summary(keys, out, means, missing, carried)
 
 
