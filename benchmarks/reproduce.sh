@@ -100,6 +100,17 @@ for g in 0.9 1.3 1.5; do
   done
 done
 
+# every long run's own analysis (kept: the trajectories are not committed; ids are those the plans give)
+for id in sigma0.5_tau100.0_s0-df3ee3d4 sigma0.5_tau100.0_s1-4d5d5e43 sigma1.1_tau100.0_s0-a3a78a06 sigma1.1_tau100.0_s1-12955f5c sigma0.5_tau1000.0_s0-17d7abbf sigma0.5_tau1000.0_s1-7fa11401 sigma1.1_tau1000.0_s0-fec737ef sigma1.1_tau1000.0_s1-3ba51178 sigma0.5_tau10000.0_s0-33ad4922 sigma0.5_tau10000.0_s1-18ac781c sigma1.1_tau10000.0_s0-5dd79bad sigma1.1_tau10000.0_s1-2d7643d2; do
+  mpfield analyse runs/scan_long_6x6/runs/$id/out.h5 --json docs/figures/scan_long_$id.analysis.json
+done
+for id in sigma0.9_tau10000.0_s0-bff8454d sigma1.3_tau10000.0_s0-0d97a773 sigma1.5_tau10000.0_s0-d0bf4e34; do
+  mpfield analyse runs/s2_long_6x6/runs/$id/out.h5 --json docs/figures/s2_long_$id.analysis.json
+done
+# Fig. S2's sigma = 1.3 alone (session 7, when the other sigma's trajectories were gone) and its MSD series
+mpfield analyse runs/s2_long_6x6/runs/sigma1.3_tau10000.0_s0-0d97a773/out.h5 --csv docs/figures/s2_long_sigma1.3_tau10000.0_s0-0d97a773.series.csv
+mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 --at adhesion.sigma=1.3 -o docs/figures/figS2_msd_long_sigma1.3.png
+
 # Section 7, 4R at the paper's T: the sigma = 1.5, tau = 1e4 point continued from T = 1e5 to 1.8e5 (a copy,
 # resumed with the longer duration, the one change a resume accepts; about 1 h on one core at box 75)
 for S15 in runs/s2_long_6x6/runs/sigma1.5_tau10000.0_s0-*; do
