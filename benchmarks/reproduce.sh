@@ -26,9 +26,12 @@ python benchmarks/report_fluid.py > /dev/null        # the fluid block of docs/r
 # the README's Fig. 2 pair: solid above fluid
 python - <<'PY'
 import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
+from PIL import Image                     # matplotlib's own dependency: a 256-colour PNG, a third of the bytes
 a, b = (plt.imread(f"docs/figures/fig2_{k}.png") for k in ("solid", "fluid"))
 h = min(a.shape[0], b.shape[0]); w = min(a.shape[1], b.shape[1])
-plt.imsave("docs/figures/fig2_pair.png", np.vstack([a[:h, :w], b[:h, :w]]))
+rgb = (np.clip(np.vstack([a[:h, :w], b[:h, :w]])[..., :3], 0, 1) * 255 + 0.5).astype(np.uint8)
+Image.fromarray(rgb).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+    "docs/figures/fig2_pair.png", optimize=True)
 PY
 # Movies S2 (solid) and S3 (fluid): every 3rd frame (a frame per 3000 time units), 480 px, H.264
 mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 3 --width 480 --fps 8
