@@ -252,7 +252,7 @@ def test_skipped_curves_are_warned_and_the_cli_prints_one_line_per_curve(tmp_pat
             return float("nan") if tau > 100 else 1e-4           # two finite tau only: skipped
         return log_parabola(tau, top=2.4) * (1 + 0.2 * seed) if sigma == 0.5 else 1e-6 * tau
     _fake_summary(d, D)
-    monkeypatch.setattr(sweep_cli, "analyse", lambda directory: sweep.Summary([], [], [], []))
+    monkeypatch.setattr(sweep_cli, "analyse", lambda directory, keep=None: sweep.Summary([], [], [], []))
     with caplog.at_level("WARNING", logger="mpfield"):
         r = invoke("sweep", "analyse", d, "--peak", "adhesion.tau")
     assert r.exit_code == 0, r.output
