@@ -245,14 +245,22 @@ def figS2():
         out += [_beta_row(g, b, label + ", MSD from t = 0", name, biased=name == "s2_6x6_summary.csv")
                 for g, b in sorted(by_sigma.items())]
     for prefix in ("scan_long", "s2_long"):                 # T = 10τ, the time-averaged MSD, per sigma
-        by_sigma = {}
-        for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
-            sigma, w = float(re.match(rf"{prefix}_sigma([\d.]+)_tau", p.name).group(1)), json.loads(p.read_text())
-            if w["complete"] and w["fit"] and sigma in S2_PAPER:
-                by_sigma.setdefault(sigma, []).append(w["fit"]["beta"])
-        out += [_beta_row(g, b, "T = 10τ, time-averaged MSD", f"{prefix}_sigma{g:g}_tau1e4_s*_window.analysis.json")
-                for g, b in sorted(by_sigma.items())]
+        out += [_beta_row(g, list(b.values()), "T = 10τ, time-averaged MSD",
+                          f"{prefix}_sigma{g:g}_tau1e4_s*_window.analysis.json")
+                for g, b in sorted(_window_betas(prefix).items())]
     return out
+
+
+def _window_betas(prefix):
+    """{sigma: {seed: beta}} of the complete time-averaged fits ``<prefix>_sigma<s>_tau1e4_s<seed>_window``
+    (finite betas of the sigma of Fig. S2 only; seeds in file-name order)."""
+    by = {}
+    for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
+        m = re.match(rf"{prefix}_sigma([\d.]+)_tau1e4_s(\d+)_window", p.name)
+        sigma, seed, w = float(m.group(1)), int(m.group(2)), json.loads(p.read_text())
+        if w["complete"] and w["fit"] and sigma in S2_PAPER and math.isfinite(w["fit"]["beta"]):
+            by.setdefault(sigma, {})[seed] = w["fit"]["beta"]
+    return by
 
 
 def _s2_betas_long():
@@ -266,11 +274,8 @@ def _s2_betas_long():
             if tau == 1e4 and sigma in S2_PAPER and math.isfinite(beta):
                 got["MSD from t = 0"].setdefault(sigma, {})[int(r["seed"])] = beta
     for prefix in ("scan_long", "s2_long"):
-        for p in sorted(FIG.glob(f"{prefix}_sigma*_tau1e4_s*_window.analysis.json")):
-            m = re.match(rf"{prefix}_sigma([\d.]+)_tau1e4_s(\d+)_window", p.name)
-            sigma, seed, w = float(m.group(1)), int(m.group(2)), json.loads(p.read_text())
-            if w["complete"] and w["fit"] and sigma in S2_PAPER and math.isfinite(w["fit"]["beta"]):
-                got["time-averaged MSD"].setdefault(sigma, {})[seed] = w["fit"]["beta"]
+        for sigma, b in _window_betas(prefix).items():
+            got["time-averaged MSD"].setdefault(sigma, {}).update(b)
     return got
 
 
