@@ -237,18 +237,23 @@ def figS2():
     out = []
     for name, label in (("s2_6x6_summary.csv", "T = 2τ, biased by persistence"), ("s2_long_6x6_summary.csv", "T = 10τ"),
                         ("scan_long_6x6_summary.csv", "T = 10τ")):
-        by_sigma = {}
-        for r in _csv(name) or []:
-            sigma, tau = float(r["adhesion.sigma"]), float(r["adhesion.tau"])
-            if tau == 1e4 and sigma in S2_PAPER:
-                by_sigma.setdefault(sigma, []).append(float(r["beta"]))
-        out += [_beta_row(g, b, label + ", MSD from t = 0", name, biased=name == "s2_6x6_summary.csv")
-                for g, b in sorted(by_sigma.items())]
+        out += [_beta_row(g, list(b.values()), label + ", MSD from t = 0", name, biased=name == "s2_6x6_summary.csv")
+                for g, b in sorted(_summary_betas(name).items())]
     for prefix in ("scan_long", "s2_long"):                 # T = 10τ, the time-averaged MSD, per sigma
         out += [_beta_row(g, list(b.values()), "T = 10τ, time-averaged MSD",
                           f"{prefix}_sigma{g:g}_tau1e4_s*_window.analysis.json")
                 for g, b in sorted(_window_betas(prefix).items())]
     return out
+
+
+def _summary_betas(name):
+    """{sigma: {seed: beta}} at tau = 1e4 from a sweep summary (finite betas of the sigma of Fig. S2 only)."""
+    by = {}
+    for r in _csv(name) or []:
+        sigma, tau, beta = float(r["adhesion.sigma"]), float(r["adhesion.tau"]), float(r["beta"])
+        if tau == 1e4 and sigma in S2_PAPER and math.isfinite(beta):
+            by.setdefault(sigma, {})[int(r["seed"])] = beta
+    return by
 
 
 def _window_betas(prefix):
@@ -269,10 +274,8 @@ def _s2_betas_long():
     "time-averaged MSD" from the window analyses (seed from the file name)."""
     got = {"MSD from t = 0": {}, "time-averaged MSD": {}}
     for name in ("s2_long_6x6_summary.csv", "scan_long_6x6_summary.csv"):
-        for r in _csv(name) or []:
-            sigma, tau, beta = float(r["adhesion.sigma"]), float(r["adhesion.tau"]), float(r["beta"])
-            if tau == 1e4 and sigma in S2_PAPER and math.isfinite(beta):
-                got["MSD from t = 0"].setdefault(sigma, {})[int(r["seed"])] = beta
+        for sigma, b in _summary_betas(name).items():
+            got["MSD from t = 0"].setdefault(sigma, {}).update(b)
     for prefix in ("scan_long", "s2_long"):
         for sigma, b in _window_betas(prefix).items():
             got["time-averaged MSD"].setdefault(sigma, {}).update(b)
