@@ -5,7 +5,7 @@ default output settings: a frame every output_every = 1000 time units (5000 step
 frame, a checkpoint every 300 s of wall time. A full run takes an hour, so the costs are measured
 separately on a relaxed tissue and combined:
 
-  per-step loop overhead  (simulate.run's loop minus Simulation.advance, same number of steps)
+  per-step loop overhead  (runner.run's loop minus Simulation.advance, same number of steps)
   per frame               (capture + write, with and without fields)
   per checkpoint          (atomic write incl. fsync)
 
@@ -32,8 +32,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from mpfield import Config, Simulation, simulate
-    from mpfield.adhesion import PinSchedule
+    from mpfield import Config, Simulation, runner
+    from mpfield.engine.adhesion import PinSchedule
     from mpfield.io.checkpoint import write_checkpoint
     from mpfield.io.trajectory import TrajectoryWriter
 
@@ -63,14 +63,14 @@ def main():
         s = Simulation.from_state(loop_cfg, st)
         out = tmp / f"loop{r}.h5"
         w = TrajectoryWriter.create(out, n_cells=paper.n_cells, box=paper.box.size, equilibration=False,
-                                    attrs=simulate._root_attrs(loop_cfg, loop_cfg.to_toml(), "bench", {}))
-        # time the loop body exactly as simulate._loop runs it between frames
+                                    attrs=runner._root_attrs(loop_cfg, loop_cfg.to_toml(), "bench", {}))
+        # time the loop body exactly as runner._loop runs it between frames
         events, ticks = [], []
         t0 = time.perf_counter()
         for _ in range(n):
             before = s.state()
             s.advance(1)
-            ticks.append(simulate.Progress(s.step_index, 0, n, n, s.t, 0.0, 1.0, 0.0))
+            ticks.append(runner.Progress(s.step_index, 0, n, n, s.t, 0.0, 1.0, 0.0))
             time.monotonic()
         loops.append((time.perf_counter() - t0) / n)
         w.close()
@@ -79,16 +79,16 @@ def main():
     # frames
     pins = PinSchedule.from_config((), paper.time.equilibrate, paper.time.substeps)
     w = TrajectoryWriter.create(tmp / "frames.h5", n_cells=paper.n_cells, box=paper.box.size, equilibration=False,
-                                attrs=simulate._root_attrs(paper, paper.to_toml(), "bench", {}))
+                                attrs=runner._root_attrs(paper, paper.to_toml(), "bench", {}))
     s = Simulation.from_state(paper, state)
     s.advance(1)
     fr, ff = [], []
     for k in range(10):
         t0 = time.perf_counter()
-        w.write_frame(simulate.capture(s, pins, False))
+        w.write_frame(runner.capture(s, pins, False))
         fr.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        w.write_frame(simulate.capture(s, pins, True))
+        w.write_frame(runner.capture(s, pins, True))
         ff.append(time.perf_counter() - t0)
     w.close()
     frame, field_frame = statistics.median(fr), statistics.median(ff)
@@ -97,7 +97,7 @@ def main():
     for k in range(5):
         t0 = time.perf_counter()
         write_checkpoint(tmp / "ck.h5", s.state(), counts={"frames": k}, config_text=paper.to_toml(),
-                         attrs=simulate.stack_attrs())
+                         attrs=runner.stack_attrs())
         ck.append(time.perf_counter() - t0)
     ckpt = statistics.median(ck)
 

@@ -17,7 +17,7 @@ __all__ = ["__version__", "Config", "Simulation", "SimulationError", "ConfigErro
 def __getattr__(name):
     # Lazy: importing mpfield must not compile kernels or import h5py.
     if name == "Simulation":
-        from .simulation import Simulation
+        from .engine.simulation import Simulation
         return Simulation
     if name == "open_trajectory":
         from .io.trajectory import open_trajectory

@@ -40,3 +40,17 @@ class SimulationError(MpfieldError, RuntimeError):
 
 class SchemaError(MpfieldError):
     """A file that does not follow the mpfield output layout (or an unsupported version of it)."""
+
+
+class Interrupted(MpfieldError):
+    """A run or a sweep stopped on SIGTERM / SIGINT after its state was checkpointed.
+
+    ``signum`` is the signal, ``exit_code`` = 128 + signum (the command line's exit status); the
+    message says how to continue (``resume_hint``).
+    """
+
+    def __init__(self, signum: int, what: str, resume_hint: str):
+        import signal
+        self.signum, self.exit_code = signum, 128 + signum
+        super().__init__(f"{what} interrupted by {signal.Signals(signum).name} at a checkpoint; "
+                         f"continue with: {resume_hint}")

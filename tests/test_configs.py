@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpfield import Config, open_trajectory, simulate
+from mpfield import Config, open_trajectory, runner
 from mpfield.config import reference_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,7 +27,7 @@ def test_configs_are_shipped():
 def test_config_loads_and_round_trips(path):
     cfg = Config.from_toml(path)
     assert Config.from_toml_text(cfg.to_toml()) == cfg   # the resolved text reloads to the same config
-    assert simulate.schedule(cfg)[0].step <= cfg.time.n_total
+    assert runner.schedule(cfg)[0].step <= cfg.time.n_total
 
 
 @pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
@@ -52,7 +52,7 @@ def test_paper_configs():
 
 def test_quickstart_runs(tmp_path):
     cfg = Config.from_toml(ROOT / "configs/quickstart.toml")
-    res = simulate.run(cfg, tmp_path / "quickstart.h5")
+    res = runner.run(cfg, tmp_path / "quickstart.h5")
     assert res.status == "complete"
     with open_trajectory(tmp_path / "quickstart.h5") as tr:
         assert tr.n_frames == res.n_frames and len(tr.field_frames) == tr.n_frames
@@ -74,7 +74,7 @@ def test_t1_small_protocol_completes(tmp_path):
     (asserted on the geometric neighbour graph in the file)."""
     cfg = Config.from_toml(ROOT / "configs/t1_small.toml")
     red, blue = _pin_pairs(cfg)
-    simulate.run(cfg, tmp_path / "t1.h5")
+    runner.run(cfg, tmp_path / "t1.h5")
     with open_trajectory(tmp_path / "t1.h5") as tr:
         def has(k, pair):
             return pair in {tuple(map(int, p)) for p in tr.neighbours(k)[0]}

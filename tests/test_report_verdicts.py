@@ -1,7 +1,6 @@
-"""benchmarks/report_verdicts.py: the verdict rules, and docs/figures/verdicts.md up to date with the
+"""benchmarks/paper/report_verdicts.py: the verdict rules, and docs/figures/verdicts.md up to date with the
 committed outputs it is computed from (issue 6: honest, computed verdicts)."""
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -10,13 +9,11 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("report_verdicts", ROOT / "benchmarks/report_verdicts.py")
-rv = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(rv)
+from benchmarks.paper import report_verdicts as rv  # noqa: E402  (the repository root is on pytest's pythonpath)
 
 
 def test_committed_verdicts_are_up_to_date():
-    assert rv.main(["--check"]) == 0, "run: python benchmarks/report_verdicts.py"
+    assert rv.main(["--check"]) == 0, "run: python -m benchmarks.paper.report_verdicts"
 
 
 def test_report_links_the_computed_verdicts():

@@ -11,7 +11,7 @@ from mpfield import Config
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs/reproduction.md").read_text()
-SCRIPT = (ROOT / "benchmarks/reproduce.sh").read_text()
+SCRIPT = (ROOT / "benchmarks/paper/reproduce.sh").read_text()
 
 
 def _script_lines():
@@ -71,7 +71,7 @@ def test_every_figure_of_the_report_is_written_by_reproduce_sh():
     figs = set(re.findall(r"figures/([\w.-]+\.(?:png|gif|mp4|json|csv|txt))", DOC))
     assert len(figs) >= 10
     missing = sorted(f for f in figs if f"docs/figures/{f}" not in script)
-    assert not missing, f"docs/reproduction.md shows {missing}, which benchmarks/reproduce.sh does not write"
+    assert not missing, f"docs/reproduction.md shows {missing}, which benchmarks/paper/reproduce.sh does not write"
 
 
 def test_readme_links_the_report_and_shows_the_fig2_pair():

@@ -609,12 +609,12 @@ def test_figures_from_the_summary(local_sweep, tmp_path):
 
 
 def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):
-    from mpfield import simulate
+    from mpfield import runner
     from mpfield.config import Config
     from mpfield.io import schema as S
     (tmp_path / "b.toml").write_text(BASE.replace("[base.", "["))
     eq = tmp_path / "eq.h5"
-    simulate.run(Config.from_toml(tmp_path / "b.toml"), eq)           # writes eq.ckpt.h5 at the end
+    runner.run(Config.from_toml(tmp_path / "b.toml"), eq)           # writes eq.ckpt.h5 at the end
     monkeypatch.chdir(tmp_path)                                       # --set init.from is cwd-relative
     d = tmp_path / "br"
     r = invoke("sweep", "plan", SMALL, "-d", d, "--set", "init.from=eq.ckpt.h5", "--set", "time.equilibrate=2",

@@ -241,7 +241,7 @@ def test_lines_figure_marks_tau_star(tmp_path):
 
 
 def test_skipped_curves_are_warned_and_the_cli_prints_one_line_per_curve(tmp_path, monkeypatch, caplog):
-    import mpfield.sweep.cli as sweep_cli
+    import mpfield.cli.sweep as sweep_cli
     spec = tmp_path / "spec.toml"
     spec.write_text(SPEC.replace('[10.0, 100.0, 1000.0]', '[10.0, 100.0, 1000.0, 10000.0]')
                     .replace('[0.5, 1.1]', '[0.5, 1.1, 1.5]'))

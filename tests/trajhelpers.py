@@ -29,10 +29,10 @@ _QUICK: dict[str, Path] = {}
 def quick_trajectory(tmp_path_factory) -> Path:
     """Path of the session's quickstart trajectory (run once, then reused; read-only for tests)."""
     if "path" not in _QUICK:
-        from mpfield import simulate
+        from mpfield import runner
         cfg = Config.from_toml(REPO / "configs" / "quickstart.toml", QUICK_OVERRIDES)
         out = tmp_path_factory.mktemp("quick") / "quick.h5"
-        simulate.run(cfg, out, handle_signals=False)
+        runner.run(cfg, out, handle_signals=False)
         _QUICK["path"] = out
     return _QUICK["path"]
 

@@ -454,7 +454,7 @@ class Trajectory:
 
     def fields(self, frame: int) -> np.ndarray:
         """(n_cells, Lx, Ly) float64 fields of one frame on the full lattice, x-major (float32 values)."""
-        from ..boxes import to_lattice
+        from ..engine.boxes import to_lattice
         phi, origin = self.boxes(frame)
         return to_lattice(phi.astype(np.float64), origin, self.Lx, self.Ly)
 

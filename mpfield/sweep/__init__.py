@@ -24,7 +24,7 @@ the position in the grid, so re-planning an extended grid keeps every existing r
 
 Modules: :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status), :mod:`~mpfield.sweep.runner`
 (run_one, executors, SLURM script, analysis), :mod:`~mpfield.sweep.peak` (τ* of a
-curve), :mod:`~mpfield.sweep.cli` (``mpfield sweep``).
+curve), :mod:`~mpfield.cli.sweep` (``mpfield sweep``).
 """
 
 from ..errors import ConfigError
@@ -34,11 +34,10 @@ from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, S
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
                    refresh_manifest, round_sig, run_dir, run_status, write_manifest)
 from .peak import PEAK, Peak, locate_peak, peaks
-from .cli import sweep_cli
 
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",
            "override_runs", "NUMERICAL_KEYS",
            "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
            "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
-           "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "sweep_cli", "ConfigError",
+           "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "ConfigError",
            "SIG_DIGITS", "STATUSES", "EXECUTORS", "PENDING", "RUNNING", "INTERRUPTED", "FAILED", "COMPLETE"]

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import Config
-from ..errors import ConfigError, MpfieldError, SimulationError
+from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
 from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
@@ -61,7 +61,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     Complete runs are skipped, interrupted ones resumed from their checkpoint, failed ones left
     alone unless ``retry_failed`` (then started afresh). A run held by a live process is skipped.
     """
-    from .. import simulate
+    from .. import runner
     from ..io.lock import acquire, holder, release
     directory = Path(directory)
     row = _row(directory, index_or_id)
@@ -69,7 +69,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     out = rdir / OUT
     if run_status(rdir) == RUNNING:
         return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
-    simulate.set_threads(threads)
+    runner.set_threads(threads)
     try:
         acquire(out)                 # before reading the config: sweep run --set rewrites it under this lock
     except ConfigError as e:
@@ -85,9 +85,9 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
         fresh = st == FAILED and out.exists()
         (rdir / ERROR).unlink(missing_ok=True)
         command = f"mpfield sweep run-one {directory} {row.index}"
-        simulate.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
+        runner.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
                      handle_signals=handle_signals, on_progress=on_progress)
-    except simulate.RunInterrupted as e:
+    except runner.RunInterrupted as e:
         return Outcome(row.id, INTERRUPTED, str(e))
     except SimulationError as e:
         return Outcome(row.id, FAILED, str(e))
@@ -100,13 +100,11 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
 
 
 # ---- executors ---------------------------------------------------------------------------------
-class SweepInterrupted(MpfieldError):
+class SweepInterrupted(Interrupted):
     """The coordinator stopped on a signal after its runs checkpointed; exit status 128 + signum."""
 
     def __init__(self, signum: int, directory):
-        self.signum, self.exit_code = signum, 128 + signum
-        super().__init__(f"sweep interrupted by {signal.Signals(signum).name}; the runs are checkpointed; "
-                         f"continue with: mpfield sweep run {directory}")
+        super().__init__(signum, "sweep", f"mpfield sweep run {directory}")
 
 
 @dataclass(frozen=True)

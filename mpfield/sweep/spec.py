@@ -371,7 +371,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
 
     Nothing is written if any point is invalid, or if an existing run would change in a way its
     output cannot continue (anything but time.duration extended, for a run that has output)."""
-    from ..simulate import check_resumable
+    from ..runner import check_resumable
     spec = parse_spec(spec_path, overrides)
     points = expand(spec)
     directory = Path(directory)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mpfield import SchemaError, open_trajectory
-from mpfield.boxes import to_lattice
+from mpfield.engine.boxes import to_lattice
 from mpfield.io import schema as S
 from mpfield.io.trajectory import Frame, TrajectoryWriter
 

@@ -20,7 +20,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from mpfield.analysis import analyse  # noqa: E402
 from mpfield.io.trajectory import open_trajectory  # noqa: E402
-from mpfield.plotting.cli import central_cell, highlights  # noqa: E402
+from mpfield.cli.plot import central_cell, highlights  # noqa: E402
 from mpfield.plotting.snapshot import PALETTE, draw_tissue, snapshot_figure, tissue_colours  # noqa: E402
 from trajhelpers import T1_PINS, invoke, synthetic_config, write_synthetic  # noqa: E402
 

@@ -167,10 +167,10 @@ def test_thread_count_does_not_change_bits(relaxed_4x4, tmp_path):
     out = {}
     for n in (1, 2):
         path = str(tmp_path / f"out{n}.npy")
-        script = _THREAD_SCRIPT.format(tests=str(Path(__file__).parent), phi=str(tmp_path / "phi.npy"), out=path)
+        script = _THREAD_SCRIPT.format(tests=str(Path(__file__).parents[1]), phi=str(tmp_path / "phi.npy"), out=path)
         env = dict(os.environ, NUMBA_NUM_THREADS=str(n))
         r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                           cwd=str(Path(__file__).parent.parent), timeout=600)
+                           cwd=str(Path(__file__).parents[2]), timeout=600)
         assert r.returncode == 0, r.stderr
         assert r.stdout.strip().splitlines()[-1] == str(n)
         out[n] = (np.load(path), np.load(path.replace(".npy", "_omega.npy")))

@@ -6,7 +6,7 @@ every pair at a constant omega for ``--T`` time units (MODEL §2 measured at T =
 A run "fails" when a health check stops it (NaN, phi outside [-0.5, 1.5], area, leak); the time of
 failure is reported. Prints and optionally writes JSON.
 
-    python benchmarks/adhesion_forms.py [--T 300] [--json out.json]
+    python -m benchmarks.paper.adhesion_forms [--T 300] [--json out.json]
 """
 
 from __future__ import annotations

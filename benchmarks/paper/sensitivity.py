@@ -7,7 +7,7 @@ Compares, at equal measurement time T:
 - the "cell" reading on that fluid point: when and why it fails.
 Runs deterministic prefixes: the first T of a longer run is the same trajectory, so it is cut there.
 
-    python benchmarks/sensitivity.py
+    python -m benchmarks.paper.sensitivity
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import adhesion, boxes, energy, initial, neighbours
-from .errors import ConfigError
+from ..errors import ConfigError
 from .integrator import Stepper
 from .state import TissueState, rng_from_array, rng_to_array
 

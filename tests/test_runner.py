@@ -1,4 +1,4 @@
-"""simulate.run: frame schedule, layout, checkpoints, kill/resume bitwise, failure, [init] from.
+"""runner.run: frame schedule, layout, checkpoints, kill/resume bitwise, failure, [init] from.
 
 Runs use the tiny 4 x 4 tissue of runhelpers.TINY; the kill tests run ``mpfield run`` in a subprocess
 and kill it at points chosen by what the run has written (frames, checkpoint files), not by wall
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from mpfield import Config, ConfigError, SimulationError, open_trajectory
-from mpfield import simulate
+from mpfield import runner
 from mpfield.io import checkpoint as C
 from mpfield.io import schema as S
 from mpfield.io.lock import lock_path
@@ -29,7 +29,7 @@ KILL = tiny(time={"duration": 600.0, "output_every": 6.0}, output={"fields_every
 
 def test_schedule_is_integer_steps():
     cfg = Config.from_dict(tiny(time={"substeps": 5, "equilibrate": 5.0, "duration": 9.0, "output_every": 2.0}))
-    ev = simulate.schedule(cfg)
+    ev = runner.schedule(cfg)
     eq = [e for e in ev if e.group == S.EQUILIBRATION]
     main = [e for e in ev if e.group == S.MAIN]
     assert [e.step for e in eq] == [5, 15]                      # t = -4, -2 (multiples of output_every)
@@ -45,7 +45,7 @@ def tiny_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("tiny")
     cfg = Config.from_dict(tiny())
     seen = []
-    res = simulate.run(cfg, d / "tiny.h5", on_progress=seen.append, command="test")
+    res = runner.run(cfg, d / "tiny.h5", on_progress=seen.append, command="test")
     return cfg, d / "tiny.h5", res, seen
 
 
@@ -103,31 +103,31 @@ def test_output_exists_is_refused_and_nothing_changes(tiny_run):
     cfg, out, _, _ = tiny_run
     before = out.stat().st_mtime_ns
     with pytest.raises(ConfigError, match="exists"):
-        simulate.run(cfg, out)
+        runner.run(cfg, out)
     assert out.stat().st_mtime_ns == before
 
 
 def test_resume_refuses_a_different_config(tiny_run):
     cfg, out, _, _ = tiny_run
     with pytest.raises(ConfigError, match=r"adhesion\.sigma.*model\.kappa|model\.kappa"):
-        simulate.run(cfg.replace({"adhesion.sigma": 0.7, "model.kappa": 2.0}), out, resume=True)
+        runner.run(cfg.replace({"adhesion.sigma": 0.7, "model.kappa": 2.0}), out, resume=True)
     with pytest.raises(ConfigError, match="time.duration"):
-        simulate.run(cfg.replace({"time.duration": 20.0}), out, resume=True)
+        runner.run(cfg.replace({"time.duration": 20.0}), out, resume=True)
 
 
 def test_resume_of_a_complete_run_does_nothing(tiny_run):
     cfg, out, _, _ = tiny_run
     before = out.stat().st_mtime_ns
-    res = simulate.run(cfg, out, resume=True)
+    res = runner.run(cfg, out, resume=True)
     assert res.status == "complete" and out.stat().st_mtime_ns == before
 
 
 def test_extending_duration_equals_the_longer_run(tmp_path):
     cfg = Config.from_dict(tiny(output={"equilibration_frames": False}))
     longer = cfg.replace({"time.duration": 60.0})
-    simulate.run(cfg, tmp_path / "a.h5")
-    simulate.run(longer, tmp_path / "a.h5", resume=True)
-    simulate.run(longer, tmp_path / "b.h5")
+    runner.run(cfg, tmp_path / "a.h5")
+    runner.run(longer, tmp_path / "a.h5", resume=True)
+    runner.run(longer, tmp_path / "b.h5")
     assert_same_datasets(tmp_path / "a.h5", tmp_path / "b.h5")
     with open_trajectory(tmp_path / "a.h5") as tr:
         assert tr.config.time.duration == 60.0 and tr.attrs[S.A_RESUMED]
@@ -140,14 +140,14 @@ def test_pins_outside_the_run_are_reported(caplog, tmp_path):
             {"cells": [1, 2], "omega": 2.0, "start": t0 - 10.0, "end": t0},       # before it
             {"cells": [2, 3], "omega": 2.0, "start": t0, "end": t0 + 1.0}]        # inside: fine
     cfg = Config.from_dict({**base, "adhesion": {"pins": pins}})
-    with caplog.at_level("WARNING", logger="mpfield.simulate"):
-        simulate.run(cfg, tmp_path / "a.h5", handle_signals=False)
+    with caplog.at_level("WARNING", logger="mpfield.runner"):
+        runner.run(cfg, tmp_path / "a.h5", handle_signals=False)
     msgs = [r.getMessage() for r in caplog.records if "never active" in r.getMessage()]
     assert len(msgs) == 2
     assert "[0, 1]" in msgs[0] and "[1, 2]" in msgs[1]
     caplog.clear()
-    with caplog.at_level("WARNING", logger="mpfield.simulate"):     # a complete run: nothing to say again
-        simulate.run(cfg, tmp_path / "a.h5", resume=True, handle_signals=False)
+    with caplog.at_level("WARNING", logger="mpfield.runner"):     # a complete run: nothing to say again
+        runner.run(cfg, tmp_path / "a.h5", resume=True, handle_signals=False)
     assert not [r for r in caplog.records if "never active" in r.getMessage()]
 
 
@@ -157,7 +157,7 @@ def test_failure_keeps_frames_and_a_checkpoint(tmp_path):
                                 time={"equilibrate": 0.0, "duration": 100.0}))
     out = tmp_path / "f.h5"
     with pytest.warns(RuntimeWarning, match="squared"), pytest.raises(SimulationError) as ei:
-        simulate.run(cfg, out)
+        runner.run(cfg, out)
     with open_trajectory(out) as tr:
         assert tr.status.startswith("failed: ") and str(ei.value) in tr.status
         assert tr.run_state == "failed" and tr.n_frames >= 1
@@ -177,7 +177,7 @@ def test_init_from_trajectory_and_checkpoint(tiny_run, tmp_path):
     cfg = Config.from_dict(tiny(init={"from": str(src)}, adhesion={"sigma": 1.1},
                                 time={"equilibrate": 0.0, "duration": 4.0},
                                 output={"fields_every": 1, "equilibration_frames": False}))
-    simulate.run(cfg, tmp_path / "b.h5")
+    runner.run(cfg, tmp_path / "b.h5")
     with open_trajectory(tmp_path / "b.h5") as tr:
         assert tr.time[0] == 0.0 and tr.step[0] == 0
         p0, o0 = tr.boxes(0)
@@ -192,7 +192,7 @@ def test_init_from_trajectory_and_checkpoint(tiny_run, tmp_path):
     # from a checkpoint: exact float64 state
     ck = C.read_checkpoint(C.checkpoint_path(src))
     cfg2 = cfg.replace({"init.from": str(C.checkpoint_path(src))})
-    simulate.run(cfg2, tmp_path / "c.h5")
+    runner.run(cfg2, tmp_path / "c.h5")
     with open_trajectory(tmp_path / "c.h5") as tr:
         p0, o0 = tr.boxes(0)
         np.testing.assert_array_equal(p0, ck.state["phi"].astype(np.float32))
@@ -204,7 +204,7 @@ def test_init_from_trajectory_and_checkpoint(tiny_run, tmp_path):
                       ({"cells.nx": 2}, "cells")):
         target = tmp_path / "x.h5"
         with pytest.raises(ConfigError, match=msg):
-            simulate.run(cfg.replace(over), target)
+            runner.run(cfg.replace(over), target)
         assert not target.exists()
 
 
@@ -212,7 +212,7 @@ def test_init_from_trajectory_and_checkpoint(tiny_run, tmp_path):
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
-    simulate.run(Config.from_dict(KILL), d / "ref.h5")
+    runner.run(Config.from_dict(KILL), d / "ref.h5")
     return d / "ref.h5"
 
 
@@ -280,12 +280,12 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
 def test_init_from_a_source_with_another_box_size(tiny_run, tmp_path):
     """[init] from a checkpoint with 32-site boxes into 40-site boxes: the same fields on the lattice,
     re-boxed around the same centres of mass (values move unchanged, nothing is interpolated)."""
-    from mpfield import boxes
+    from mpfield.engine import boxes
     from mpfield.io import checkpoint as C
     cfg0, src, _, _ = tiny_run
     ck = C.latest_checkpoint(src)
     cfg = Config.from_dict(tiny(init={"from": str(ck.path)}, box={"size": 40}))
-    state, _ = simulate.initial_state(cfg, tmp_path)
+    state, _ = runner.initial_state(cfg, tmp_path)
     assert state["phi"].shape == (16, 40, 40)
     d = cfg.domain
     np.testing.assert_array_equal(boxes.to_lattice(state["phi"], state["origin"], d.Lx, d.Ly),

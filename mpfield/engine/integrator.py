@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from . import adhesion, energy, neighbours
-from .errors import SimulationError
+from ..errors import SimulationError
 from .kernels import fields
 from .state import TissueState
 

@@ -1,6 +1,6 @@
 """``mpfield plot`` and ``mpfield movie``: click commands over :mod:`mpfield.plotting` (STYLE H10).
 
-Registered on the ``mpfield`` group in :mod:`mpfield.cli`, which wraps the callbacks with
+Registered on the ``mpfield`` group in :mod:`mpfield.cli`; wrapped with
 ``cli_errors``. Importing this module does not import matplotlib; the commands do, when they run.
 The helpers here turn a trajectory into the arrays the plotting functions take (which cells to
 colour, which frame to draw); the drawing itself is in :mod:`~mpfield.plotting.snapshot` and
@@ -16,22 +16,19 @@ import click
 import numpy as np
 
 from ..config import parse_override
+from ._common import cli_errors, fail
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SWEEP_KINDS = ("heatmap", "lines", "msd")
 
 
-def _fail(message: str, code: int):
-    """One line ``mpfield: error: ...`` on stderr, then exit (the format of mpfield.cli.fail)."""
-    click.echo("mpfield: error: " + " ".join(str(message).split()), err=True)
-    raise SystemExit(code)
 
 
 def _need_matplotlib(what: str):
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        _fail(f"mpfield {what} needs matplotlib: pip install 'mpfield[plot]'", 2)
+        fail(f"mpfield {what} needs matplotlib: pip install 'mpfield[plot]'", 2)
 
 
 # ---- trajectory -> arrays ---------------------------------------------------------------------
@@ -39,7 +36,7 @@ def require_fields(tr, path) -> np.ndarray:
     """The frame indices with stored fields; exit 2 with one line when there are none."""
     ff = tr.field_frames
     if len(ff) == 0:
-        _fail(f"{path} stores no fields, nothing to draw: rerun the simulation with fields stored, "
+        fail(f"{path} stores no fields, nothing to draw: rerun the simulation with fields stored, "
               f"e.g. --set output.fields_every=1 (a frame with fields every N frames)", 2)
     return ff
 
@@ -67,7 +64,7 @@ def highlights(tr, track=None):
     is tracked only when ``track`` is given. Otherwise the tracked cell is ``track`` or, by
     default, the cell nearest the domain centre at t = 0, and its t = 0 neighbours are coloured.
     """
-    from .snapshot import tissue_colours
+    from ..plotting.snapshot import tissue_colours
     n = tr.n_cells
     pins = pinned_pairs(tr.config)
     red = pins[0] if pins else ()
@@ -75,7 +72,7 @@ def highlights(tr, track=None):
     if track is None and not pins:
         track = central_cell(tr.com[0] if tr.n_frames else np.zeros((n, 2)), tr.Lx, tr.Ly)
     if track is not None and not 0 <= track < n:
-        _fail(f"--track {track}: the tissue has cells 0 .. {n - 1}", 2)
+        fail(f"--track {track}: the tissue has cells 0 .. {n - 1}", 2)
     neighbours, at = [], 0
     if track is not None:
         neighbours, at = first_neighbours(tr, track)
@@ -111,10 +108,10 @@ def pick_frame(tr, frame, field_frames) -> int:
     n = tr.n_frames
     k = frame + n if frame < 0 else frame
     if not 0 <= k < n:
-        _fail(f"--frame {frame}: the trajectory has frames 0 .. {n - 1}", 2)
+        fail(f"--frame {frame}: the trajectory has frames 0 .. {n - 1}", 2)
     if k not in set(field_frames.tolist()):
         near = field_frames[np.argsort(np.abs(field_frames - k))[:3]]
-        _fail(f"frame {k} has no stored fields (output.fields_every); nearest frames with fields: "
+        fail(f"frame {k} has no stored fields (output.fields_every); nearest frames with fields: "
               f"{', '.join(map(str, sorted(near.tolist())))}", 2)
     return k
 
@@ -122,9 +119,9 @@ def pick_frame(tr, frame, field_frames) -> int:
 # ---- plot ---------------------------------------------------------------------------------------
 def _sweep_figure(kind, sweep_dir, at):
     try:
-        from . import sweep
+        from ..plotting import sweep
     except ImportError as e:
-        _fail(f"--kind {kind} needs mpfield.plotting.sweep, which is not available ({e})", 2)
+        fail(f"--kind {kind} needs mpfield.plotting.sweep, which is not available ({e})", 2)
     if kind == "heatmap":
         return sweep.heatmaps(sweep_dir)
     if kind == "lines":
@@ -136,7 +133,7 @@ def snapshot_of(path, frame=None, track=None, labels=False):
     """The Fig. 2-style figure of trajectory ``path`` at ``frame`` (see :func:`snapshot_figure`)."""
     from ..analysis.report import analyse
     from ..io.trajectory import open_trajectory
-    from .snapshot import snapshot_figure
+    from ..plotting.snapshot import snapshot_figure
     with open_trajectory(path) as tr:
         ff = require_fields(tr, path)
         k = pick_frame(tr, frame, ff)
@@ -165,6 +162,7 @@ def snapshot_of(path, frame=None, track=None, labels=False):
 @click.option("--labels", is_flag=True, help="write each cell's index at its centre")
 @click.option("-o", "--out", type=click.Path(path_type=Path),
               help="figure file, .png / .pdf / .svg (default: <OUT>.png, or <SWEEP_DIR>/<kind>.png)")
+@cli_errors
 def plot(path, kind, frame, track, at, labels, out):
     """Figure of a trajectory (snapshot + MSD + neighbour changes) or of a sweep directory."""
     _need_matplotlib("plot")
@@ -172,15 +170,15 @@ def plot(path, kind, frame, track, at, labels, out):
         raise FileNotFoundError(f"no such file or directory: {path}")
     if kind == "snapshot":
         if path.is_dir():
-            _fail(f"{path} is a directory: --kind heatmap, lines or msd take a sweep directory", 2)
+            fail(f"{path} is a directory: --kind heatmap, lines or msd take a sweep directory", 2)
         fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")
     else:
         if not path.is_dir():
-            _fail(f"--kind {kind} takes a sweep directory, {path} is a file", 2)
+            fail(f"--kind {kind} takes a sweep directory, {path} is a file", 2)
         fig = _sweep_figure(kind, path, dict(parse_override(s) for s in at))
         out = out or path / f"{kind}.png"
     if out.suffix.lower() not in FIGURE_SUFFIXES:
-        _fail(f"-o {out}: the figure format must be one of {', '.join(FIGURE_SUFFIXES)}", 2)
+        fail(f"-o {out}: the figure format must be one of {', '.join(FIGURE_SUFFIXES)}", 2)
     fig.savefig(out, dpi=150)
     click.echo(f"wrote {out}", err=True)
 
@@ -188,7 +186,7 @@ def plot(path, kind, frame, track, at, labels, out):
 # ---- movie --------------------------------------------------------------------------------------
 def movie_frames(tr, frames, colours, track, caption, width=640):
     """Generator of RGB frames, one per index in ``frames`` (see :func:`tissue_frame`)."""
-    from .movie import tissue_frame
+    from ..plotting.movie import tissue_frame
     t, com = tr.time, tr.com
     for k in frames:
         k = int(k)
@@ -207,15 +205,16 @@ def movie_frames(tr, frames, colours, track, caption, width=640):
               help="use every N-th stored field frame (the last one always): shorter, smaller movies")
 @click.option("--width", type=click.IntRange(min=16), default=640, show_default=True,
               help="frame width in pixels (rounded to a multiple of 16)")
+@cli_errors
 def movie(path, out, fps, track, every, width):
     """Movie of a trajectory: one frame per stored field frame (or every N-th: --every), with the time stamp."""
     _need_matplotlib("movie")
     from tqdm import tqdm
     from ..io.trajectory import open_trajectory
-    from .movie import MOVIE_SUFFIXES, write_movie
+    from ..plotting.movie import MOVIE_SUFFIXES, write_movie
     out = out or path.with_suffix(".mp4")
     if out.suffix.lower() not in MOVIE_SUFFIXES:
-        _fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
+        fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
     with open_trajectory(path) as tr:
         ff = require_fields(tr, path)
         ff = np.unique(np.append(ff[::every], ff[-1]))

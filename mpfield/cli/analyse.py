@@ -1,6 +1,6 @@
 """``mpfield analyse``: the click command over :func:`mpfield.analysis.report.analyse` (STYLE H10).
 
-Registered on the ``mpfield`` group in :mod:`mpfield.cli`, which wraps the callback with
+Registered on the ``mpfield`` group in :mod:`mpfield.cli`; wrapped with
 ``cli_errors`` (SchemaError / missing file -> one line, exit 2). It lives outside
 ``mpfield/analysis/`` because that package is plain NumPy (no click, no I/O).
 """
@@ -13,13 +13,11 @@ from pathlib import Path
 
 import click
 
-from .analysis.report import CSV_COLUMNS, analyse as _analyse, format_table
+from ._common import cli_errors, fail
+
+from ..analysis.report import CSV_COLUMNS, analyse as _analyse, format_table
 
 
-def _fail(message: str, code: int):
-    """One line ``mpfield: error: ...`` on stderr, then exit (the format of mpfield.cli.fail)."""
-    click.echo("mpfield: error: " + " ".join(str(message).split()), err=True)
-    raise SystemExit(code)
 
 
 def write_csv(analysis, path) -> None:
@@ -49,16 +47,17 @@ def default_json_path(out: Path) -> Path:
               help="fit the time-averaged MSD over all time origins instead of the MSD from t = 0")
 @click.option("--subtract-drift", "--no-drift", "drift", is_flag=True,
               help="remove the tissue's centre-of-mass motion before the MSD (the paper does not)")
+@cli_errors
 def analyse(path, json_path, csv_path, fit_range, window, drift):
     """MSD, D_diff, power-law fit, neighbour changes and hexatic order of a trajectory."""
-    from .io.trajectory import open_trajectory
+    from ..io.trajectory import open_trajectory
     if fit_range and not fit_range[1] > fit_range[0]:
-        _fail(f"--fit-range {fit_range[0]:g} {fit_range[1]:g}: need T0 < T1", 2)
+        fail(f"--fit-range {fit_range[0]:g} {fit_range[1]:g}: need T0 < T1", 2)
     with open_trajectory(path) as tr:
         try:
             a = _analyse(tr, fit_range=fit_range or None, window=window, drift=drift)
         except ValueError as e:
-            _fail(e, 1)
+            fail(e, 1)
     summary = a.summary()
     json_path = json_path or default_json_path(path)
     json_path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")

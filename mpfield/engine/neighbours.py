@@ -19,7 +19,7 @@ class Edges:
     """Directed interaction edges (i, j) in CSR order by i, with their periodic site maps.
 
     start : (n_cells + 1,) int64; nbr : (n_edges,) int64; xp, yp : (n_edges, MAX_PIECES, 3) int64;
-    nxp, nyp : (n_edges,) int64 (see :func:`mpfield.kernels.boxmaps.axis_pieces`).
+    nxp, nyp : (n_edges,) int64 (see :func:`mpfield.engine.kernels.boxmaps.axis_pieces`).
     """
     start: np.ndarray
     nbr: np.ndarray
@@ -49,7 +49,7 @@ def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int, threshold: float = 0
     """Overlaps n_ij of all interacting pairs i < j.
 
     With ``threshold > 0`` only pairs that may reach it are summed exactly; the others report an
-    upper bound below the threshold (see :func:`mpfield.kernels.fields.pair_overlaps`).
+    upper bound below the threshold (see :func:`mpfield.engine.kernels.fields.pair_overlaps`).
 
     Returns
     -------

@@ -1,24 +1,17 @@
-"""The ``mpfield`` command line: a thin skin over :func:`mpfield.simulate.run` and
-:func:`mpfield.open_trajectory`.
-
-Other command groups (``analyse``, ``plot``, ``movie``, ``sweep``) register at the bottom of this
-file with ``cli.add_command(...)``; wrap their bodies with :func:`cli_errors` so that a ConfigError
-becomes one line on stderr and exit status 2 (a SimulationError: exit 1).
-"""
+"""What every ``mpfield`` command shares: the one-line error format and exit codes, config
+loading with ``--set``, the output path rule, logging to stderr and the progress reporter."""
 
 from __future__ import annotations
 
 import functools
 import logging
-import shlex
 import sys
 from pathlib import Path
 
 import click
 
-from . import __version__
-from .config import Config, parse_override
-from .errors import ConfigError, SchemaError, SimulationError
+from ..config import Config, parse_override
+from ..errors import ConfigError, Interrupted, SchemaError, SimulationError
 
 logger = logging.getLogger("mpfield")
 
@@ -32,17 +25,17 @@ def fail(message: str, code: int):
 
 def cli_errors(fn):
     """ConfigError / SchemaError / missing file -> exit 2; SimulationError -> exit 1;
-    RunInterrupted -> 128 + signal. Other exceptions keep their traceback."""
+    Interrupted (a run or a sweep stopped by a signal) -> 128 + signal. Other exceptions keep their
+    traceback."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from .simulate import RunInterrupted
         try:
             return fn(*args, **kwargs)
         except (ConfigError, SchemaError, FileNotFoundError) as e:
             fail(e, 2)
         except SimulationError as e:
             fail(e, 1)
-        except RunInterrupted as e:
+        except Interrupted as e:
             fail(e, e.exit_code)
     return wrapper
 
@@ -93,7 +86,7 @@ def setup_logging(bar: bool) -> None:
 
 
 class ProgressReporter:
-    """``on_progress`` for simulate.run: a tqdm bar over simulation time, or (``bar=False``) one
+    """``on_progress`` for :func:`mpfield.runner.run`: a tqdm bar over simulation time, or (``bar=False``) one
     log line per ~10 % of the steps."""
 
     def __init__(self, bar: bool):
@@ -137,69 +130,3 @@ class ProgressReporter:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
-
-
-# ---- commands ----------------------------------------------------------------------------------
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, "--version", prog_name="mpfield")
-def cli():
-    """mpfield: multi-phase-field simulations of epithelial monolayers."""
-
-
-@cli.command()
-@click.argument("config_path", metavar="CONFIG", type=click.Path(path_type=Path))
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="override a config value, e.g. --set adhesion.sigma=1.1 (repeatable)")
-@click.option("-o", "--out", type=click.Path(path_type=Path), help="output file (default: [output] path, "
-              "else <config stem>.h5 beside the config)")
-@click.option("--resume", is_flag=True, help="continue from the output's checkpoint")
-@click.option("--force", is_flag=True, help="overwrite an existing output")
-@click.option("--threads", type=int, help="numba threads (results do not depend on it)")
-@click.option("--quiet", is_flag=True, help="no progress bar: a log line per ~10 %")
-@cli_errors
-def run(config_path, overrides, out, resume, force, threads, quiet):
-    """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
-    from . import simulate
-    cfg = load_config(config_path, overrides)
-    out = output_path(cfg, config_path, out)
-    simulate.set_threads(threads)
-    bar = not quiet and sys.stderr.isatty()
-    setup_logging(bar)
-    reporter = ProgressReporter(bar)
-    try:
-        result = simulate.run(cfg, out, resume=resume, force=force, on_progress=reporter,
-                              command=shlex.join(sys.argv), base_dir=config_path.parent)
-    finally:
-        reporter.close()
-    click.echo(f"mpfield: {result.summary()}", err=True)
-
-
-@cli.command()
-@click.argument("path", metavar="OUT.h5", type=click.Path(path_type=Path))
-@click.option("--config", "config_only", is_flag=True, help="print only the resolved config (TOML)")
-@cli_errors
-def info(path, config_only):
-    """Describe a trajectory: state of the run, frames, time range, versions and config."""
-    from .io.trajectory import open_trajectory
-    with open_trajectory(path) as tr:
-        click.echo(tr.config_text if config_only else tr.describe())
-
-
-def main(argv=None):
-    """Entry point of the ``mpfield`` script."""
-    cli.main(args=argv, prog_name="mpfield")
-
-
-# ---- registration point: further command groups --------------------------------------------------
-# from .analysis.cli import analyse; cli.add_command(analyse)     (and plot, movie, sweep)
-from .sweep import sweep_cli; cli.add_command(sweep_cli)  # noqa: E402,E702
-from .cli_analysis import analyse          # noqa: E402  (bodies in their own modules)
-from .plotting.cli import movie, plot      # noqa: E402  (matplotlib imported only when they run)
-
-for _cmd in (analyse, plot, movie):
-    _cmd.callback = cli_errors(_cmd.callback)
-    cli.add_command(_cmd)
-
-
-if __name__ == "__main__":   # python -m mpfield.cli
-    main()

@@ -1,4 +1,4 @@
-"""The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.simulation.Simulation` +
+"""The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.engine.simulation.Simulation` +
 :class:`~mpfield.io.TrajectoryWriter` + checkpoints. Used by ``mpfield run`` and the sweep layer.
 
 Schedule (all integer step indices, MODEL §5): with ``n_eq = time.n_equilibrate`` and
@@ -27,16 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .adhesion import PinSchedule
+from .engine.adhesion import PinSchedule
 from .config import Config
-from .errors import ConfigError, MpfieldError, SchemaError, SimulationError
+from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError
 from .io import schema as S
 from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
 from .io.lock import acquire, release
 from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
 from .signals import StopSignals
-from .simulation import Simulation
-from .state import rng_to_array
+from .engine.simulation import Simulation
+from .engine.state import rng_to_array
 
 logger = logging.getLogger(__name__)
 
@@ -48,15 +48,12 @@ RESUME_FREE_KEYS = ("output.checkpoint_seconds",)
 CHUNK = 25
 
 
-class RunInterrupted(MpfieldError):
+class RunInterrupted(Interrupted):
     """The run stopped on a signal after writing its checkpoint; ``exit_code`` is 128 + signum."""
 
     def __init__(self, signum: int, out: Path):
-        self.signum, self.out = signum, out
-        self.exit_code = 128 + signum
-        name = signal.Signals(signum).name
-        super().__init__(f"interrupted by {name} at a checkpoint; continue with: mpfield run CONFIG "
-                         f"-o {out} --resume")
+        self.out = out
+        super().__init__(signum, "run", f"mpfield run CONFIG -o {out} --resume")
 
 
 @dataclass(frozen=True)
@@ -151,7 +148,7 @@ def _now() -> str:
 def _root_attrs(cfg: Config, text: str, command: str | None, init_attrs: dict) -> dict:
     a = {S.A_FORMAT: S.TRAJECTORY_FORMAT, S.A_SCHEMA: S.SCHEMA_VERSION, S.A_CONFIG: text,
          S.A_CONFIG_SHA: sha256(text), S.A_SEED: cfg.run.seed,
-         S.A_COMMAND: command if command is not None else "python: mpfield.simulate.run",
+         S.A_COMMAND: command if command is not None else "python: mpfield.runner.run",
          S.A_CREATED: _now(), S.A_N_CELLS: cfg.n_cells, S.A_BOX: cfg.box.size, S.A_LX: cfg.domain.Lx,
          S.A_LY: cfg.domain.Ly, S.A_DT: cfg.dt, S.A_EQ_FRAMES: cfg.output.equilibration_frames,
          S.A_RESUMED: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: ""}
@@ -189,7 +186,7 @@ def check_resumable(old: Config, new: Config, out) -> None:
 def _rebox(phi, origin, cfg: Config, key: str):
     """Move source boxes of another size onto ``box.size`` boxes centred on the same centres of mass
     (values move unchanged; a smaller box must not cut off phi above box.leak)."""
-    from . import boxes
+    from .engine import boxes
     d, B = cfg.domain, cfg.box.size
     full = boxes.to_lattice(phi, origin, d.Lx, d.Ly)
     new_origin = boxes.origin_for_centre(boxes.box_centres(phi, origin), B)

@@ -1,6 +1,6 @@
 """Rewrite the full-length fluid block of docs/reproduction.md (between the fluid-full markers)
 from docs/figures/paper_fluid.analysis.json and the time series docs/figures/paper_fluid.series.csv;
-run by benchmarks/reproduce.sh after `mpfield analyse runs/paper_fluid.h5 --json ... --csv ...`.
+run by benchmarks/paper/reproduce.sh after `mpfield analyse runs/paper_fluid.h5 --json ... --csv ...`.
 Works on a partial (running) file too.
 
 The verdict is computed, not written: "agrees" needs a diffusive MSD (|beta - 1| <= 0.15) and
@@ -13,8 +13,7 @@ import re
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_verdicts import dn_exponent, fluid_agrees          # noqa: E402  (the rule lives in one place)
+from benchmarks.paper.report_verdicts import dn_exponent, fluid_agrees   # the rule lives in one place
 
 R = "docs/reproduction.md"
 s = json.load(open("docs/figures/paper_fluid.analysis.json"))
@@ -24,7 +23,7 @@ done = s["complete"]
 rows = list(csv.DictReader(open("docs/figures/paper_fluid.series.csv")))
 dn_exp = dn_exponent([float(r["t"]) for r in rows], [float(r["mean_dN"]) for r in rows], T)
 verdict = "**agrees**" if fluid_agrees(f["beta"], dn_exp) else "**differs**"
-RULE = ("the verdict is computed by the rule of `benchmarks/report_verdicts.py`: agrees if |β − 1| ≤ 0.15 and the "
+RULE = ("the verdict is computed by the rule of `benchmarks/paper/report_verdicts.py`: agrees if |β − 1| ≤ 0.15 and the "
         "exponent of ⟨ΔN_i⟩(t) over the second half of the run is within 0.8 … 1.2")
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->

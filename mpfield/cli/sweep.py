@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import functools
-import logging
 import signal
 import sys
 from pathlib import Path
@@ -11,37 +9,12 @@ from pathlib import Path
 import click
 
 from ..config import parse_override
-from ..errors import ConfigError, SchemaError, SimulationError
-from .peak import PEAK, PEAK_COLUMNS, peaks
-from .runner import SweepInterrupted, analyse, run, run_one, select, status
-from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, run_dir,
+from ..errors import ConfigError
+from ..sweep.peak import PEAK, PEAK_COLUMNS, peaks
+from ..sweep.runner import analyse, run, run_one, select, status
+from ..sweep.spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, run_dir,
                    run_status)
-
-def _errors(fn):
-    """ConfigError / SchemaError / missing file -> exit 2, SimulationError -> 1, signals -> 128 + n."""
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        from ..simulate import RunInterrupted
-        try:
-            return fn(*args, **kwargs)
-        except (ConfigError, SchemaError, FileNotFoundError) as e:
-            code, msg = 2, e
-        except SimulationError as e:
-            code, msg = 1, e
-        except (RunInterrupted, SweepInterrupted) as e:
-            code, msg = e.exit_code, e
-        click.echo("mpfield: error: " + " ".join(str(msg).split()), err=True)
-        raise SystemExit(code)
-    return wrapper
-
-
-def _logging() -> None:
-    lg = logging.getLogger("mpfield")
-    if not lg.handlers:
-        h = logging.StreamHandler(sys.stderr)
-        h.setFormatter(logging.Formatter("mpfield: %(message)s"))
-        lg.addHandler(h)
-        lg.setLevel(logging.INFO)
+from ._common import cli_errors, setup_logging
 
 
 @click.group("sweep")
@@ -53,10 +26,10 @@ def sweep_cli():
 @click.argument("spec", type=click.Path(path_type=Path))
 @click.option("-d", "--dir", "directory", type=click.Path(path_type=Path), required=True, help="sweep directory")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="override a base config value")
-@_errors
+@cli_errors
 def plan_cmd(spec, directory, overrides):
     """Expand SPEC into DIR/runs/<id>/config.toml and DIR/manifest.csv (nothing written on error)."""
-    _logging()
+    setup_logging(bar=False)
     res = plan(spec, directory, dict(parse_override(s) for s in overrides))
     click.echo(f"mpfield: {res.summary()}", err=True)
 
@@ -82,11 +55,11 @@ def plan_cmd(spec, directory, overrides):
                    "--retry-failed, of the failed ones, first, e.g. box.size=75 after a leak; recorded in the "
                    "run's overrides.toml and summary.csv (repeatable)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-@_errors
+@cli_errors
 def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,
             setup, extra, only, overrides, quiet):
     """Run every run of DIR that is not complete, or (slurm) write DIR/sweep.sbatch."""
-    _logging()
+    setup_logging(bar=False)
     only = _only(only)
     overrides = dict(parse_override(s) for s in overrides)
     sb = dict(time=time_, mem=mem, partition=partition, account=account, setup=setup, extra=extra,
@@ -124,10 +97,10 @@ def _only(items) -> dict:
 @click.argument("index", metavar="INDEX")
 @click.option("--threads", type=int, help="numba threads")
 @click.option("--retry-failed", is_flag=True, help="run a failed run again from the start")
-@_errors
+@cli_errors
 def run_one_cmd(directory, index, threads, retry_failed):
     """Run (or resume) run INDEX (manifest row, or id) of DIR; what each SLURM array task calls."""
-    _logging()
+    setup_logging(bar=False)
     o = run_one(directory, index, threads=threads, retry_failed=retry_failed)
     click.echo(f"mpfield: {o.id}: {o.status}" + (f" ({o.message})" if o.message else ""), err=True)
     if o.status == FAILED:
@@ -138,7 +111,7 @@ def run_one_cmd(directory, index, threads, retry_failed):
 
 @sweep_cli.command("status")
 @click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
-@_errors
+@cli_errors
 def status_cmd(directory):
     """Count the runs of DIR by status (from their files) and rewrite the manifest."""
     click.echo(status(directory).summary())
@@ -156,12 +129,12 @@ def status_cmd(directory):
               help="an earlier summary.csv of this sweep: carry over its rows of runs whose trajectories are "
                    "not in DIR (marked kept:<file> in the source column); runs with a trajectory are analysed "
                    "(or left out if not complete) as without it")
-@_errors
+@cli_errors
 def analyse_cmd(directory, along, metric, linear, keep):
     """Write DIR/summary.csv (one row per complete run) and DIR/summary_mean.csv (seed averages)."""
     if along is None and (metric != "D_diff" or linear):
         raise ConfigError("--metric and --linear only apply with --peak KEY")
-    _logging()
+    setup_logging(bar=False)
     s = analyse(directory, keep=keep)
     kept = f" and {len(s.carried)} carried over from {keep}" if s.carried else ""
     click.echo(f"mpfield: {len(s.rows) - len(s.carried)} runs analysed{kept} -> {Path(directory) / SUMMARY}, "

@@ -1,6 +1,6 @@
 """The verdicts of docs/reproduction.md, computed from the committed outputs under docs/figures/.
 
-    python benchmarks/report_verdicts.py [--check]
+    python -m benchmarks.paper.report_verdicts [--check]
 
 writes docs/figures/verdicts.md: one row per checked statement of the paper with our number, the
 paper's, the rule that decides and the verdict. A statement whose inputs are not there yet (a run
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIG = ROOT / "docs/figures"
 OUT = FIG / "verdicts.md"
 R = 8.0                      # cell radius of every config the report uses (cells.R)
@@ -388,7 +388,7 @@ def all_verdicts():
 
 
 def render(verdicts):
-    head = ("# Verdicts, computed\n\n`python benchmarks/report_verdicts.py` from the files under docs/figures/ "
+    head = ("# Verdicts, computed\n\n`python -m benchmarks.paper.report_verdicts` from the files under docs/figures/ "
             "(rules in its docstring; \"not run\": the inputs are not there yet, \"partial\": the run is not complete). "
             "The reasons for each \"differs\" are in [reproduction.md](../reproduction.md).\n\n"
             "| § | paper | ours | verdict | from |\n|---|---|---|---|---|\n")
@@ -405,7 +405,7 @@ def main(argv=None):
     if a.check:
         old = OUT.read_text() if OUT.exists() else ""
         if old != text:
-            print(f"{OUT.relative_to(ROOT)} is stale: run python benchmarks/report_verdicts.py", file=sys.stderr)
+            print(f"{OUT.relative_to(ROOT)} is stale: run python -m benchmarks.paper.report_verdicts", file=sys.stderr)
             return 1
         return 0
     OUT.write_text(text)

@@ -1,4 +1,4 @@
-"""Is the sigma = 1.5 collapse (benchmarks/s15_collapse.py, docs/reproduction.md §5) driven by the
+"""Is the sigma = 1.5 collapse (benchmarks/paper/s15_collapse.py, docs/reproduction.md §5) driven by the
 adhesion fluctuations, or by the deterministic dynamics at the omegas the cell already has, and is it a
 time-step artefact? Replays the last stretch of configs/reproduce/fluid_s15_6x6.toml from its previous
 checkpoint in three variants and follows the cell that vanished:
@@ -14,7 +14,7 @@ checkpoint in three variants and follows the cell that vanished:
 - ``the others pinned``: the complement: every other pair of the checkpoint held, the cell's own
   junctions evolving as stored (pairs that form later follow their OU path in both).
 
-    python benchmarks/s15_mechanism.py [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_mechanism.png]
+    python -m benchmarks.paper.s15_mechanism [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_mechanism.png]
 
 (about 30 min on one core: five replays of 1229 time units on 75-site boxes.)
 
@@ -28,8 +28,8 @@ import sys
 import numpy as np
 
 from mpfield.errors import SimulationError
-from mpfield.simulation import Simulation
-from s15_collapse import failed_run        # benchmarks/ is on sys.path when this script runs
+from mpfield.engine.simulation import Simulation
+from benchmarks.paper.s15_collapse import failed_run
 
 CHUNK = 5.0           # time units between samples of the cell
 

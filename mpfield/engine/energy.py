@@ -9,7 +9,7 @@ F = F_CH + F_area + F_rep + F_adh with
 
 and mu_i = (gamma/lam) 8 phi(1-phi)(1-2phi) - 2 gamma lam L phi - (4 mu/(pi R^2))(1 - A/(pi R^2)) phi
 + (4 kappa/lam) phi sum_j phi_j^2 - 2 lam b'(phi) S^n L S^n Y_i,  Y_i = sum_{j in P_i} omega_ij b(phi_j).
-The kernels live in :mod:`mpfield.kernels.fields`; this module packs parameters and work arrays.
+The kernels live in :mod:`mpfield.engine.kernels.fields`; this module packs parameters and work arrays.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from .neighbours import Edges
 
 
 def kernel_params(cfg) -> np.ndarray:
-    """The float64 parameter vector of the kernels, indexed by the constants of mpfield.kernels."""
+    """The float64 parameter vector of the kernels, indexed by the constants of mpfield.engine.kernels."""
     m, a = cfg.model, cfg.adhesion
     p = np.zeros(K.N_PARAMS)
     p[K.GAMMA], p[K.LAM], p[K.MU], p[K.KAPPA] = m.gamma, m.lam, m.mu, m.kappa

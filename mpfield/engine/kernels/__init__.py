@@ -1,7 +1,7 @@
 """Numba kernels: plain ``@njit(cache=True)`` functions on arrays, no mpfield imports.
 
 Scalar model parameters travel in one float64 array ``params`` indexed by the constants below
-(built by :func:`mpfield.energy.kernel_params`).
+(built by :func:`mpfield.engine.energy.kernel_params`).
 """
 
 GAMMA = 0      # gamma

@@ -1,8 +1,8 @@
 """How the full-length sigma = 1.5 run (configs/reproduce/fluid_s15_6x6.toml) stops: replay, bitwise,
 the steps from its previous checkpoint to the failed health check and draw the vanishing cell
-(docs/reproduction.md §5). Run by benchmarks/reproduce.sh after that run has failed:
+(docs/reproduction.md §5). Run by benchmarks/paper/reproduce.sh after that run has failed:
 
-    python benchmarks/s15_collapse.py [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_collapse.png]
+    python -m benchmarks.paper.s15_collapse [--out runs/fluid_s15_6x6.h5] [-o docs/figures/fluid_s15_6x6_collapse.png]
 
 Prints the failure it reproduces (it must be the stored status message, word for word), the cell's area,
 phi range and junction omegas at the panel times and the phi range over every replayed step; exits 1 if the run did not fail, or the replay does not fail the same way."""
@@ -16,7 +16,7 @@ import numpy as np
 from mpfield.errors import SimulationError
 from mpfield.io.checkpoint import previous_path, read_checkpoint
 from mpfield.io.trajectory import open_trajectory
-from mpfield.simulation import Simulation
+from mpfield.engine.simulation import Simulation
 
 
 def failed_run(out):

@@ -2,9 +2,9 @@
 # Regenerate every figure and number of docs/reproduction.md from the shipped configs.
 # Long: the full-length runs take 2.0 h (solid) and about 4 h (fluid, box 60) on one core each; everything is resumable, so
 # re-running this script after an interruption continues where it stopped (--resume).
-#   bash benchmarks/reproduce.sh [--jobs 2]
+#   bash benchmarks/paper/reproduce.sh [--jobs 2]
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 JOBS=${JOBS:-2}
 mkdir -p runs docs/figures
 run() { mpfield run "$@" --resume --quiet; }
@@ -22,7 +22,7 @@ for k in solid fluid; do
   mpfield analyse runs/paper_$k.h5 --json docs/figures/paper_$k.analysis.json --csv docs/figures/paper_$k.series.csv
   mpfield plot runs/paper_$k.h5 -o docs/figures/fig2_$k.png
 done
-python benchmarks/report_fluid.py > /dev/null        # the fluid block of docs/reproduction.md §2
+python -m benchmarks.paper.report_fluid > /dev/null        # the fluid block of docs/reproduction.md §2
 # the README's Fig. 2 pair: solid above fluid
 python - <<'PY'
 import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt, numpy as np
@@ -123,13 +123,13 @@ for S15 in runs/s2_long_6x6/runs/sigma1.5_tau10000.0_s0-*; do
 done
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
-python benchmarks/adhesion_forms.py --json docs/figures/adhesion_forms.json
+python -m benchmarks.paper.adhesion_forms --json docs/figures/adhesion_forms.json
 # SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core at 113 steps/s)
 run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a health check: here a cell vanished): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
-python benchmarks/s15_collapse.py -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
-python -u benchmarks/s15_mechanism.py -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
+python -m benchmarks.paper.s15_collapse -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
+python -u -m benchmarks.paper.s15_mechanism -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
 # and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
@@ -139,7 +139,7 @@ F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
 run configs/reproduce/fig2_solid_6x6.toml --set model.velocity=cell --set time.duration=10000 -o runs/sens_solid_cell.h5
 run "$F" --set model.kappa=0.75 --set box.size=60 -o runs/sens_fluid_kappa075.h5   # with box 48 it leaks at t = 1921
 run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
-python benchmarks/sensitivity.py > docs/figures/sensitivity.txt
+python -m benchmarks.paper.sensitivity > docs/figures/sensitivity.txt
 
 # The verdicts, computed from the outputs above (docs/figures/verdicts.md; rules in the script)
-python benchmarks/report_verdicts.py > /dev/null
+python -m benchmarks.paper.report_verdicts > /dev/null

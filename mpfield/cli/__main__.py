@@ -1,0 +1,5 @@
+"""python -m mpfield.cli"""
+
+from . import main
+
+main()
