@@ -7,8 +7,8 @@ paper's, the rule that decides and the verdict. A statement whose inputs are not
 still queued) is "not run", never guessed. `--check` writes nothing and exits 1 if the committed
 file differs from what the inputs give (tests/test_report_verdicts.py runs this).
 
-The rules (one place; tolerances fixed in session 4, after the Fig. 2 and T = 2 tau runs had finished but
-before the long runs of sessions 4-6 did):
+The rules (one place; tolerances fixed on 2026-12-13 in commits 6b0c7ad and c8fe363, after the Fig. 2
+and T = 2 tau runs had finished but before the long runs that landed in 2263927 ... 6e7bc1b had):
 - solid (Fig. 2): no neighbour change, |psi6| >= 0.9, bounded MSD (beta < 0.3), sqrt(MSD(T)) < R.
 - fluid (Fig. 2): |beta - 1| <= 0.15 and <dN_i>(t) ~ t^a over the second half with 0.8 <= a <= 1.2.
 - D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau; a
@@ -21,8 +21,8 @@ before the long runs of sessions 4-6 did):
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
   those rows are marked "biased, not evidence"). The dip at sigma = 1.3 (T = 10 tau, per estimator):
   "agrees" if beta(1.3) is below both neighbours by more than the seed range at sigma = 1.1, "differs"
-  if above the lower one by more than that, else "undecided" (fixed in session 7, before the sigma = 1.3
-  run finished).
+  if above the lower one by more than that, else "undecided" (fixed on 2026-12-17 in commit 8d8e79e,
+  before the sigma = 1.3 run finished).
 - production stability (SI): a run at sigma = 1.5 (tau = 1e3; and the tau = 1e4 run continued for the 4R
   statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter).
 - sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows);
@@ -286,8 +286,8 @@ def beta_dip_verdict(b11, b13, b15, spread):
     """The paper's dip of beta at sigma = 1.3 (1.04, 0.86, 1.09 at sigma = 1.1, 1.3, 1.5): "agrees" if
     beta(1.3) lies below both neighbours by more than ``spread`` (the range of the seeds' betas at sigma
     = 1.1, the measured error of one tissue's beta), "differs" if it lies above the lower neighbour by
-    more than ``spread`` (no dip), else "undecided". Fixed in session 7 before the sigma = 1.3 run had
-    finished."""
+    more than ``spread`` (no dip), else "undecided". Fixed on 2026-12-17 (commit 8d8e79e) before the sigma = 1.3
+    run had finished."""
     lower = min(b11, b15)
     if b13 < lower - spread:
         return "agrees"
