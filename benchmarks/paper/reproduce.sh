@@ -2,7 +2,7 @@
 # Regenerate every figure and number of docs/reproduction.md from the shipped configs.
 # Long: the full-length runs take 2.0 h (solid) and about 4 h (fluid, box 60) on one core each; everything is resumable, so
 # re-running this script after an interruption continues where it stopped (--resume).
-#   bash benchmarks/paper/reproduce.sh [--jobs 2]
+#   [JOBS=2] bash benchmarks/paper/reproduce.sh      (JOBS: parallel runs per sweep, from the environment)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 JOBS=${JOBS:-2}
@@ -37,7 +37,7 @@ PY
 mpfield movie runs/paper_solid.h5 -o docs/figures/movie_s2.mp4 --every 3 --width 480 --fps 8
 mpfield movie runs/paper_fluid.h5 -o docs/figures/movie_s3.mp4 --every 3 --width 480 --fps 8
 
-# Fig. 2 reduced (6 x 6 cells, T = 2e4; session 1, before the full-length runs had finished)
+# Fig. 2 reduced (6 x 6 cells, T = 2e4; first run on 2026-12-13, commit bb002a9, before the full-length runs had finished)
 run configs/reproduce/eq_6x6.toml -o runs/eq_6x6.h5
 for k in solid fluid; do
   run configs/reproduce/fig2_${k}_6x6.toml -o runs/fig2_${k}_6x6.h5
@@ -64,7 +64,7 @@ mpfield sweep analyse runs/s2_6x6
 mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
 cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
 
-# Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across sessions
+# Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across interruptions
 mpfield sweep plan configs/reproduce/scan_long_6x6.toml -d runs/scan_long_6x6
 mpfield sweep run runs/scan_long_6x6 --only adhesion.sigma=1.1 --only seed=0 --jobs "$JOBS" || [ $? -eq 1 ]   # tau* first
 mpfield sweep plan configs/reproduce/s2_long_6x6.toml -d runs/s2_long_6x6
@@ -110,7 +110,7 @@ done
 for id in sigma0.9_tau10000.0_s0-bff8454d sigma1.3_tau10000.0_s0-0d97a773 sigma1.5_tau10000.0_s0-d0bf4e34; do
   mpfield analyse runs/s2_long_6x6/runs/$id/out.h5 --json docs/figures/s2_long_$id.analysis.json
 done
-# Fig. S2's sigma = 1.3 alone (session 7, when the other sigma's trajectories were gone) and its MSD series
+# Fig. S2's sigma = 1.3 alone (2026-12-17, when the other sigma's trajectories were gone) and its MSD series
 mpfield analyse runs/s2_long_6x6/runs/sigma1.3_tau10000.0_s0-0d97a773/out.h5 --csv docs/figures/s2_long_sigma1.3_tau10000.0_s0-0d97a773.series.csv
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 --at adhesion.sigma=1.3 -o docs/figures/figS2_msd_long_sigma1.3.png
 
