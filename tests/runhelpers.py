@@ -1,4 +1,4 @@
-"""Helpers shared by the run-layer tests (test_simulate, test_cli, tests/io).
+"""Helpers shared by the run-layer tests (test_runner, tests/cli, tests/io).
 
 TINY is a 4 x 4 tissue in 60 x 52 with 32-site boxes (the smallest box that holds R = 8 through a
 short run), OU adhesion, a pin and equilibration frames, so every dataset of the layout is exercised

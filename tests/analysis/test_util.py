@@ -56,8 +56,7 @@ def test_analysis_imports_only_numpy_and_itself():
 def test_importing_analysis_loads_no_engine_h5py_or_matplotlib():
     code = ("import sys, mpfield.analysis; "
             "print(' '.join(m for m in sys.modules if m.split('.')[0] in "
-            "('h5py', 'matplotlib', 'numba', 'scipy') or m.startswith(('mpfield.simulation', "
-            "'mpfield.kernels', 'mpfield.integrator', 'mpfield.io'))))")
+            "('h5py', 'matplotlib', 'numba', 'scipy') or m.startswith(('mpfield.engine', 'mpfield.io'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=ANALYSIS.parents[1])
     assert out.stdout.strip() == ""
