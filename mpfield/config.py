@@ -168,15 +168,44 @@ class NeighboursParams:
 
 @dataclass(frozen=True)
 class BoxParams:
-    """[box]: the cropped per-cell boxes (MODEL §1)."""
-    size: int = _f(40, "sites", "side B of each cell's square box")
-    leak: float = _f(1e-3, "-", "largest phi allowed on a box border")
+    """[box]: the cropped per-cell boxes (MODEL §1, §5 step 5).
+
+    ``size = "auto"`` (default): every cell has its own rectangular box that follows it, sides
+    growing by ``step`` where the field on the border exceeds ``grow`` and shrinking where the
+    ``step + 1`` outer rows stay at or below ``shrink``; sizes are ``min + k step`` up to ``max``.
+    An integer: today's fixed square box of that side for every cell, re-centred on its cell.
+    """
+    size: int | str = _f("auto", "sites", "'auto' (boxes follow their cells) or the side B of a fixed square box")
+    leak: float = _f(1e-3, "-", "largest phi allowed on a box border (a fixed box, or an auto box at box.max)")
+    min: int = _f(16, "sites", "auto: smallest box side")
+    max: int | None = _f(None, "sites", "auto: largest box side (default: as large as the domain allows)")
+    step: int = _f(4, "sites", "auto: a side moves in or out by this many sites")
+    grow: float = _f(2e-4, "-", "auto: a side whose border row has phi above this moves out by step")
+    shrink: float = _f(2e-5, "-", "auto: a side whose step + 1 outer rows have |phi| at most this moves in by step")
 
     def __post_init__(self):
-        if self.size <= 0:
-            _fail("box", "size", self.size, "must be a positive integer")
+        if isinstance(self.size, str):
+            if self.size != "auto":
+                _fail("box", "size", self.size, "must be 'auto' or a positive integer")
+        elif isinstance(self.size, bool) or not isinstance(self.size, int) or self.size <= 0:
+            _fail("box", "size", self.size, "must be 'auto' or a positive integer")
         if not 0 < self.leak < 1:
             _fail("box", "leak", self.leak, "must lie in (0, 1)")
+        if self.step <= 0:
+            _fail("box", "step", self.step, "must be a positive integer")
+        if self.min < 2 * self.step or self.min < 8:
+            _fail("box", "min", self.min, f"must be at least 8 and at least 2 box.step = {2 * self.step}")
+        if self.max is not None and self.max < self.min:
+            _fail("box", "max", self.max, f"must be at least box.min = {self.min}")
+        if not 0 < self.grow < self.leak:
+            _fail("box", "grow", self.grow, f"must lie in (0, box.leak = {self.leak:g})")
+        if not 0 < self.shrink < self.grow:
+            _fail("box", "shrink", self.shrink, f"must lie in (0, box.grow = {self.grow:g})")
+
+    @property
+    def auto(self) -> bool:
+        """True when boxes follow their cells (``size = "auto"``)."""
+        return self.size == "auto"
 
 
 @dataclass(frozen=True)
@@ -288,6 +317,12 @@ def _coerce(table: str, key: str, value, f: dataclasses.Field):
         if not math.isfinite(v):
             _fail(table, key, value, "must be finite")
         return v
+    if base == "int | str":        # box.size: an integer or a keyword
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, bool) or not isinstance(value, (int, str)):
+            _fail(table, key, value, "must be an integer or a string")
+        return value
     if base == "str":
         if not isinstance(value, str):
             _fail(table, key, value, "must be a string")
@@ -345,21 +380,35 @@ class Config:
         if self.adhesion.smoothing is None:
             n = max(1, round((self.model.lam / 2) ** 2))
             object.__setattr__(self, "adhesion", dataclasses.replace(self.adhesion, smoothing=n))
-        d, B, R, lam = self.domain, self.box.size, self.cells.R, self.model.lam
-        if B >= min(d.Lx, d.Ly):
-            _fail("box", "size", B, f"must be smaller than the domain (min(Lx, Ly) = {min(d.Lx, d.Ly)}): "
-                                    "a box spanning the period would join its own borders")
-        need = math.ceil(2 * R + 4 * lam)
-        if B < need:
-            _fail("box", "size", B, f"too small for R = {R} and lam = {lam}: need at least 2R + 4 lam = {need}")
+        d, R, lam, bx = self.domain, self.cells.R, self.model.lam, self.box
         halo = 2 * self.adhesion.n_smooth + 1
-        if B + 2 * halo > 2 * min(d.Lx, d.Ly):
-            _fail("box", "size", B, f"box plus adhesion halo ({B + 2 * halo}) must not exceed twice the domain")
         r0 = self.cells.init_radius
-        edge = 0.5 * (1.0 - math.tanh((B / 2 - 1 - r0) / lam))
-        if edge > self.box.leak:
-            _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
-                  f"phi = {edge:.2g} > box.leak on the box border")
+        if bx.auto:
+            lim = self.box_limits
+            if min(lim) < bx.min:
+                _fail("box", "min", bx.min, f"too large for the domain {d.Lx} x {d.Ly}: the largest box it allows "
+                      f"is {lim[0]} x {lim[1]} (a box must be smaller than the period and, with the adhesion "
+                      f"halo {halo}, at most twice it)")
+            if bx.max is not None and bx.max > max(lim):
+                _fail("box", "max", bx.max, f"too large for the domain {d.Lx} x {d.Ly}: at most {max(lim)}")
+            side = self.initial_box_side
+            if side > min(lim):
+                _fail("cells", "init_radius", r0, f"too large: the initial disc needs a {side}-site box, the domain "
+                      f"allows {min(lim)}")
+        else:
+            B = bx.size
+            if B >= min(d.Lx, d.Ly):
+                _fail("box", "size", B, f"must be smaller than the domain (min(Lx, Ly) = {min(d.Lx, d.Ly)}): "
+                                        "a box spanning the period would join its own borders")
+            need = math.ceil(2 * R + 4 * lam)
+            if B < need:
+                _fail("box", "size", B, f"too small for R = {R} and lam = {lam}: need at least 2R + 4 lam = {need}")
+            if B + 2 * halo > 2 * min(d.Lx, d.Ly):
+                _fail("box", "size", B, f"box plus adhesion halo ({B + 2 * halo}) must not exceed twice the domain")
+            edge = 0.5 * (1.0 - math.tanh((B / 2 - 1 - r0) / lam))
+            if edge > bx.leak:
+                _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
+                      f"phi = {edge:.2g} > box.leak on the box border")
         n = self.cells.n_cells
         for p in self.adhesion.pins:
             if max(p.cells) >= n:
@@ -432,6 +481,34 @@ class Config:
     def halo(self) -> int:
         """Halo width 2n+1 of the adhesion stencil S^n L S^n (MODEL §3)."""
         return 2 * self.adhesion.n_smooth + 1
+
+    @property
+    def box_limits(self) -> tuple[int, int]:
+        """Largest box side per axis (x, y): box.max if given, else what the domain allows (a side
+        below the period L and, with the adhesion halo, at most 2 L), on the grid min + k step."""
+        bx, d, h = self.box, self.domain, self.halo
+        out = []
+        for L in (d.Lx, d.Ly):
+            top = min(L - 1, 2 * L - 2 * h)
+            if bx.max is not None:
+                top = min(top, bx.max)
+            out.append(bx.min + max(0, (top - bx.min)) // bx.step * bx.step if top >= bx.min else top)
+        return out[0], out[1]
+
+    @property
+    def initial_box_side(self) -> int:
+        """Side of every cell's box at the start: the fixed box.size, or (auto) the smallest size on
+        the grid whose border holds the initial disc phi = 1/2 [1 - tanh((r - r0)/lam)] at or below
+        box.shrink (the disc of radius r0 = cells.init_radius)."""
+        bx = self.box
+        if not bx.auto:
+            return bx.size
+        r0, lam = self.cells.init_radius, self.model.lam
+        # phi(r) <= shrink  <=>  r >= r0 + lam atanh(1 - 2 shrink); border row at distance side/2 - 1
+        r = r0 + lam * math.atanh(1.0 - 2.0 * bx.shrink)
+        need = 2 * math.ceil(r + 1)
+        k = max(0, math.ceil((need - bx.min) / bx.step))
+        return bx.min + k * bx.step
 
 
 def parse_value(raw: str) -> Any:

@@ -85,10 +85,29 @@ def test_defaults_are_the_papers():
     ({"domain": {"Lx": 40, "Ly": 52}, "cells": {"nx": 2, "ny": 2}, "box": {"size": 40}}, "size"),
     ({"adhesion": {"pins": [{"start": 0.0, "end": 1.0}]}}, "missing"),
     ({"adhesion": {"pins": [{"cells": [0, 1], "omega": 1.0, "start": 0.1, "end": 1.0}]}}, "start"),
-    ({"cells": {"init_radius": 17.0}}, "init_radius"),
+    ({"cells": {"init_radius": 17.0}, "box": {"size": 40}}, "init_radius"),
+    ({"cells": {"init_radius": 30.0}, "domain": {"Lx": 60, "Ly": 52}}, "init_radius"),   # auto: no box the domain allows
+    ({"box": {"size": "large"}}, "size"),
+    ({"box": {"size": True}}, "size"),
+    ({"box": {"grow": 0.002}}, "grow"),
+    ({"box": {"shrink": 0.0005}}, "shrink"),
+    ({"box": {"min": 6}}, "min"),
+    ({"box": {"max": 12}}, "max"),
+    ({"box": {"max": 400}}, "max"),
+    ({"box": {"step": 0}}, "step"),
+    ({"box": {"min": 200}}, "min"),
 ])
 def test_review_bad_inputs_raise_one_line_config_errors(bad, key):
     with pytest.raises(ConfigError) as ei:
         Config.from_dict(bad)
     msg = str(ei.value)
     assert key in msg and "\n" not in msg
+
+
+def test_box_size_is_auto_by_default_and_an_integer_keeps_a_fixed_box():
+    assert Config.from_dict({}).box.auto
+    fixed = Config.from_dict({"box": {"size": 40.0}})          # an integral float, as from --set box.size=40.0
+    assert fixed.box.size == 40 and isinstance(fixed.box.size, int) and not fixed.box.auto
+    lim = Config.from_dict({"domain": {"Lx": 60, "Ly": 52}}).box_limits
+    assert lim == (56, 48)                                     # min 16 + k 4, below the period
+    assert Config.from_dict({"domain": {"Lx": 60, "Ly": 52}, "box": {"max": 40}}).box_limits == (40, 40)

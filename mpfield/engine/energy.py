@@ -23,75 +23,80 @@ from .kernels import fields
 from .neighbours import Edges
 
 
-def kernel_params(cfg) -> np.ndarray:
-    """The float64 parameter vector of the kernels, indexed by the constants of mpfield.engine.kernels."""
+def kernel_params(cfg) -> K.Params:
+    """The kernels' parameter structure (:data:`mpfield.engine.kernels.Params`) of a config."""
     m, a = cfg.model, cfg.adhesion
-    p = np.zeros(K.N_PARAMS)
-    p[K.GAMMA], p[K.LAM], p[K.MU], p[K.KAPPA] = m.gamma, m.lam, m.mu, m.kappa
-    p[K.XI], p[K.J0] = m.xi, m.J0
-    p[K.AREA0] = math.pi * cfg.cells.R ** 2
-    p[K.CAP] = a.cap
-    p[K.FORM] = K.FORM_CODES[a.form]
-    p[K.NSMOOTH] = a.n_smooth
-    p[K.VELOCITY] = K.VELOCITY_CODES[m.velocity]
-    p[K.HALO] = cfg.halo
-    return p
+    return K.Params(gamma=float(m.gamma), lam=float(m.lam), mu=float(m.mu), kappa=float(m.kappa),
+                    xi=float(m.xi), J0=float(m.J0), area0=float(math.pi * cfg.cells.R ** 2),
+                    cap=float(a.cap), form=int(K.FORM_CODES[a.form]), n_smooth=int(a.n_smooth),
+                    velocity=int(K.VELOCITY_CODES[m.velocity]), halo=int(cfg.halo))
 
 
 class Workspace:
-    """Preallocated work arrays for one tissue (float64): (n_cells, B, B), (n_cells, Be, Be),
-    the zero-ringed (n_cells, B + 2, B + 2) copy of phi, and the (Lx, Ly) lattice sum of phi^2."""
+    """Preallocated work arrays for one tissue (float64), sized for a buffer of (Mx, My) boxes:
+    (n_cells, Mx, My) per-box arrays, (n_cells, Mx + 2h, My + 2h) on the extended box, the
+    zero-ringed (n_cells, Mx + 2, My + 2) copy of phi and the (Lx, Ly) lattice sum of phi^2.
+    :meth:`fit` reallocates them when the buffer grows (their contents never carry over a step)."""
 
-    def __init__(self, n_cells: int, B: int, halo: int, Lx: int, Ly: int):
-        Be = B + 2 * halo
-        self.u = np.zeros((n_cells, B, B))
+    def __init__(self, n_cells: int, Mx: int, My: int, halo: int, Lx: int, Ly: int):
+        self.n_cells, self.halo = n_cells, halo
         self.area = np.zeros(n_cells)
-        self.P2 = np.zeros((n_cells, B, B))
-        self.Y = np.zeros((n_cells, Be, Be))
-        self.T = np.zeros((n_cells, Be, Be))
-        self.pad = np.zeros((n_cells, B + 2, B + 2))
         self.sum2 = np.zeros((Lx, Ly))
-        self.mu = np.zeros((n_cells, B, B))
         self.terms = np.zeros((n_cells, 4))
+        self.dims = (0, 0)
+        self.fit(Mx, My)
+
+    def fit(self, Mx: int, My: int) -> None:
+        """Make room for boxes up to (Mx, My) (no-op when they fit)."""
+        if Mx <= self.dims[0] and My <= self.dims[1]:
+            return
+        Mx, My = max(Mx, self.dims[0]), max(My, self.dims[1])
+        n, h = self.n_cells, self.halo
+        self.u = np.zeros((n, Mx, My))
+        self.P2 = np.zeros((n, Mx, My))
+        self.Y = np.zeros((n, Mx + 2 * h, My + 2 * h))
+        self.T = np.zeros((n, Mx + 2 * h, My + 2 * h))
+        self.pad = np.zeros((n, Mx + 2, My + 2))
+        self.mu = np.zeros((n, Mx, My))
+        self.dims = (Mx, My)
 
     @property
-    def arrays(self):
-        return (self.P2, self.Y, self.T, self.pad)
+    def arrays(self) -> K.Work:
+        return K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu)
 
 
-def partner_edges(edges: Edges, eomega: np.ndarray):
-    """The directed edges with omega_ij != 0 (the adhesion partners P_i), as the kernels' tuple."""
+def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
+    """The directed edges with omega_ij != 0 (the adhesion partners P_i), as the kernels' Partners."""
     keep = eomega != 0.0
     n_cells = len(edges.start) - 1
     counts = np.bincount(edges.src[keep], minlength=n_cells)
     start = np.zeros(n_cells + 1, np.int64)
     np.cumsum(counts, out=start[1:])
-    return (start, edges.nbr[keep], eomega[keep], edges.xp[keep], edges.nxp[keep],
-            edges.yp[keep], edges.nyp[keep])
+    return K.Partners(start, edges.nbr[keep], eomega[keep], edges.xp[keep], edges.nxp[keep],
+                      edges.yp[keep], edges.nyp[keep])
 
 
-def _prepare(phi, origin, params, work):
-    fields.prepare(phi, params, work.u, work.area)
-    Lx, Ly = work.sum2.shape
-    fields.scatter_squares(phi, origin, Lx, Ly, work.sum2)
+def _prepare(phi, origin, shape, params, work):
+    work.fit(phi.shape[1], phi.shape[2])
+    fields.prepare(phi, shape, params, work.u, work.area)
+    fields.scatter_squares(phi, origin, shape, work.sum2)
 
 
-def chemical_potential(phi, origin, pedges, params, work: Workspace) -> np.ndarray:
-    """mu_i on every box: (n_cells, B, B) float64 [energy per site], a view of ``work.mu``.
+def chemical_potential(phi, origin, shape, pedges, params, work: Workspace) -> np.ndarray:
+    """mu_i on every box: (n_cells, Mx, My) float64 [energy per site], a view of ``work.mu``
+    (valid on each cell's window).
 
     pedges : partner edges from :func:`partner_edges`.
     """
-    _prepare(phi, origin, params, work)
-    fields.chemical_potential(phi, work.u, work.area, origin, work.sum2, pedges, params,
-                              work.arrays, work.mu)
+    _prepare(phi, origin, shape, params, work)
+    fields.chemical_potential(phi, origin, shape, pedges, params, work.arrays)
     return work.mu
 
 
-def free_energy(phi, origin, pedges, params, work: Workspace) -> dict[str, float]:
+def free_energy(phi, origin, shape, pedges, params, work: Workspace) -> dict[str, float]:
     """The four terms of F and their total; per-cell terms summed in cell order (deterministic)."""
-    _prepare(phi, origin, params, work)
-    fields.energy_terms(phi, work.u, work.area, origin, work.sum2, pedges, params, work.arrays,
-                        work.terms)
+    _prepare(phi, origin, shape, params, work)
+    fields.energy_terms(phi, origin, shape, pedges, params, work.arrays, work.terms)
     out = {}
     for k, name in enumerate(("ch", "area", "rep", "adh")):
         s = 0.0
@@ -102,8 +107,8 @@ def free_energy(phi, origin, pedges, params, work: Workspace) -> dict[str, float
     return out
 
 
-def rhs(phi, origin, pedges, params, work: Workspace, out: np.ndarray) -> np.ndarray:
-    """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, B, B) (MODEL §3)."""
-    _prepare(phi, origin, params, work)
-    fields.rhs(phi, work.u, work.area, origin, work.sum2, pedges, params, work.arrays, work.mu, out)
+def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray) -> np.ndarray:
+    """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, Mx, My) (MODEL §3), on each window."""
+    _prepare(phi, origin, shape, params, work)
+    fields.rhs(phi, origin, shape, pedges, params, work.arrays, out)
     return out

@@ -19,7 +19,7 @@ def hexagonal_centres(nx: int, ny: int, Lx: float, Ly: float) -> np.ndarray:
 
 
 def disc_boxes(centres: np.ndarray, B: int, r0: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Boxes holding discs phi = 1/2 [1 - tanh((r - r0)/lam)] centred on ``centres``.
+    """Square B x B boxes holding discs phi = 1/2 [1 - tanh((r - r0)/lam)] centred on ``centres``.
 
     Returns phi (n_cells, B, B) float64 and origin (n_cells, 2) int64.
     """
@@ -35,6 +35,7 @@ def disc_boxes(centres: np.ndarray, B: int, r0: float, lam: float) -> tuple[np.n
 
 
 def hexagonal_tissue(cfg) -> tuple[np.ndarray, np.ndarray]:
-    """The configured hexagonal tissue: phi (n_cells, B, B), origin (n_cells, 2)."""
+    """The configured hexagonal tissue: phi (n_cells, B, B), origin (n_cells, 2), with B the
+    initial box side (box.size, or for adaptive boxes the smallest that holds the disc)."""
     c = hexagonal_centres(cfg.cells.nx, cfg.cells.ny, cfg.domain.Lx, cfg.domain.Ly)
-    return disc_boxes(c, cfg.box.size, cfg.cells.init_radius, cfg.model.lam)
+    return disc_boxes(c, cfg.initial_box_side, cfg.cells.init_radius, cfg.model.lam)

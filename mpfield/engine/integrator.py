@@ -10,6 +10,7 @@ import numpy as np
 
 from . import adhesion, energy, neighbours
 from ..errors import SimulationError
+from . import kernels as K
 from .kernels import fields
 from .state import TissueState
 
@@ -17,39 +18,56 @@ logger = logging.getLogger(__name__)
 
 
 class Stepper:
-    """Advances a :class:`TissueState` in place; holds only the config and preallocated work arrays."""
+    """Advances a :class:`TissueState` in place; holds only the config and preallocated work arrays
+    (sized for the state's box buffer and grown with it)."""
 
     def __init__(self, cfg):
         self.cfg = cfg
-        n, B = cfg.n_cells, cfg.box.size
-        self.n_cells, self.B, self.halo = n, B, cfg.halo
+        n = cfg.n_cells
+        self.n_cells, self.halo = n, cfg.halo
         self.params = energy.kernel_params(cfg)
-        self.work = energy.Workspace(n, B, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
-        self.k1 = np.zeros((n, B, B))
-        self.k2 = np.zeros((n, B, B))
-        self.phi_star = np.zeros((n, B, B))
-        self.w = np.zeros((n, B, B)) if cfg.model.D_phi > 0 else np.zeros((0, B, B))
+        self.work = energy.Workspace(n, 1, 1, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
+        self.dims = (0, 0)
         self.shift = np.zeros((n, 2), np.int64)
-        self.diag = np.zeros((n, 8))
+        self.plan = np.zeros((n, 4), np.int64)
+        self.diag = np.zeros((n, K.N_DIAG))
         self.pins = adhesion.PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate,
                                                      cfg.time.substeps)
         self.area0 = math.pi * cfg.cells.R ** 2
+        b = cfg.box
+        lx, ly = cfg.box_limits
+        self.limits = np.array([b.min, lx, ly, b.step], np.int64)
+        self.thresholds = np.array([b.grow, b.shrink])
         self._warned_squared = False
-        self._edges_origin = None
+        self._edges_key = None
         self._edges = None
-        self.tables = np.zeros((n, B + 1, B + 1))
+
+    def fit(self, Mx: int, My: int) -> None:
+        """Work arrays for a box buffer of (Mx, My) (grown only, never shrunk)."""
+        if Mx <= self.dims[0] and My <= self.dims[1]:
+            return
+        Mx, My = max(Mx, self.dims[0]), max(My, self.dims[1])
+        n = self.n_cells
+        self.work.fit(Mx, My)
+        self.k1 = np.zeros((n, Mx, My))
+        self.k2 = np.zeros((n, Mx, My))
+        self.phi_star = np.zeros((n, Mx, My))
+        self.w = np.zeros((n, Mx, My)) if self.cfg.model.D_phi > 0 else np.zeros((0, Mx, My))
+        self.tables = np.zeros((n, Mx + 1, My + 1))
+        self.dims = (Mx, My)
 
     # ---- pieces shared with Simulation's observers ------------------------------------------
     def time_of(self, step: int) -> float:
         """t = -t_equilibrate + step dt, from the integer step (never accumulated)."""
         return (step - self.cfg.time.n_equilibrate) / self.cfg.time.substeps
 
-    def edges(self, origin) -> neighbours.Edges:
-        """Interaction edges of these origins (cached: re-centring moves boxes only now and then)."""
-        if self._edges_origin is None or not np.array_equal(origin, self._edges_origin):
+    def edges(self, origin, shape) -> neighbours.Edges:
+        """Interaction edges of these boxes (cached: boxes move only now and then)."""
+        key = self._edges_key
+        if key is None or not (np.array_equal(origin, key[0]) and np.array_equal(shape, key[1])):
             d = self.cfg.domain
-            self._edges = neighbours.interaction_edges(origin, self.B, self.halo, d.Lx, d.Ly)
-            self._edges_origin = origin.copy()
+            self._edges = neighbours.interaction_edges(origin, shape, self.halo, d.Lx, d.Ly)
+            self._edges_key = (origin.copy(), shape.copy())
         return self._edges
 
     def partners(self, pairs, omega, step):
@@ -62,9 +80,10 @@ class Stepper:
         cfg, n = self.cfg, self.n_cells
         a = cfg.adhesion
         dt = cfg.dt
+        self.fit(st.phi.shape[1], st.phi.shape[2])
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
-        edges = self.edges(st.origin)
-        pairs = neighbours.neighbour_pairs(st.phi, edges, self.halo, cfg.neighbours.overlap,
+        edges = self.edges(st.origin, st.shape)
+        pairs = neighbours.neighbour_pairs(st.phi, st.shape, edges, self.halo, cfg.neighbours.overlap,
                                            self.tables)
         omega = adhesion.carry_over(st.pairs, st.omega, pairs, n, a.mean)
         # 2. OU increment for every current pair
@@ -80,55 +99,94 @@ class Stepper:
                           "the paper's literal adhesion is ill-posed above omega ~ 0.65 (docs/model.md); "
                           "use form = 'regularised'", RuntimeWarning, stacklevel=3)
         pedges = energy.partner_edges(edges, neighbours.edge_omega(edges, all_pairs, all_omega, n))
-        # noise w = D_phi sqrt(dt) g(phi(t)) zeta, one draw per site per step
+        # noise w = D_phi sqrt(dt) g(phi(t)) zeta, one draw per box site per step (cell by cell, x-major)
         if cfg.model.D_phi > 0:
-            zeta_f = st.rng.standard_normal(st.phi.shape)
-            fields.interface_noise(st.phi, zeta_f, cfg.model.D_phi * math.sqrt(dt), self.w)
+            sizes = st.shape[:, 0] * st.shape[:, 1]
+            offset = np.zeros(n + 1, np.int64)
+            np.cumsum(sizes, out=offset[1:])
+            zeta_f = st.rng.standard_normal(int(offset[-1]))
+            fields.interface_noise(st.phi, st.shape, zeta_f, offset, cfg.model.D_phi * math.sqrt(dt), self.w)
         # 4. Heun predictor-corrector
-        energy.rhs(st.phi, st.origin, pedges, self.params, self.work, self.k1)
-        fields.heun_predict(st.phi, self.k1, self.w, dt, self.phi_star)
-        energy.rhs(self.phi_star, st.origin, pedges, self.params, self.work, self.k2)
-        fields.heun_correct(st.phi, self.k1, self.k2, self.w, dt)
-        # 5. re-centring, then health checks
-        fields.recentre(st.phi, self.shift, self.diag)
-        st.origin += self.shift
+        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1)
+        fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star)
+        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2)
+        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
+        # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks
+        self.move_boxes(st)
         st.step += 1
-        self.check_health(st.step, self.diag)
+        self.check_health(st, self.diag)
 
-    def check_health(self, step: int, diag: np.ndarray) -> None:
+    def move_boxes(self, st: TissueState) -> None:
+        """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
+        if self.cfg.box.auto:
+            mx, my = fields.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
+            if mx > st.phi.shape[1] or my > st.phi.shape[2]:
+                st.phi = grow_buffer(st.phi, mx, my, self.limits[1], self.limits[2])
+                self.fit(st.phi.shape[1], st.phi.shape[2])
+        else:
+            fields.recentre_plan(st.phi, st.shape, self.diag, self.plan)
+        fields.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
+
+    def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside
-        [0.05, 3] pi R^2, or phi above box.leak on a box border (MODEL §5, issue 2 item 7)."""
+        [0.05, 3] pi R^2, or phi above box.leak on a box border (MODEL §5)."""
+        step = st.step
         t = self.time_of(step)
         where = f"step {step} (t = {t:.6g})"
-        bad = np.flatnonzero(diag[:, 0] > 0)
+        bad = np.flatnonzero(diag[:, K.D_BAD] > 0)
         if len(bad):
             i = int(bad[0])
             raise SimulationError(
                 f"{where}: cell {i} has NaN/Inf values in its field: the dynamics blew up "
                 "(likely cause: an unstable adhesion form or a time step too large; try a larger "
                 "time.substeps or adhesion.form = 'regularised')", step=step, t=t, cell=i, cause="nonfinite")
-        out = np.flatnonzero((diag[:, 1] < -0.5) | (diag[:, 2] > 1.5))
+        out = np.flatnonzero((diag[:, K.D_MIN] < -0.5) | (diag[:, K.D_MAX] > 1.5))
         if len(out):
             i = int(out[0])
             raise SimulationError(
-                f"{where}: cell {i} has phi in [{diag[i, 1]:.3g}, {diag[i, 2]:.3g}], outside [-0.5, 1.5] "
+                f"{where}: cell {i} has phi in [{diag[i, K.D_MIN]:.3g}, {diag[i, K.D_MAX]:.3g}], outside [-0.5, 1.5] "
                 "(likely cause: an adhesion instability; the literal 'squared' form is ill-posed above "
                 "omega ~ 0.65, 'linear' above gamma; or a time step too large)",
                 step=step, t=t, cell=i, cause="range")
-        ratio = diag[:, 3] / self.area0
+        ratio = diag[:, K.D_AREA] / self.area0
         out = np.flatnonzero((ratio < 0.05) | (ratio > 3.0))
         if len(out):
             i = int(out[0])
             why = "the cell vanished (squeezed out or dissolved)" if ratio[i] < 0.05 else \
                 "the cell spread (adhesion beyond the negative-tension point, omega > ~4)"
             raise SimulationError(
-                f"{where}: cell {i} has area A = {diag[i, 3]:.4g} = {ratio[i]:.3g} pi R^2, outside "
+                f"{where}: cell {i} has area A = {diag[i, K.D_AREA]:.4g} = {ratio[i]:.3g} pi R^2, outside "
                 f"[0.05, 3] pi R^2: {why}", step=step, t=t, cell=i, cause="area")
-        out = np.flatnonzero(diag[:, 4] > self.cfg.box.leak)
+        out = np.flatnonzero(diag[:, K.D_EDGE] > self.cfg.box.leak)
         if len(out):
             i = int(out[0])
-            B = self.B
+            side = SIDES[int(diag[i, K.D_EDGE_SIDE])]
+            sx, sy = int(st.shape[i, 0]), int(st.shape[i, 1])
+            if self.cfg.box.auto:
+                lim = self.cfg.box_limits[0 if side in ("-x", "+x") else 1]
+                hint = (f"its {sx} x {sy} box cannot grow past box.max = {lim} along {side[1]}; "
+                        "raise box.max (or the domain)" if self.cfg.box.max is not None else
+                        f"its {sx} x {sy} box cannot grow past {lim} along {side[1]}, the most the "
+                        "domain allows")
+            else:
+                B = sx
+                hint = f"the cell outgrew its {B} x {B} box; use box.size = 'auto' or box.size = {B + max(8, B // 4)}"
             raise SimulationError(
-                f"{where}: cell {i} has phi = {diag[i, 4]:.3g} > box.leak = {self.cfg.box.leak:g} on its "
-                f"box border: the cell outgrew its {B} x {B} box; try box.size = {B + max(8, B // 4)}",
-                step=step, t=t, cell=i, cause="leak")
+                f"{where}: cell {i} has phi = {diag[i, K.D_EDGE]:.3g} > box.leak = {self.cfg.box.leak:g} on the "
+                f"{side} side of its box: {hint}", step=step, t=t, cell=i, cause="leak")
+
+
+SIDES = ("-x", "+x", "-y", "+y")
+
+
+def grow_buffer(phi: np.ndarray, Mx: int, My: int, cap_x: int, cap_y: int) -> np.ndarray:
+    """A zero-padded copy of the box buffer with room for boxes up to (Mx, My), plus up to 8 sites
+    of headroom per axis (never past the largest box, ``cap``), so that a growing tissue reallocates
+    now and then, not every step. The buffer's size never changes a result: kernels visit only
+    the windows."""
+    n, ox, oy = phi.shape
+    nx = max(ox, Mx, min(Mx + 8, cap_x))
+    ny = max(oy, My, min(My + 8, cap_y))
+    out = np.zeros((n, nx, ny))
+    out[:, :ox, :oy] = phi
+    return out

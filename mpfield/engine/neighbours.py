@@ -37,14 +37,18 @@ class Edges:
         return self.start, self.nbr
 
 
-def interaction_edges(origin: np.ndarray, B: int, halo: int, Lx: int, Ly: int) -> Edges:
-    """All directed pairs whose boxes interact (i's box grown by ``halo`` meets j's box)."""
+def interaction_edges(origin: np.ndarray, shape: np.ndarray, halo: int, Lx: int, Ly: int) -> Edges:
+    """All directed pairs whose boxes interact (i's box grown by ``halo`` meets j's box).
+
+    origin, shape : (n_cells, 2) int64 box origins and sizes (sx, sy).
+    """
     start, nbr, xp, yp, nxp, nyp = boxmaps.interaction_edges(
-        np.ascontiguousarray(origin, dtype=np.int64), B, halo, Lx, Ly)
+        np.ascontiguousarray(origin, dtype=np.int64), np.ascontiguousarray(shape, dtype=np.int64),
+        halo, Lx, Ly)
     return Edges(start, nbr, xp, nxp, yp, nyp)
 
 
-def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int, threshold: float = 0.0,
+def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float = 0.0,
                   tables: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Overlaps n_ij of all interacting pairs i < j.
 
@@ -56,23 +60,23 @@ def pair_overlaps(phi: np.ndarray, edges: Edges, halo: int, threshold: float = 0
     pairs : (n_pairs, 2) int64, i < j, sorted lexicographically.
     overlap : (n_pairs,) float64, sum_x phi_i phi_j [sites].
     """
-    n, B, _ = phi.shape
-    if tables is None:
-        tables = np.empty((n, B + 1, B + 1))
-    fields.square_tables(phi, tables)
+    n, Mx, My = phi.shape
+    if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
+        tables = np.empty((n, Mx + 1, My + 1))
+    fields.square_tables(phi, shape, tables)
     out = np.empty(len(edges.nbr))
-    fields.pair_overlaps(phi, tables, edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
-                         edges.nyp, halo, threshold, out)
+    fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
+                                              edges.nyp), halo, threshold, out)
     src = edges.src
     keep = edges.nbr > src
     pairs = np.stack([src[keep], edges.nbr[keep]], axis=1).astype(np.int64)
     return pairs, out[keep]
 
 
-def neighbour_pairs(phi: np.ndarray, edges: Edges, halo: int, threshold: float,
+def neighbour_pairs(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float,
                     tables: np.ndarray | None = None) -> np.ndarray:
     """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
-    pairs, ov = pair_overlaps(phi, edges, halo, threshold, tables)
+    pairs, ov = pair_overlaps(phi, shape, edges, halo, threshold, tables)
     return pairs[ov >= threshold]
 
 

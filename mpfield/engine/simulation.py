@@ -2,7 +2,7 @@
 
     sim = Simulation(Config.from_dict({...}))   # hexagonal tissue at t = -equilibrate
     sim.advance(nsteps)
-    sim.fields(), sim.centres(), sim.areas(), sim.neighbour_pairs(), sim.omega()
+    sim.fields(), sim.centres(), sim.areas(), sim.neighbour_pairs(), sim.omega(), sim.box_shapes()
     sim.free_energy(), sim.chemical_potential()
     state = sim.state(); Simulation.from_state(cfg, state)
 
@@ -23,6 +23,11 @@ from .state import TissueState, rng_from_array, rng_to_array
 STATE_KEYS = ("phi", "origin", "pairs", "omega", "step", "rng")
 
 
+def _describe(shape) -> str:
+    u = np.unique(shape, axis=0)
+    return ", ".join(f"{a} x {b}" for a, b in u[:4]) + (" ..." if len(u) > 4 else "")
+
+
 class Simulation:
     """A tissue and its time stepper.
 
@@ -39,7 +44,8 @@ class Simulation:
         self._stepper = Stepper(config)
         if state is None:
             phi, origin = initial.hexagonal_tissue(config)
-            state = TissueState(phi, origin, np.zeros((0, 2), np.int64), np.zeros(0), 0,
+            shape = boxes.uniform_shape(config.n_cells, phi.shape[1])
+            state = TissueState(phi, origin, shape, np.zeros((0, 2), np.int64), np.zeros(0), 0,
                                 np.random.default_rng(config.run.seed))
             self._state = state
             self._reset_pairs()
@@ -50,25 +56,37 @@ class Simulation:
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue bitwise, as a dict of numpy arrays (copies).
 
-        phi (n_cells, B, B) float64, origin (n_cells, 2) int64, pairs (n_pairs, 2) int64,
-        omega (n_pairs,) float64 (OU values, pins not applied), step () int64, t () float64,
-        rng (6,) uint64 (PCG64 state).
+        phi (n_cells, Mx, My) float64 (the zero-padded box buffer), shape (n_cells, 2) int64 (each
+        box's sides), origin (n_cells, 2) int64, pairs (n_pairs, 2) int64, omega (n_pairs,) float64
+        (OU values, pins not applied), step () int64, t () float64, rng (6,) uint64 (PCG64 state).
         """
         s = self._state
-        return {"phi": s.phi.copy(), "origin": s.origin.copy(), "pairs": s.pairs.copy(),
+        return {"phi": s.phi.copy(), "shape": s.shape.copy(), "origin": s.origin.copy(), "pairs": s.pairs.copy(),
                 "omega": s.omega.copy(), "step": np.int64(s.step), "t": np.float64(self.t),
                 "rng": rng_to_array(s.rng)}
 
     @classmethod
     def from_state(cls, config, state) -> "Simulation":
-        """Rebuild a Simulation from :meth:`state` output (and the same config)."""
+        """Rebuild a Simulation from :meth:`state` output (and the same config).
+
+        A state without ``shape`` (written before adaptive boxes) has every box the size of its slice.
+        """
         missing = [k for k in STATE_KEYS if k not in state]
         if missing:
             raise ConfigError(f"state is missing {', '.join(missing)}")
-        n, B = config.n_cells, config.box.size
+        n = config.n_cells
         phi = np.array(state["phi"], dtype=np.float64, order="C")
-        if phi.shape != (n, B, B):
-            raise ConfigError(f"state phi has shape {phi.shape}, config needs {(n, B, B)}")
+        if phi.ndim != 3 or phi.shape[0] != n:
+            raise ConfigError(f"state phi has shape {phi.shape}, config needs ({n}, Mx, My)")
+        if "shape" in state:
+            shape = np.array(state["shape"], dtype=np.int64).reshape(n, 2)
+        else:
+            shape = np.tile(np.array(phi.shape[1:], np.int64), (n, 1))
+        if np.any(shape < 1) or np.any(shape[:, 0] > phi.shape[1]) or np.any(shape[:, 1] > phi.shape[2]):
+            raise ConfigError(f"state box shapes do not fit its phi buffer {phi.shape[1:]}")
+        if not config.box.auto and np.any(shape != config.box.size):
+            raise ConfigError(f"state boxes are {_describe(shape)}, box.size = {config.box.size} needs every "
+                              f"box {config.box.size} x {config.box.size} (use [init] from to change box mode)")
         pairs = np.array(state["pairs"], dtype=np.int64).reshape(-1, 2)
         omega = np.array(state["omega"], dtype=np.float64).reshape(-1)
         keys = pairs[:, 0] * n + pairs[:, 1]
@@ -76,7 +94,7 @@ class Simulation:
                 or np.any(pairs >= n) or np.any(np.diff(keys) <= 0)):
             raise ConfigError("state pairs/omega are inconsistent: pairs must be sorted, unique, i < j < "
                               f"n_cells = {n}, with one omega per pair")
-        st = TissueState(phi, np.array(state["origin"], dtype=np.int64).reshape(n, 2),
+        st = TissueState(phi, np.array(state["origin"], dtype=np.int64).reshape(n, 2), shape,
                          pairs, omega, int(state["step"]), rng_from_array(state["rng"]))
         return cls(config, st)
 
@@ -112,7 +130,7 @@ class Simulation:
     def _interaction(self):
         s = self._state
         used, all_pairs, all_omega = self._stepper.partners(s.pairs, s.omega, self._last_step())
-        edges = self._stepper.edges(s.origin)
+        edges = self._stepper.edges(s.origin, s.shape)
         eomega = neighbours.edge_omega(edges, all_pairs, all_omega, self.config.n_cells)
         return used, energy.partner_edges(edges, eomega)
 
@@ -121,44 +139,59 @@ class Simulation:
         return self._state.origin.copy()
 
     def boxes(self) -> np.ndarray:
-        """(n_cells, B, B) float64 copy of the box fields."""
+        """(n_cells, Mx, My) float64 copy of the zero-padded box buffer (cell i's box is
+        ``[i, :sx, :sy]`` with ``(sx, sy) = box_shapes()[i]``)."""
         return self._state.phi.copy()
+
+    def box_shapes(self) -> np.ndarray:
+        """(n_cells, 2) int64: the sides (sx, sy) of every cell's box."""
+        return self._state.shape.copy()
 
     def fields(self) -> np.ndarray:
         """(n_cells, Lx, Ly) float64, x-major: every cell's field on the full lattice."""
         d = self.config.domain
-        return boxes.to_lattice(self._state.phi, self._state.origin, d.Lx, d.Ly)
+        return boxes.to_lattice(self._state.phi, self._state.origin, d.Lx, d.Ly, self._state.shape)
 
     def set_fields(self, phi) -> None:
-        """Replace the fields: (n_cells, Lx, Ly) -> boxes centred on each cell's circular-mean centre.
+        """Replace the fields: (n_cells, Lx, Ly) -> a box per cell.
 
-        Each new origin is the periodic image nearest the old one, so centres stay continuous. The
-        neighbour set is recomputed from the new fields (pairs kept keep their omega, new pairs
-        start at the mean). Raises ValueError if the box would cut off phi above ``box.leak``.
+        Fixed boxes are centred on each cell's circular-mean centre; adaptive boxes ("auto") are
+        the smallest on the size grid that hold every site with |phi| > box.shrink plus one
+        (:func:`mpfield.engine.boxes.fit_boxes`). Each new origin is the periodic image nearest the
+        old one, so centres stay continuous. The neighbour set is recomputed from the new fields
+        (pairs kept keep their omega, new pairs start at the mean). Raises ValueError if a box would
+        cut off phi above ``box.leak``.
         """
         cfg = self.config
-        d, B, n = cfg.domain, cfg.box.size, cfg.n_cells
+        d, bx, n = cfg.domain, cfg.box, cfg.n_cells
         phi = np.asarray(phi, dtype=np.float64)
         if phi.shape != (n, d.Lx, d.Ly):
             raise ValueError(f"set_fields: phi must have shape {(n, d.Lx, d.Ly)}, got {phi.shape}")
         if not np.all(np.isfinite(phi)):
             raise ValueError("set_fields: phi has NaN or Inf values")
-        origin = boxes.origin_for_centre(boxes.circular_centres(phi), B)
+        centres = boxes.circular_centres(phi)
+        if bx.auto:
+            origin, shape = boxes.fit_boxes(phi, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
+        else:
+            shape = boxes.uniform_shape(n, bx.size)
+            origin = boxes.origin_for_centre(centres, bx.size)
         L = np.array([d.Lx, d.Ly])
         origin = origin + L * np.round((self._state.origin - origin) / L).astype(np.int64)
-        cut = boxes.border_mass_outside(phi, origin, B)
-        if np.any(cut > cfg.box.leak):
+        cut = boxes.border_mass_outside(phi, origin, shape)
+        if np.any(cut > bx.leak):
             i = int(np.argmax(cut))
-            raise ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {B} x {B} box "
-                             f"(more than box.leak = {cfg.box.leak:g}); use a larger box.size")
-        self._state.phi = np.ascontiguousarray(boxes.from_lattice(phi, origin, B))
+            raise ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {shape[i, 0]} x "
+                             f"{shape[i, 1]} box (more than box.leak = {bx.leak:g}); "
+                             + ("raise box.max" if bx.auto else "use a larger box.size or box.size = 'auto'"))
+        self._state.phi = np.ascontiguousarray(boxes.from_lattice(phi, origin, shape))
         self._state.origin = origin
+        self._state.shape = shape
         self._reset_pairs()
 
     def _reset_pairs(self) -> None:
         s, cfg = self._state, self.config
-        edges = self._stepper.edges(s.origin)
-        pairs = neighbours.neighbour_pairs(s.phi, edges, cfg.halo, cfg.neighbours.overlap)
+        edges = self._stepper.edges(s.origin, s.shape)
+        pairs = neighbours.neighbour_pairs(s.phi, s.shape, edges, cfg.halo, cfg.neighbours.overlap)
         s.omega = adhesion.carry_over(s.pairs, s.omega, pairs, cfg.n_cells, cfg.adhesion.mean)
         s.pairs = pairs
 
@@ -178,11 +211,11 @@ class Simulation:
 
     def centres(self) -> np.ndarray:
         """(n_cells, 2) float64 unwrapped centres of mass [sites]."""
-        return boxes.box_centres(self._state.phi, self._state.origin)
+        return boxes.box_centres(self._state.phi, self._state.origin, self._state.shape)
 
     def areas(self) -> np.ndarray:
         """(n_cells,) float64, A_i = sum_x phi_i^2 [sites^2]."""
-        return np.einsum("iab,iab->i", self._state.phi, self._state.phi)
+        return boxes.box_areas(self._state.phi, self._state.shape)
 
     def neighbour_pairs(self) -> np.ndarray:
         """(n_pairs, 2) int64, i < j, sorted: the geometric neighbours of the last step."""
@@ -197,12 +230,16 @@ class Simulation:
         """F terms ``ch``, ``area``, ``rep``, ``adh`` and ``total`` of the current state (MODEL §2)."""
         _, pedges = self._interaction()
         st = self._stepper
-        return energy.free_energy(self._state.phi, self._state.origin, pedges, st.params, st.work)
+        st.fit(self._state.phi.shape[1], self._state.phi.shape[2])
+        s = self._state
+        return energy.free_energy(s.phi, s.origin, s.shape, pedges, st.params, st.work)
 
     def chemical_potential(self) -> np.ndarray:
         """(n_cells, Lx, Ly) float64: mu_i = dF/dphi_i on cell i's box, 0 elsewhere (MODEL §3)."""
         _, pedges = self._interaction()
         st = self._stepper
-        mu = energy.chemical_potential(self._state.phi, self._state.origin, pedges, st.params, st.work)
+        s = self._state
+        st.fit(s.phi.shape[1], s.phi.shape[2])
+        mu = energy.chemical_potential(s.phi, s.origin, s.shape, pedges, st.params, st.work)
         d = self.config.domain
-        return boxes.to_lattice(mu, self._state.origin, d.Lx, d.Ly)
+        return boxes.to_lattice(mu, s.origin, d.Lx, d.Ly, s.shape)

@@ -11,13 +11,16 @@ import numpy as np
 class TissueState:
     """Arrays of one tissue.
 
-    phi : (n_cells, B, B) float64, x-major boxes; origin : (n_cells, 2) int64 unwrapped origins;
+    phi : (n_cells, Mx, My) float64, x-major zero-padded buffer of the boxes; cell i's box is the
+    window ``phi[i, :shape[i, 0], :shape[i, 1]]`` (0 elsewhere); shape : (n_cells, 2) int64 box sizes
+    (sx, sy); origin : (n_cells, 2) int64 unwrapped origins;
     pairs : (n_pairs, 2) int64, geometric neighbour pairs of the last step (i < j, sorted);
     omega : (n_pairs,) float64, their OU values (before pins); step : int;
     rng : numpy Generator (PCG64) drawing every random number of the run, in a fixed order.
     """
     phi: np.ndarray
     origin: np.ndarray
+    shape: np.ndarray
     pairs: np.ndarray
     omega: np.ndarray
     step: int

@@ -1,25 +1,49 @@
-"""Numba kernels: plain ``@njit(cache=True)`` functions on arrays, no mpfield imports.
+"""Numba kernels: plain ``@njit(cache=True)`` functions on arrays, no other mpfield imports.
 
-Scalar model parameters travel in one float64 array ``params`` indexed by the constants below
-(built by :func:`mpfield.engine.energy.kernel_params`).
+Every cell's field lives in a zero-padded buffer ``phi`` of shape ``(n_cells, Mx, My)``; cell i
+owns the window ``[0, shape[i, 0]) x [0, shape[i, 1])`` of its slice (its box, MODEL §1) and
+every value outside it is 0. Kernels visit only each cell's own window, so the buffer's size
+never changes a result. Small structures travel as namedtuples (numba compiles them to plain
+structs): :data:`Params` (scalar model parameters, ints typed as ints), :data:`Work` (work arrays)
+and :data:`Partners` (the directed adhesion-partner edges with their periodic site maps).
 """
 
-GAMMA = 0      # gamma
-LAM = 1        # lambda
-MU = 2         # mu (area-constraint strength)
-KAPPA = 3      # kappa
-XI = 4         # xi
-J0 = 5         # J0
-AREA0 = 6      # pi R^2
-CAP = 7        # cap width c of b(phi)
-FORM = 8       # adhesion form code: 0 regularised, 1 squared, 2 linear
-NSMOOTH = 9    # smoothing passes n
-VELOCITY = 10  # 0 local, 1 cell
-HALO = 11      # 2n + 1
-N_PARAMS = 12
+from collections import namedtuple
+
+Params = namedtuple("Params", [
+    "gamma",     # gamma (float)
+    "lam",       # lambda (float)
+    "mu",        # area-constraint strength mu (float)
+    "kappa",     # repulsion kappa (float)
+    "xi",        # friction xi (float)
+    "J0",        # relaxation rate J0 (float)
+    "area0",     # pi R^2 (float)
+    "cap",       # cap width c of b(phi) (float)
+    "form",      # adhesion form: FORM_CODES (int)
+    "n_smooth",  # smoothing passes n (int)
+    "velocity",  # velocity reading: VELOCITY_CODES (int)
+    "halo",      # 2n + 1 (int)
+])
+
+Work = namedtuple("Work", [
+    "u",      # (n, Mx, My) b(phi)
+    "area",   # (n,) A_i
+    "P2",     # (n, Mx, My) sum_{j != i} phi_j^2 on i's box
+    "Y",      # (n, Mx + 2h, My + 2h) Y_i, then scratch of S^n L S^n
+    "T",      # (n, Mx + 2h, My + 2h) S^n L S^n Y_i
+    "pad",    # (n, Mx + 2, My + 2) phi_i with a zero ring round its window
+    "sum2",   # (Lx, Ly) sum_j phi_j^2 on the lattice
+    "mu",     # (n, Mx, My) chemical potential
+])
+
+Partners = namedtuple("Partners", ["start", "nbr", "omega", "xp", "nxp", "yp", "nyp"])
 
 FORM_CODES = {"regularised": 0, "squared": 1, "linear": 2}
 VELOCITY_CODES = {"local": 0, "cell": 1}
 
 # Maximum number of periodic pieces of one box interval against another (boxes up to 2 L).
 MAX_PIECES = 4
+
+# Columns of the per-cell statistics written by fields.box_stats / fields.recentre / fields.adapt_plan
+D_BAD, D_MIN, D_MAX, D_AREA, D_EDGE, D_MASS, D_CX, D_CY, D_EDGE_SIDE = range(9)
+N_DIAG = 9

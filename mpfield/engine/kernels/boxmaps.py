@@ -1,7 +1,8 @@
 """Box-pair geometry on the periodic lattice: which boxes interact and how their sites map.
 
-Every cell has a ``B x B`` box at an unwrapped integer origin. For the adhesion stencil, cell i's box
-is extended by a halo ``h`` on every side (size ``Be = B + 2h``, origin ``o_i - h``). For a directed
+Every cell has a box of its own ``shape[i] = (sx, sy)`` at an unwrapped integer origin. For the
+adhesion stencil, cell i's box is extended by a halo ``h`` on every side (size ``s + 2h``, origin
+``o_i - h``). For a directed
 pair (i, j) the sites of i's extended box that lie in j's box form, per axis, at most
 ``MAX_PIECES`` intervals ``[lo, hi)`` with a constant offset: extended index ``a`` of i is
 index ``a + off`` of j's box. Precomputing these pieces once per step replaces integer ``%`` in
@@ -56,18 +57,18 @@ def _bin_index(o, L, nb):
 
 
 @njit(cache=True)
-def interaction_edges(origin, B, h, Lx, Ly):
+def interaction_edges(origin, shape, h, Lx, Ly):
     """Directed pairs (i, j), i != j, whose boxes interact through the halo, in CSR order.
 
     Two cells interact when i's box extended by ``h`` overlaps j's box (symmetric). Origins are
-    binned on a grid of bins at least ``B + 2h`` wide, so only neighbouring bins are examined and
-    the cost is linear in the number of cells (all pairs are checked when the domain holds fewer
-    than three bins along an axis).
+    binned on a grid of bins at least as wide as the largest extended box, so only neighbouring
+    bins are examined and the cost is linear in the number of cells (all pairs are checked when
+    the domain holds fewer than three bins along an axis).
 
     Parameters
     ----------
-    origin : (n_cells, 2) int64, unwrapped box origins.
-    B, h : int, box size and halo.
+    origin, shape : (n_cells, 2) int64, unwrapped box origins and box sizes (sx, sy).
+    h : int, the adhesion halo.
     Lx, Ly : int, lattice size.
 
     Returns
@@ -78,9 +79,13 @@ def interaction_edges(origin, B, h, Lx, Ly):
     nxp, nyp : (n_edges,) int64, number of pieces per axis.
     """
     n = origin.shape[0]
-    Be = B + 2 * h
-    nbx = max(1, Lx // Be)
-    nby = max(1, Ly // Be)
+    wx = 1
+    wy = 1
+    for i in range(n):
+        wx = max(wx, shape[i, 0] + 2 * h)
+        wy = max(wy, shape[i, 1] + 2 * h)
+    nbx = max(1, Lx // wx)
+    nby = max(1, Ly // wy)
     # counting sort of cells into bins
     nbins = nbx * nby
     count = np.zeros(nbins + 1, np.int64)
@@ -136,10 +141,10 @@ def interaction_edges(origin, B, h, Lx, Ly):
         cs = np.sort(cand[:nc])
         for k in range(nc):
             j = cs[k]
-            mx = axis_pieces(origin[i, 0] - h, Be, origin[j, 0], B, Lx, tmpx)
+            mx = axis_pieces(origin[i, 0] - h, shape[i, 0] + 2 * h, origin[j, 0], shape[j, 0], Lx, tmpx)
             if mx == 0:
                 continue
-            my = axis_pieces(origin[i, 1] - h, Be, origin[j, 1], B, Ly, tmpy)
+            my = axis_pieces(origin[i, 1] - h, shape[i, 1] + 2 * h, origin[j, 1], shape[j, 1], Ly, tmpy)
             if my == 0:
                 continue
             if e == cap:  # grow

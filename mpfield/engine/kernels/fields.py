@@ -1,10 +1,12 @@
-"""Per-cell field kernels: adhesion field b(phi), neighbour sums, chemical potential, RHS, energy.
+"""Per-cell field kernels: b(phi), lattice sums, chemical potential, RHS, energy, overlaps, box moves.
 
-All arrays are x-major. ``phi`` is ``(n_cells, B, B)``; the field is zero outside its box, so
-stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n+1``) are
-``(n_cells, Be, Be)`` with ``Be = B + 2h``; extended index ``a`` is box index ``a - h``.
+All arrays are x-major. ``phi`` is the zero-padded buffer ``(n_cells, Mx, My)``; cell i's box is
+the window ``[0, sx) x [0, sy)`` with ``(sx, sy) = shape[i]`` and the field is zero outside it, so
+stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n+1``) hold cell i's
+extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box index ``a - h``.
 Every loop over cells is a ``prange``; each iteration writes only its own cell's slices and sums
-in a fixed serial order, so results do not depend on the number of threads.
+over its own window in a fixed serial order, so results depend neither on the number of threads
+nor on the size of the buffer.
 """
 
 import math
@@ -12,9 +14,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from . import AREA0, CAP, FORM, GAMMA, HALO, J0, KAPPA, LAM, MU, NSMOOTH, VELOCITY, XI
+from . import D_AREA, D_BAD, D_CX, D_CY, D_EDGE, D_EDGE_SIDE, D_MASS, D_MAX, D_MIN
 
 
+# ---- adhesion field b(phi) ----------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def adhesion_b(p, form, c):
     """b(phi) of MODEL §2: regularised (0), squared (1) or linear (2)."""
@@ -49,19 +52,49 @@ def adhesion_db(p, form, c):
     return 1.0
 
 
+# ---- the stencils, written once -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _smooth_x(src, dst, i, a0, a1, nb):
+    """dst = 1/4 [1 2 1] along x of src on rows [a0, a1), columns [0, nb)."""
+    for a in range(a0, a1):
+        for b in range(nb):
+            dst[i, a, b] = 0.25 * (src[i, a - 1, b] + 2.0 * src[i, a, b] + src[i, a + 1, b])
+
+
+@njit(cache=True, inline="always")
+def _smooth_y(src, dst, i, na, b0, b1):
+    """dst = 1/4 [1 2 1] along y of src on rows [0, na), columns [b0, b1)."""
+    for a in range(na):
+        for b in range(b0, b1):
+            dst[i, a, b] = 0.25 * (src[i, a, b - 1] + 2.0 * src[i, a, b] + src[i, a, b + 1])
+
+
+@njit(cache=True, inline="always")
+def _laplacian_at(f, i, a, b):
+    """5-point Laplacian L f at (a, b) of slice i (the caller keeps (a, b) one site inside f)."""
+    return f[i, a - 1, b] + f[i, a + 1, b] + f[i, a, b - 1] + f[i, a, b + 1] - 4.0 * f[i, a, b]
+
+
+@njit(cache=True, inline="always")
+def _grad_at(f, i, a, b):
+    """Central-difference gradient (1/2 [f(x+e) - f(x-e)]) at (a, b) of slice i."""
+    return 0.5 * (f[i, a + 1, b] - f[i, a - 1, b]), 0.5 * (f[i, a, b + 1] - f[i, a, b - 1])
+
+
+# ---- lattice sums ------------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def prepare(phi, params, u, area):
+def prepare(phi, shape, params, u, area):
     """u = b(phi) on every box and A_i = sum phi_i^2 (serial sum per cell).
 
-    phi, u : (n_cells, B, B) float64; area : (n_cells,) float64.
+    phi, u : (n_cells, Mx, My) float64; shape : (n_cells, 2) int64; area : (n_cells,) float64.
     """
-    n, B, _ = phi.shape
-    form = int(params[FORM])
-    c = params[CAP]
+    n = phi.shape[0]
+    form = params.form
+    c = params.cap
     for i in prange(n):
         s = 0.0
-        for a in range(B):
-            for b in range(B):
+        for a in range(shape[i, 0]):
+            for b in range(shape[i, 1]):
                 p = phi[i, a, b]
                 s += p * p
                 u[i, a, b] = adhesion_b(p, form, c)
@@ -69,68 +102,70 @@ def prepare(phi, params, u, area):
 
 
 @njit(cache=True, parallel=True)
-def scatter_squares(phi, origin, Lx, Ly, out):
-    """out(x) = sum_j phi_j(x)^2 on the full lattice (Lx, Ly), cells added in index order.
+def scatter_squares(phi, origin, shape, out):
+    """out(x) = sum_j phi_j(x)^2 on the full lattice ``out`` (Lx, Ly), cells added in index order.
 
     Parallel over lattice rows x: each row is written by one thread only, so the sum order (cell
-    order) does not depend on the number of threads. phi : (n_cells, B, B); origin : (n_cells, 2).
+    order) does not depend on the number of threads.
     """
-    n, B, _ = phi.shape
+    n = phi.shape[0]
+    Lx, Ly = out.shape
     for x in prange(Lx):
         for y in range(Ly):
             out[x, y] = 0.0
         for i in range(n):
             a = (x - origin[i, 0]) % Lx
-            if a >= B:
+            if a >= shape[i, 0]:
                 continue
+            sy = shape[i, 1]
             oy = origin[i, 1] % Ly
-            n1 = min(B, Ly - oy)
+            n1 = min(sy, Ly - oy)
             for b in range(n1):
                 q = phi[i, a, b]
                 out[x, oy + b] += q * q
-            for b in range(n1, B):
+            for b in range(n1, sy):
                 q = phi[i, a, b]
                 out[x, b - n1] += q * q
 
 
 @njit(cache=True)
-def _others_squared(i, phi, origin, sum2, P2):
+def _others_squared(i, phi, origin, shape, sum2, P2):
     """P2_i = sum_{j != i} phi_j^2 on cell i's box, from the lattice sum of squares."""
-    B = phi.shape[1]
+    sx, sy = shape[i, 0], shape[i, 1]
     Lx, Ly = sum2.shape
     ox = origin[i, 0] % Lx
     oy = origin[i, 1] % Ly
-    n1 = min(B, Ly - oy)
-    for a in range(B):
+    n1 = min(sy, Ly - oy)
+    for a in range(sx):
         gx = (ox + a) % Lx
         for b in range(n1):
             q = phi[i, a, b]
             P2[i, a, b] = sum2[gx, oy + b] - q * q
-        for b in range(n1, B):
+        for b in range(n1, sy):
             q = phi[i, a, b]
             P2[i, a, b] = sum2[gx, b - n1] - q * q
 
 
+# ---- adhesion: Y_i and S^n L S^n Y_i on the extended box ----------------------------------------
 @njit(cache=True)
-def _gather_y(i, u, pstart, pnbr, pomega, xp, nxp, yp, nyp, Y):
-    """Y_i = sum_{j in P_i} omega_ij b(phi_j) on cell i's extended box. False if P_i is empty."""
-    if pstart[i + 1] == pstart[i]:
+def _gather_y(i, u, pe, ex, ey, Y):
+    """Y_i = sum_{j in P_i} omega_ij b(phi_j) on cell i's extended window (ex, ey). False if P_i is empty."""
+    if pe.start[i + 1] == pe.start[i]:
         return False
-    Be = Y.shape[1]
-    for a in range(Be):
-        for b in range(Be):
+    for a in range(ex):
+        for b in range(ey):
             Y[i, a, b] = 0.0
-    for k in range(pstart[i], pstart[i + 1]):
-        j = pnbr[k]
-        w = pomega[k]
-        for px in range(nxp[k]):
-            a0 = xp[k, px, 0]
-            a1 = xp[k, px, 1]
-            oa = xp[k, px, 2]
-            for py in range(nyp[k]):
-                b0 = yp[k, py, 0]
-                b1 = yp[k, py, 1]
-                ob = yp[k, py, 2]
+    for k in range(pe.start[i], pe.start[i + 1]):
+        j = pe.nbr[k]
+        w = pe.omega[k]
+        for px in range(pe.nxp[k]):
+            a0 = pe.xp[k, px, 0]
+            a1 = pe.xp[k, px, 1]
+            oa = pe.xp[k, px, 2]
+            for py in range(pe.nyp[k]):
+                b0 = pe.yp[k, py, 0]
+                b1 = pe.yp[k, py, 1]
+                ob = pe.yp[k, py, 2]
                 for a in range(a0, a1):
                     for b in range(b0, b1):
                         Y[i, a, b] += w * u[j, a + oa, b + ob]
@@ -138,141 +173,126 @@ def _gather_y(i, u, pstart, pnbr, pomega, xp, nxp, yp, nyp, Y):
 
 
 @njit(cache=True)
-def _smooth_lap_smooth(i, n, Y, T):
-    """T_i <- S^n L S^n Y_i, exact on the inner box [h, Be - h) with h = 2n + 1 (Y_i is clobbered).
+def _smooth_lap_smooth(i, n, ex, ey, Y, T):
+    """T_i <- S^n L S^n Y_i, exact on the inner window [h, ex - h) x [h, ey - h), h = 2n + 1.
 
-    Every pass is computed on [1, Be - 1) (constant loop starts vectorise); the values in the
-    outer ring that each pass leaves stale only reach sites outside the inner box.
+    Y_i is clobbered. Every pass is computed one site inside the extended window (constant loop
+    starts vectorise); what each pass leaves stale in the outer ring moves one site inwards per pass
+    along its axis, 2n + 1 = h sites in all, so it never reaches the inner window.
     """
-    Be = Y.shape[1]
     for k in range(n):
-        for a in range(1, Be - 1):
-            for b in range(Be):
-                T[i, a, b] = 0.25 * (Y[i, a - 1, b] + 2.0 * Y[i, a, b] + Y[i, a + 1, b])
-        for a in range(Be):
-            for b in range(1, Be - 1):
-                Y[i, a, b] = 0.25 * (T[i, a, b - 1] + 2.0 * T[i, a, b] + T[i, a, b + 1])
-    for a in range(1, Be - 1):
-        for b in range(1, Be - 1):
-            T[i, a, b] = (Y[i, a - 1, b] + Y[i, a + 1, b] + Y[i, a, b - 1] + Y[i, a, b + 1]
-                          - 4.0 * Y[i, a, b])
+        _smooth_x(Y, T, i, 1, ex - 1, ey)
+        _smooth_y(T, Y, i, ex, 1, ey - 1)
+    for a in range(1, ex - 1):
+        for b in range(1, ey - 1):
+            T[i, a, b] = _laplacian_at(Y, i, a, b)
     for k in range(n):
-        for a in range(1, Be - 1):
-            for b in range(Be):
-                Y[i, a, b] = 0.25 * (T[i, a - 1, b] + 2.0 * T[i, a, b] + T[i, a + 1, b])
-        for a in range(Be):
-            for b in range(1, Be - 1):
-                T[i, a, b] = 0.25 * (Y[i, a, b - 1] + 2.0 * Y[i, a, b] + Y[i, a, b + 1])
+        _smooth_x(T, Y, i, 1, ex - 1, ey)
+        _smooth_y(Y, T, i, ex, 1, ey - 1)
 
 
 @njit(cache=True)
-def _interactions(i, phi, u, origin, sum2, pstart, pnbr, pomega, xp, nxp, yp, nyp, params, P2, Y, T, pad):
-    """Per cell: padded copy of phi_i, P2_i, and T_i = S^n L S^n Y_i when P_i is not empty."""
-    B = phi.shape[1]
-    for a in range(B):
-        for b in range(B):
+def _interactions(i, phi, origin, shape, pe, params, work):
+    """Per cell: zero-ringed copy of phi_i, P2_i, and T_i = S^n L S^n Y_i when P_i is not empty."""
+    sx, sy = shape[i, 0], shape[i, 1]
+    pad = work.pad
+    for a in range(sx):
+        for b in range(sy):
             pad[i, a + 1, b + 1] = phi[i, a, b]
-    _others_squared(i, phi, origin, sum2, P2)
-    need_y = _gather_y(i, u, pstart, pnbr, pomega, xp, nxp, yp, nyp, Y)
+    for b in range(sy + 2):          # the ring: row 0 and column 0 are never written; clear the far side
+        pad[i, sx + 1, b] = 0.0
+    for a in range(sx + 2):
+        pad[i, a, sy + 1] = 0.0
+    _others_squared(i, phi, origin, shape, work.sum2, work.P2)
+    h = params.halo
+    need_y = _gather_y(i, work.u, pe, sx + 2 * h, sy + 2 * h, work.Y)
     if need_y:
-        _smooth_lap_smooth(i, int(params[NSMOOTH]), Y, T)
+        _smooth_lap_smooth(i, params.n_smooth, sx + 2 * h, sy + 2 * h, work.Y, work.T)
     return need_y
 
 
 @njit(cache=True)
-def _mu_cell(i, pad, area, params, P2, T, need_y, mu):
-    """mu_i on cell i's box (MODEL §3) from the zero-padded field; T_i holds S^nLS^n Y_i if need_y."""
-    B = mu.shape[1]
-    gamma = params[GAMMA]
-    lam = params[LAM]
-    a0 = params[AREA0]
-    form = int(params[FORM])
-    c = params[CAP]
-    h = int(params[HALO])
-    c_bulk = gamma / lam * 8.0
-    c_lap = 2.0 * gamma * lam
-    c_area = 4.0 * params[MU] / a0 * (1.0 - area[i] / a0)
-    c_rep = 4.0 * params[KAPPA] / lam
+def _mu_cell(i, shape, params, work, need_y):
+    """mu_i on cell i's box (MODEL §3) from the zero-ringed field; T_i holds S^nLS^n Y_i if need_y."""
+    sx, sy = shape[i, 0], shape[i, 1]
+    pad, P2, T, mu = work.pad, work.P2, work.T, work.mu
+    lam = params.lam
+    a0 = params.area0
+    form = params.form
+    c = params.cap
+    h = params.halo
+    c_bulk = params.gamma / lam * 8.0
+    c_lap = 2.0 * params.gamma * lam
+    c_area = 4.0 * params.mu / a0 * (1.0 - work.area[i] / a0)
+    c_rep = 4.0 * params.kappa / lam
     c_adh = 2.0 * lam
-    for a in range(B):
-        for b in range(B):
+    for a in range(sx):
+        for b in range(sy):
             p = pad[i, a + 1, b + 1]
-            lap = (pad[i, a, b + 1] + pad[i, a + 2, b + 1] + pad[i, a + 1, b] + pad[i, a + 1, b + 2]
-                   - 4.0 * p)
+            lap = _laplacian_at(pad, i, a + 1, b + 1)
             mu[i, a, b] = (c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p
                            + c_rep * p * P2[i, a, b])
     if need_y:
-        for a in range(B):
-            for b in range(B):
+        for a in range(sx):
+            for b in range(sy):
                 p = pad[i, a + 1, b + 1]
                 mu[i, a, b] -= c_adh * adhesion_db(p, form, c) * T[i, a + h, b + h]
 
 
 @njit(cache=True, parallel=True)
-def rhs(phi, u, area, origin, sum2, pedges, params, work, mu, out):
-    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), plus mu itself.
+def rhs(phi, origin, shape, pe, params, work, out):
+    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), with mu itself left in ``work.mu``.
 
     Parameters
     ----------
-    phi, u : (n_cells, B, B) float64, fields and b(phi) (from :func:`prepare`).
-    area : (n_cells,) float64, A_i.  origin : (n_cells, 2) int64.
-    sum2 : (Lx, Ly) float64, sum_j phi_j^2 (from :func:`scatter_squares`).
-    pedges : tuple (start, nbr, omega, xp, nxp, yp, nyp) of the adhesion partner edges (CSR by
-        cell, omega_ij != 0; see ``boxmaps.interaction_edges``).
-    params : (N_PARAMS,) float64.
-    work : tuple (P2, Y, T, pad) of work arrays (n_cells, B, B), (n_cells, Be, Be) x 2,
-        (n_cells, B + 2, B + 2) whose outer ring stays 0.
-    mu, out : (n_cells, B, B) float64 outputs.
+    phi : (n_cells, Mx, My) float64 box fields; origin, shape : (n_cells, 2) int64.
+    pe : Partners, the adhesion partner edges (omega_ij != 0; see ``boxmaps.interaction_edges``).
+    params : Params.  work : Work, with ``u``, ``area`` (:func:`prepare`) and ``sum2``
+        (:func:`scatter_squares`) filled for this ``phi``.
+    out : (n_cells, Mx, My) float64, written on each window.
     """
-    n, B, _ = phi.shape
-    pstart, pnbr, pomega, xp, nxp, yp, nyp = pedges
-    P2, Y, T, pad = work
-    J0v = params[J0]
-    inv_xi = 1.0 / params[XI]
-    cell_mode = int(params[VELOCITY]) == 1
+    n = phi.shape[0]
+    J0v = params.J0
+    inv_xi = 1.0 / params.xi
+    cell_mode = params.velocity == 1
+    pad, mu = work.pad, work.mu
     for i in prange(n):
-        need_y = _interactions(i, phi, u, origin, sum2, pstart, pnbr, pomega, xp, nxp, yp, nyp,
-                               params, P2, Y, T, pad)
-        _mu_cell(i, pad, area, params, P2, T, need_y, mu)
+        sx, sy = shape[i, 0], shape[i, 1]
+        need_y = _interactions(i, phi, origin, shape, pe, params, work)
+        _mu_cell(i, shape, params, work, need_y)
         if cell_mode:
             vx = 0.0
             vy = 0.0
-            for a in range(B):
-                for b in range(B):
-                    gx = 0.5 * (pad[i, a + 2, b + 1] - pad[i, a, b + 1])
-                    gy = 0.5 * (pad[i, a + 1, b + 2] - pad[i, a + 1, b])
+            for a in range(sx):
+                for b in range(sy):
+                    gx, gy = _grad_at(pad, i, a + 1, b + 1)
                     vx += mu[i, a, b] * gx
                     vy += mu[i, a, b] * gy
             vx *= inv_xi
             vy *= inv_xi
-            for a in range(B):
-                for b in range(B):
-                    gx = 0.5 * (pad[i, a + 2, b + 1] - pad[i, a, b + 1])
-                    gy = 0.5 * (pad[i, a + 1, b + 2] - pad[i, a + 1, b])
+            for a in range(sx):
+                for b in range(sy):
+                    gx, gy = _grad_at(pad, i, a + 1, b + 1)
                     out[i, a, b] = -J0v * mu[i, a, b] - (vx * gx + vy * gy)
         else:
-            for a in range(B):
-                for b in range(B):
-                    gx = 0.5 * (pad[i, a + 2, b + 1] - pad[i, a, b + 1])
-                    gy = 0.5 * (pad[i, a + 1, b + 2] - pad[i, a + 1, b])
+            for a in range(sx):
+                for b in range(sy):
+                    gx, gy = _grad_at(pad, i, a + 1, b + 1)
                     m = mu[i, a, b]
                     out[i, a, b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
 
 
 @njit(cache=True, parallel=True)
-def chemical_potential(phi, u, area, origin, sum2, pedges, params, work, mu):
-    """mu_i = dF/dphi_i on every box (MODEL §3); arguments as in :func:`rhs`."""
+def chemical_potential(phi, origin, shape, pe, params, work):
+    """mu_i = dF/dphi_i on every box (MODEL §3) into ``work.mu``; arguments as in :func:`rhs`."""
     n = phi.shape[0]
-    pstart, pnbr, pomega, xp, nxp, yp, nyp = pedges
-    P2, Y, T, pad = work
     for i in prange(n):
-        need_y = _interactions(i, phi, u, origin, sum2, pstart, pnbr, pomega, xp, nxp, yp, nyp,
-                               params, P2, Y, T, pad)
-        _mu_cell(i, pad, area, params, P2, T, need_y, mu)
+        need_y = _interactions(i, phi, origin, shape, pe, params, work)
+        _mu_cell(i, shape, params, work, need_y)
 
 
 @njit(cache=True, parallel=True)
-def energy_terms(phi, u, area, origin, sum2, pedges, params, work, out):
+def energy_terms(phi, origin, shape, pe, params, work, out):
     """Per-cell free-energy terms (MODEL §2) into out (n_cells, 4): ch, area, rep, adh.
 
     F_CH counts every lattice bond touching the box (forward differences with phi = 0 outside);
@@ -280,23 +300,21 @@ def energy_terms(phi, u, area, origin, sum2, pedges, params, work, out):
     which equals lam sum_j omega_ij sum_x D(S^n u_i).D(S^n u_j) by summation by parts.
     Arguments as in :func:`rhs`.
     """
-    n, B, _ = phi.shape
-    pstart, pnbr, pomega, xp, nxp, yp, nyp = pedges
-    P2, Y, T, pad = work
-    gamma = params[GAMMA]
-    lam = params[LAM]
-    a0 = params[AREA0]
-    h = int(params[HALO])
+    n = phi.shape[0]
+    lam = params.lam
+    a0 = params.area0
+    h = params.halo
+    pad, P2, T, u = work.pad, work.P2, work.T, work.u
     for i in prange(n):
-        need_y = _interactions(i, phi, u, origin, sum2, pstart, pnbr, pomega, xp, nxp, yp, nyp,
-                               params, P2, Y, T, pad)
+        sx, sy = shape[i, 0], shape[i, 1]
+        need_y = _interactions(i, phi, origin, shape, pe, params, work)
         bulk = 0.0
         grad = 0.0
         rep = 0.0
         adh = 0.0
-        # bonds (x, x + e) with x on the box or one site before it: padded indices 0..B
-        for a in range(B + 1):
-            for b in range(B + 1):
+        # bonds (x, x + e) with x on the box or one site before it: padded indices 0..s
+        for a in range(sx + 1):
+            for b in range(sy + 1):
                 p = pad[i, a, b]
                 if b >= 1:
                     d = pad[i, a + 1, b] - p
@@ -304,34 +322,36 @@ def energy_terms(phi, u, area, origin, sum2, pedges, params, work, out):
                 if a >= 1:
                     d = pad[i, a, b + 1] - p
                     grad += d * d
-        for a in range(B):
-            for b in range(B):
+        for a in range(sx):
+            for b in range(sy):
                 p = phi[i, a, b]
                 bulk += 4.0 * p * p * (1.0 - p) * (1.0 - p)
                 rep += p * p * P2[i, a, b]
                 if need_y:
                     adh += u[i, a, b] * T[i, a + h, b + h]
-        out[i, 0] = gamma / lam * (bulk + lam * lam * grad)
-        d = 1.0 - area[i] / a0
-        out[i, 1] = params[MU] * d * d
-        out[i, 2] = params[KAPPA] / lam * rep
+        out[i, 0] = params.gamma / lam * (bulk + lam * lam * grad)
+        d = 1.0 - work.area[i] / a0
+        out[i, 1] = params.mu * d * d
+        out[i, 2] = params.kappa / lam * rep
         out[i, 3] = -lam * adh
 
 
+# ---- overlaps n_ij -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def square_tables(phi, out):
-    """Summed-area tables of phi_i^2: out[i, a, b] = sum_{a' < a, b' < b} phi_i[a', b']^2.
+def square_tables(phi, shape, out):
+    """Summed-area tables of phi_i^2 on each window: out[i, a, b] = sum_{a' < a, b' < b} phi_i[a', b']^2.
 
-    phi : (n_cells, B, B) float64; out : (n_cells, B + 1, B + 1) float64.
+    out : (n_cells, Mx + 1, My + 1) float64 (written on [0, sx] x [0, sy]).
     """
-    n, B, _ = phi.shape
+    n = phi.shape[0]
     for i in prange(n):
-        for b in range(B + 1):
+        sx, sy = shape[i, 0], shape[i, 1]
+        for b in range(sy + 1):
             out[i, 0, b] = 0.0
-        for a in range(B):
+        for a in range(sx):
             out[i, a + 1, 0] = 0.0
             row = 0.0
-            for b in range(B):
+            for b in range(sy):
                 q = phi[i, a, b]
                 row += q * q
                 out[i, a + 1, b + 1] = out[i, a, b + 1] + row
@@ -343,63 +363,66 @@ def _rect(tab, i, a0, a1, b0, b1):
 
 
 @njit(cache=True, inline="always")
-def _inner_piece(pieces, k, p, h, B):
-    """Piece p of edge k clipped from i's extended box to i's own box: (lo, hi, offset)."""
-    return max(pieces[k, p, 0], h), min(pieces[k, p, 1], h + B), pieces[k, p, 2]
+def _inner_piece(pieces, k, p, h, s):
+    """Piece p of edge k clipped from i's extended window to i's own box of side s: (lo, hi, offset)."""
+    return max(pieces[k, p, 0], h), min(pieces[k, p, 1], h + s), pieces[k, p, 2]
 
 
 @njit(cache=True, parallel=True)
-def pair_overlaps(phi, tables, start, nbr, xp, nxp, yp, nyp, h, threshold, out):
+def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
     """n_ij = sum_x phi_i phi_j for every directed edge with j > i (others set to 0).
 
     A pair is summed exactly only when the Cauchy-Schwarz bound sum_t sqrt(sum_t phi_i^2 sum_t phi_j^2)
-    over 8 x 8 tiles t of the box intersection reaches ``threshold``; otherwise
-    ``out`` holds that bound (< threshold; the decision is exact up to the round-off of the
-    summed-area tables, ~1e-13 of a cell's area, far below the margin of any real junction).
-    tables : summed-area tables from :func:`square_tables`; out : (n_edges,) float64.
+    over 8 x 8 tiles t of the box intersection reaches ``threshold``; otherwise ``out`` holds that
+    bound (< threshold; the decision is exact up to the round-off of the summed-area tables, ~1e-13
+    of a cell's area, far below the margin of any real junction).
+    edges : tuple (start, nbr, xp, nxp, yp, nyp) of the interaction edges; tables : from
+    :func:`square_tables`; out : (n_edges,) float64.
     """
-    n, B, _ = phi.shape
+    start, nbr, xp, nxp, yp, nyp = edges
+    n = phi.shape[0]
     for i in prange(n):
+        sx, sy = shape[i, 0], shape[i, 1]
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             out[k] = 0.0
             if j <= i:
                 continue
-            # Cauchy-Schwarz per 8 x 8 tile of the intersection: n_ij <= sum_tiles sqrt(S_i S_j)
             bound = 0.0
             for px in range(nxp[k]):
-                a0, a1, oa = _inner_piece(xp, k, px, h, B)
+                a0, a1, oa = _inner_piece(xp, k, px, h, sx)
                 for py in range(nyp[k]):
-                    b0, b1, ob = _inner_piece(yp, k, py, h, B)
+                    b0, b1, ob = _inner_piece(yp, k, py, h, sy)
                     for ta in range(a0, a1, 8):
-                        tb_a1 = min(ta + 8, a1)
+                        ta1 = min(ta + 8, a1)
                         for tb in range(b0, b1, 8):
-                            tb_b1 = min(tb + 8, b1)
-                            si = _rect(tables, i, ta - h, tb_a1 - h, tb - h, tb_b1 - h)
-                            sj = _rect(tables, j, ta + oa, tb_a1 + oa, tb + ob, tb_b1 + ob)
+                            tb1 = min(tb + 8, b1)
+                            si = _rect(tables, i, ta - h, ta1 - h, tb - h, tb1 - h)
+                            sj = _rect(tables, j, ta + oa, ta1 + oa, tb + ob, tb1 + ob)
                             bound += math.sqrt(max(si, 0.0) * max(sj, 0.0))
             if bound < threshold * (1.0 - 1e-9):
                 out[k] = bound
                 continue
             s = 0.0
             for px in range(nxp[k]):
-                a0, a1, oa = _inner_piece(xp, k, px, h, B)
+                a0, a1, oa = _inner_piece(xp, k, px, h, sx)
                 for py in range(nyp[k]):
-                    b0, b1, ob = _inner_piece(yp, k, py, h, B)
+                    b0, b1, ob = _inner_piece(yp, k, py, h, sy)
                     for a in range(a0, a1):
                         for b in range(b0, b1):
                             s += phi[i, a - h, b - h] * phi[j, a + oa, b + ob]
             out[k] = s
 
 
+# ---- time stepping -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def heun_predict(phi, k1, w, dt, out):
-    """out = phi + dt k1 + w (w may be an empty array: no noise)."""
-    n, B, _ = phi.shape
+def heun_predict(phi, shape, k1, w, dt, out):
+    """out = phi + dt k1 + w on every window (w may be an empty array: no noise)."""
+    n = phi.shape[0]
     noise = w.shape[0] == n
     for i in prange(n):
-        for a in range(B):
-            for b in range(B):
+        for a in range(shape[i, 0]):
+            for b in range(shape[i, 1]):
                 v = phi[i, a, b] + dt * k1[i, a, b]
                 if noise:
                     v += w[i, a, b]
@@ -407,14 +430,14 @@ def heun_predict(phi, k1, w, dt, out):
 
 
 @njit(cache=True, parallel=True)
-def heun_correct(phi, k1, k2, w, dt):
-    """phi <- phi + dt (k1 + k2)/2 + w, in place."""
-    n, B, _ = phi.shape
+def heun_correct(phi, shape, k1, k2, w, dt):
+    """phi <- phi + dt (k1 + k2)/2 + w, in place on every window."""
+    n = phi.shape[0]
     noise = w.shape[0] == n
     half = 0.5 * dt
     for i in prange(n):
-        for a in range(B):
-            for b in range(B):
+        for a in range(shape[i, 0]):
+            for b in range(shape[i, 1]):
                 v = phi[i, a, b] + half * (k1[i, a, b] + k2[i, a, b])
                 if noise:
                     v += w[i, a, b]
@@ -422,56 +445,37 @@ def heun_correct(phi, k1, k2, w, dt):
 
 
 @njit(cache=True, parallel=True)
-def interface_noise(phi, zeta, amp, out):
-    """out = amp g(phi) zeta with g = 4 c (1 - c), c = clip(phi, 0, 1) (MODEL §3)."""
-    n, B, _ = phi.shape
+def interface_noise(phi, shape, zeta, offset, amp, out):
+    """out = amp g(phi) zeta with g = 4 c (1 - c), c = clip(phi, 0, 1) (MODEL §3).
+
+    zeta : (sum of window sizes,) float64, cell i's window in x-major order at ``offset[i]``.
+    """
+    n = phi.shape[0]
     for i in prange(n):
-        for a in range(B):
-            for b in range(B):
+        sy = shape[i, 1]
+        o = offset[i]
+        for a in range(shape[i, 0]):
+            for b in range(sy):
                 c = min(max(phi[i, a, b], 0.0), 1.0)
-                out[i, a, b] = amp * 4.0 * c * (1.0 - c) * zeta[i, a, b]
+                out[i, a, b] = amp * 4.0 * c * (1.0 - c) * zeta[o + a * sy + b]
 
 
-@njit(cache=True, inline="always")
-def _shift_axis0(f, i, s, B):
-    if s > 0:
-        for a in range(B):
-            for b in range(B):
-                f[i, a, b] = f[i, a + s, b] if a + s < B else 0.0
-    elif s < 0:
-        for a in range(B - 1, -1, -1):
-            for b in range(B):
-                f[i, a, b] = f[i, a + s, b] if a + s >= 0 else 0.0
-
-
-@njit(cache=True, inline="always")
-def _shift_axis1(f, i, s, B):
-    if s > 0:
-        for a in range(B):
-            for b in range(B):
-                f[i, a, b] = f[i, a, b + s] if b + s < B else 0.0
-    elif s < 0:
-        for a in range(B):
-            for b in range(B - 1, -1, -1):
-                f[i, a, b] = f[i, a, b + s] if b + s >= 0 else 0.0
-
-
+# ---- box statistics, re-centring and resizing (MODEL §5 step 5) -------------------------------
 @njit(cache=True)
-def _box_stats(phi, i, diag):
-    """One pass over box i: diag[i] = (nonfinite count, min, max, area, border max, sum phi,
-    centre x, centre y), centre in box coordinates."""
-    B = phi.shape[1]
+def _box_stats(phi, shape, i, diag):
+    """One pass over box i: diag[i] = (nonfinite count, min, max, area, border max, sum phi, centre x,
+    centre y, side of the border max: 0 -x, 1 +x, 2 -y, 3 +y), centre in box coordinates."""
+    sx, sy = shape[i, 0], shape[i, 1]
     bad = 0
     lo = np.inf
     hi = -np.inf
     ar = 0.0
-    edge = 0.0
     m0 = 0.0
     mx = 0.0
     my = 0.0
-    for a in range(B):
+    for a in range(sx):
         ra = 0.0
-        for b in range(B):
+        for b in range(sy):
             p = phi[i, a, b]
             lo = min(lo, p)
             hi = max(hi, p)
@@ -480,52 +484,243 @@ def _box_stats(phi, i, diag):
             my += b * p
         m0 += ra
         mx += a * ra
-    for a in range(B):
-        edge = max(edge, phi[i, a, 0], phi[i, a, B - 1])
-    for b in range(B):
-        edge = max(edge, phi[i, 0, b], phi[i, B - 1, b])
+    edge = -np.inf
+    side = 0
+    for s in range(4):
+        e = _side_max(phi, shape, i, s, 1, False)
+        if e > edge:
+            edge = e
+            side = s
     if not (math.isfinite(ar) and math.isfinite(m0) and math.isfinite(mx) and math.isfinite(my)):
-        for a in range(B):
-            for b in range(B):
+        for a in range(sx):
+            for b in range(sy):
                 if not math.isfinite(phi[i, a, b]):
                     bad += 1
-    diag[i, 0] = bad
-    diag[i, 1] = lo
-    diag[i, 2] = hi
-    diag[i, 3] = ar
-    diag[i, 4] = edge
-    diag[i, 5] = m0
-    diag[i, 6] = mx / m0 if m0 != 0.0 else np.nan
-    diag[i, 7] = my / m0 if m0 != 0.0 else np.nan
+    diag[i, D_BAD] = bad
+    diag[i, D_MIN] = lo
+    diag[i, D_MAX] = hi
+    diag[i, D_AREA] = ar
+    diag[i, D_EDGE] = edge
+    diag[i, D_MASS] = m0
+    diag[i, D_CX] = mx / m0 if m0 != 0.0 else np.nan
+    diag[i, D_CY] = my / m0 if m0 != 0.0 else np.nan
+    diag[i, D_EDGE_SIDE] = side
+
+
+@njit(cache=True)
+def _side_max(phi, shape, i, side, rows, absolute):
+    """Largest phi (or |phi|) over the ``rows`` outermost rows of one side of box i (0 -x, 1 +x, 2 -y, 3 +y)."""
+    sx, sy = shape[i, 0], shape[i, 1]
+    m = -np.inf
+    if side < 2:
+        rows = min(rows, sx)
+        for r in range(rows):
+            a = r if side == 0 else sx - 1 - r
+            for b in range(sy):
+                p = abs(phi[i, a, b]) if absolute else phi[i, a, b]
+                m = max(m, p)
+    else:
+        rows = min(rows, sy)
+        for a in range(sx):
+            for r in range(rows):
+                b = r if side == 2 else sy - 1 - r
+                p = abs(phi[i, a, b]) if absolute else phi[i, a, b]
+                m = max(m, p)
+    return m
 
 
 @njit(cache=True, parallel=True)
-def recentre(phi, shift, diag):
-    """Re-centre every box on its cell's centre of mass by whole-site shifts (MODEL §5 step 5).
+def recentre_plan(phi, shape, diag, plan):
+    """Fixed boxes: the re-centring shift of every box (MODEL §5 step 5) as a move ``plan``.
 
     Per axis, with ``c`` the phi-weighted centre in box coordinates, the box moves by
-    ``s = floor(c - B/2 + 1/2)`` sites (values move, new sites are 0). The caller adds ``shift``
-    to the origins. Afterwards ``diag[i]`` holds the statistics of the shifted box (see
-    :func:`_box_stats`).
-
-    phi : (n_cells, B, B) float64, modified in place; shift : (n_cells, 2) int64 out;
-    diag : (n_cells, 8) float64 out.
+    ``s = floor(c - B/2 + 1/2)`` sites: ``plan[i] = (-sx, sx, -sy, sy)`` (sites added on the -x, +x,
+    -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move.
     """
-    n, B, _ = phi.shape
+    n = phi.shape[0]
     for i in prange(n):
-        _box_stats(phi, i, diag)
+        _box_stats(phi, shape, i, diag)
         sx = 0
         sy = 0
-        if diag[i, 0] == 0 and diag[i, 5] > 0.0:
-            sx = int(math.floor(diag[i, 6] - B / 2 + 0.5))
-            sy = int(math.floor(diag[i, 7] - B / 2 + 0.5))
-            sx = max(-B, min(B, sx))
-            sy = max(-B, min(B, sy))
-        shift[i, 0] = sx
-        shift[i, 1] = sy
-        if sx != 0 or sy != 0:
-            edge_before = diag[i, 4]   # values on the old border may be shifted out: check them too
-            _shift_axis0(phi, i, sx, B)
-            _shift_axis1(phi, i, sy, B)
-            _box_stats(phi, i, diag)
-            diag[i, 4] = max(diag[i, 4], edge_before)
+        if diag[i, D_BAD] == 0 and diag[i, D_MASS] > 0.0:
+            Bx, By = shape[i, 0], shape[i, 1]
+            sx = int(math.floor(diag[i, D_CX] - Bx / 2 + 0.5))
+            sy = int(math.floor(diag[i, D_CY] - By / 2 + 0.5))
+            sx = max(-Bx, min(Bx, sx))
+            sy = max(-By, min(By, sy))
+        plan[i, 0] = -sx
+        plan[i, 1] = sx
+        plan[i, 2] = -sy
+        plan[i, 3] = sy
+
+
+@njit(cache=True, parallel=True)
+def adapt_plan(phi, shape, limits, thresholds, diag, plan):
+    """Adaptive boxes: per side, grow or shrink by ``step`` sites (MODEL §5 step 5), as a move ``plan``.
+
+    limits : (min, max_x, max_y, step) int64; thresholds : (grow, shrink) float64.
+    A side whose border row has phi > grow moves out by step (new sites 0) unless the box would pass
+    its max; a side whose step + 1 outermost rows all have |phi| <= shrink moves in by step (dropping
+    only such values) unless the box would fall below min (then the side with the smaller band goes
+    first; ties: the lower side). ``plan[i] = (d-x, d+x, d-y, d+y)``: sites added (> 0) or removed
+    (< 0) on each side. ``diag[i]`` gets the statistics of the box before the move, with D_EDGE the
+    largest border value over the sides that do not grow (what the leak check judges).
+    Returns the largest new (sx, sy) over the cells (to size the buffer).
+    """
+    n = phi.shape[0]
+    smin, step = limits[0], limits[3]
+    grow, shrink = thresholds[0], thresholds[1]
+    need = np.zeros((n, 2), np.int64)
+    for i in prange(n):
+        _box_stats(phi, shape, i, diag)
+        edge = -np.inf
+        eside = 0
+        for ax in range(2):
+            s = shape[i, ax]
+            smax = limits[1 + ax]
+            lo, hi = 2 * ax, 2 * ax + 1
+            d_lo = 0
+            d_hi = 0
+            if diag[i, D_BAD] == 0:
+                b_lo = _side_max(phi, shape, i, lo, 1, False)
+                b_hi = _side_max(phi, shape, i, hi, 1, False)
+                g_lo = b_lo > grow
+                g_hi = b_hi > grow
+                k_lo = (not g_lo) and _side_max(phi, shape, i, lo, step + 1, True) <= shrink
+                k_hi = (not g_hi) and _side_max(phi, shape, i, hi, step + 1, True) <= shrink
+                if k_lo and k_hi and s - 2 * step < smin:
+                    if _side_max(phi, shape, i, hi, step + 1, True) < _side_max(phi, shape, i, lo, step + 1, True):
+                        k_lo = False
+                    else:
+                        k_hi = False
+                if k_lo and s - step < smin:
+                    k_lo = False
+                if k_hi and s - step < smin:
+                    k_hi = False
+                s2 = s - step * (int(k_lo) + int(k_hi))
+                if g_lo and g_hi and s2 + 2 * step > smax:
+                    if b_hi > b_lo:
+                        g_lo = False
+                    else:
+                        g_hi = False
+                if g_lo and s2 + step > smax:
+                    g_lo = False
+                if g_hi and s2 + step > smax:
+                    g_hi = False
+                d_lo = step * (int(g_lo) - int(k_lo))
+                d_hi = step * (int(g_hi) - int(k_hi))
+                if not g_lo and b_lo > edge:
+                    edge = b_lo
+                    eside = lo
+                if not g_hi and b_hi > edge:
+                    edge = b_hi
+                    eside = hi
+            plan[i, lo] = d_lo
+            plan[i, hi] = d_hi
+            need[i, ax] = s + d_lo + d_hi
+        if diag[i, D_BAD] == 0:
+            diag[i, D_EDGE] = edge
+            diag[i, D_EDGE_SIDE] = eside
+    mx = 0
+    my = 0
+    for i in range(n):
+        mx = max(mx, need[i, 0])
+        my = max(my, need[i, 1])
+    return mx, my
+
+
+@njit(cache=True, inline="always")
+def _move_axis0(f, i, d, s_old, s_new, ny):
+    """Rows of slice i: new[a] = old[a - d] for a in [0, s_new) (0 off the old window); rows of the
+    old window beyond s_new cleared."""
+    if d > 0:
+        for a in range(s_new - 1, -1, -1):
+            src = a - d
+            for b in range(ny):
+                f[i, a, b] = f[i, src, b] if 0 <= src < s_old else 0.0
+    else:
+        for a in range(s_new):
+            src = a - d
+            for b in range(ny):
+                f[i, a, b] = f[i, src, b] if 0 <= src < s_old else 0.0
+    for a in range(s_new, s_old):
+        for b in range(ny):
+            f[i, a, b] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _move_axis1(f, i, d, s_old, s_new, nx):
+    """Columns of slice i, as :func:`_move_axis0` along y."""
+    for a in range(nx):
+        if d > 0:
+            for b in range(s_new - 1, -1, -1):
+                src = b - d
+                f[i, a, b] = f[i, a, src] if 0 <= src < s_old else 0.0
+        else:
+            for b in range(s_new):
+                src = b - d
+                f[i, a, b] = f[i, a, src] if 0 <= src < s_old else 0.0
+        for b in range(s_new, s_old):
+            f[i, a, b] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def apply_plan(phi, origin, shape, plan, diag):
+    """Move every box by its ``plan`` (sites added on the -x, +x, -y, +y sides; negative: removed).
+
+    Values move with their lattice sites, nothing is interpolated, new sites are 0 and dropped sites
+    are cleared, so the buffer stays zero outside every window. ``origin`` and ``shape`` are updated
+    in place (the caller has made the buffer large enough). Afterwards ``diag[i]`` holds the
+    statistics of the moved box, with D_EDGE the larger of the border value before the move (as the
+    plan left it) and after it. Returns the number of boxes that moved or changed size.
+    """
+    n = phi.shape[0]
+    moved = np.zeros(n, np.int64)
+    for i in prange(n):
+        dxl, dxh, dyl, dyh = plan[i, 0], plan[i, 1], plan[i, 2], plan[i, 3]
+        if dxl == 0 and dxh == 0 and dyl == 0 and dyh == 0:
+            continue
+        moved[i] = 1
+        sx, sy = shape[i, 0], shape[i, 1]
+        nsx = sx + dxl + dxh
+        nsy = sy + dyl + dyh
+        edge_before = diag[i, D_EDGE]
+        side_before = diag[i, D_EDGE_SIDE]
+        _move_axis0(phi, i, dxl, sx, nsx, sy)
+        _move_axis1(phi, i, dyl, sy, nsy, nsx)
+        origin[i, 0] -= dxl
+        origin[i, 1] -= dyl
+        shape[i, 0] = nsx
+        shape[i, 1] = nsy
+        _box_stats(phi, shape, i, diag)
+        if edge_before >= diag[i, D_EDGE]:
+            diag[i, D_EDGE] = edge_before
+            diag[i, D_EDGE_SIDE] = side_before
+    total = 0
+    for i in range(n):
+        total += moved[i]
+    return total
+
+
+@njit(cache=True, parallel=True)
+def box_moments(phi, shape, out):
+    """Per cell, over its window: out[i] = (sum phi, sum a phi, sum b phi, sum phi^2), in a fixed order."""
+    n = phi.shape[0]
+    for i in prange(n):
+        m0 = 0.0
+        mx = 0.0
+        my = 0.0
+        ar = 0.0
+        for a in range(shape[i, 0]):
+            ra = 0.0
+            for b in range(shape[i, 1]):
+                p = phi[i, a, b]
+                ra += p
+                my += b * p
+                ar += p * p
+            m0 += ra
+            mx += a * ra
+        out[i, 0] = m0
+        out[i, 1] = mx
+        out[i, 2] = my
+        out[i, 3] = ar
