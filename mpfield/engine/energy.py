@@ -66,14 +66,10 @@ class Workspace:
 
 
 def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
-    """The directed edges with omega_ij != 0 (the adhesion partners P_i), as the kernels' Partners."""
-    keep = eomega != 0.0
-    n_cells = len(edges.start) - 1
-    counts = np.bincount(edges.src[keep], minlength=n_cells)
-    start = np.zeros(n_cells + 1, np.int64)
-    np.cumsum(counts, out=start[1:])
-    return K.Partners(start, edges.nbr[keep], eomega[keep], edges.xp[keep], edges.nxp[keep],
-                      edges.yp[keep], edges.nyp[keep])
+    """The interaction edges with their omega_ij as the kernels' Partners; the adhesion partners P_i
+    are the edges with omega_ij != 0 (the kernels skip the others, so nothing is copied per step)."""
+    return K.Partners(edges.start, edges.nbr, np.ascontiguousarray(eomega, dtype=np.float64), edges.xp,
+                      edges.nxp, edges.yp, edges.nyp)
 
 
 def _prepare(phi, origin, shape, params, work):
