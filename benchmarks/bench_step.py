@@ -1,10 +1,11 @@
 """Benchmark of one time step on the paper system (issue 2).
 
-100 cells, 150 x 130, box 40, dt = 0.2, OU sigma = 1.1, tau = 1e3, on a tissue relaxed for
-``--relax`` time units. Reports steps/s and cell-site updates/s (N B^2 2 stages per step) for each
-thread count (medians over repeats, all measured in one process run), plus JIT warm-up time.
+100 cells, 150 x 130, ``--box`` (default auto; an integer: fixed boxes of that side), dt = 0.2,
+OU sigma = 1.1, tau = 1e3, on a tissue relaxed for ``--relax`` time units. Reports steps/s and
+cell-site updates/s (the sites of every box, 2 stages per step) for each thread count (medians over
+repeats, all measured in one process run), plus JIT warm-up time.
 
-    python benchmarks/bench_step.py [--threads 1 2] [--steps 200] [--repeats 5]
+    python benchmarks/bench_step.py [--box auto|40] [--threads 1 2] [--steps 200] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -48,18 +49,19 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--relax", type=float, default=200.0)
     ap.add_argument("--no-warmup", action="store_true")
+    ap.add_argument("--box", default="auto", help="'auto' or the side of fixed boxes")
     args = ap.parse_args()
 
     import numba
     import numpy as np
     from mpfield import Config, Simulation
 
-    cfg = Config.from_dict({"adhesion": {"sigma": 1.1, "tau": 1000.0}})
+    box = args.box if args.box == "auto" else int(args.box)
+    cfg = Config.from_dict({"adhesion": {"sigma": 1.1, "tau": 1000.0}, "box": {"size": box}})
     sim = Simulation(cfg)
     sim.advance(int(args.relax * cfg.time.substeps))   # relaxed tissue: cells in contact
     state = sim.state()
-    n, B = cfg.n_cells, cfg.box.size
-    res = {"machine": cpu_model(), "cores": os.cpu_count(), "numba": numba.__version__,
+    res = {"box": box, "machine": cpu_model(), "cores": os.cpu_count(), "numba": numba.__version__,
            "numpy": np.__version__, "python": platform.python_version(),
            "n_pairs": int(len(sim.neighbour_pairs())), "results": {}}
     for th in args.threads:
@@ -73,9 +75,12 @@ def main():
             times.append(time.perf_counter() - t0)
         med = statistics.median(times)
         sps = args.steps / med
+        sh = s.box_shapes()
+        sites = int((sh[:, 0] * sh[:, 1]).sum())
         res["results"][f"{th} threads"] = {"steps_per_s": sps,
-                                           "cell_site_updates_per_s": sps * n * B * B * 2,
-                                           "ns_per_cell_site_stage": 1e9 / (sps * n * B * B * 2),
+                                           "box_sites": sites,
+                                           "cell_site_updates_per_s": sps * sites * 2,
+                                           "ns_per_cell_site_stage": 1e9 / (sps * sites * 2),
                                            "all_steps_per_s": [args.steps / t for t in times]}
     if not args.no_warmup:
         import tempfile
