@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Regenerate every figure and number of docs/reproduction.md from the shipped configs.
-# Long: the full-length runs take 2.0 h (solid) and about 4 h (fluid, box 60) on one core each; everything is resumable, so
-# re-running this script after an interruption continues where it stopped (--resume).
+# Long: the full-length runs took 2.0 h (solid) and about 4 h (fluid) on one core each, measured with the fixed
+# 40- and 60-site boxes the configs had until 2026-12-17 (boxes now follow the cells: box.size = "auto", the
+# default); everything is resumable, so re-running this script after an interruption continues where it
+# stopped (--resume). Outputs under runs/ from the fixed-box configs are not continued under these (--resume
+# and a sweep re-plan refuse the changed box): move them away first.
 #   [JOBS=2] bash benchmarks/paper/reproduce.sh      (JOBS: parallel runs per sweep, from the environment)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -11,7 +14,7 @@ run() { mpfield run "$@" --resume --quiet; }
 
 # Fig. 1 / Movie S1: the T1 protocol
 run configs/paper_t1.toml -o runs/paper_t1.h5
-run configs/reproduce/t1_paper_protocol_4x4.toml -o runs/t1_paper_protocol_4x4.h5 || [ $? -eq 1 ]   # the paper's protocol: stopped by a health check (§1)
+run configs/reproduce/t1_paper_protocol_4x4.toml -o runs/t1_paper_protocol_4x4.h5 || [ $? -eq 1 ]   # the paper's protocol: stopped by a health check (§1; its fixed 40-site box is kept)
 for fr in 0 7 20; do mpfield plot runs/paper_t1.h5 --frame $fr -o docs/figures/fig1_t1_frame$fr.png; done
 mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif --fps 4 --width 480
 
@@ -47,10 +50,7 @@ done
 
 # Fig. 3 / Fig. S1: reduced tau-sigma scan (6 x 6 cells, T = 10 x max tau)
 mpfield sweep plan configs/reproduce/scan_6x6.toml -d runs/scan_6x6
-mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (leaks: see the report)
-# the points that leaked out of the scan's 48-site boxes, rerun in the sweep with larger boxes (docs/reproduction.md §3)
-mpfield sweep run runs/scan_6x6 --retry-failed --set box.size=60 --only adhesion.sigma=1.1 --only adhesion.tau=1000 --jobs "$JOBS" || [ $? -eq 1 ]
-mpfield sweep run runs/scan_6x6 --retry-failed --set box.size=75 --only adhesion.sigma=1.5 --jobs "$JOBS" || [ $? -eq 1 ]
+mpfield sweep run runs/scan_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (see the report)
 mpfield sweep analyse runs/scan_6x6
 mpfield plot runs/scan_6x6 --kind heatmap -o docs/figures/fig3_heatmaps.png
 mpfield plot runs/scan_6x6 --kind lines -o docs/figures/figS1_lines.png
@@ -59,20 +59,17 @@ cp runs/scan_6x6/summary_mean.csv docs/figures/scan_6x6_summary_mean.csv
 
 # Fig. S2: MSD exponents at tau = 1e4 (reduced: 6 x 6 cells, T = 2e4)
 mpfield sweep plan configs/reproduce/s2_6x6.toml -d runs/s2_6x6
-mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (leaks: see the report)
+mpfield sweep run runs/s2_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: points failed (see the report)
 mpfield sweep analyse runs/s2_6x6
 mpfield plot runs/s2_6x6 --kind msd --at adhesion.tau=1e4 -o docs/figures/figS2_msd.png
 cp runs/s2_6x6/summary.csv docs/figures/s2_6x6_summary.csv
 
-# Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours, resumed across interruptions
+# Fig. 3 / S1 / S2 at T = 1e5 (tau up to 1e4): about 15 one-core hours with the earlier fixed 60/75-site boxes, resumed across interruptions
 mpfield sweep plan configs/reproduce/scan_long_6x6.toml -d runs/scan_long_6x6
 mpfield sweep run runs/scan_long_6x6 --only adhesion.sigma=1.1 --only seed=0 --jobs "$JOBS" || [ $? -eq 1 ]   # tau* first
-mpfield sweep plan configs/reproduce/s2_long_6x6.toml -d runs/s2_long_6x6
-# sigma = 1.5 gets the larger box before it starts (at tau = 1e3 it leaked out of 60: docs/reproduction.md §3)
-mpfield sweep run runs/s2_long_6x6 --set box.size=75 --only adhesion.sigma=1.5 --jobs 1 --threads "$JOBS" || [ $? -eq 1 ]
 for k in scan_long s2_long; do
   mpfield sweep plan configs/reproduce/${k}_6x6.toml -d runs/${k}_6x6
-  mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: some points failed (leaks are reported); anything else stops
+  mpfield sweep run runs/${k}_6x6 --executor local --jobs "$JOBS" || [ $? -eq 1 ]   # 1: some points failed (reported); anything else stops
   mpfield sweep analyse runs/${k}_6x6
   cp runs/${k}_6x6/summary.csv docs/figures/${k}_6x6_summary.csv
 done
@@ -115,7 +112,7 @@ mpfield analyse runs/s2_long_6x6/runs/sigma1.3_tau10000.0_s0-0d97a773/out.h5 --c
 mpfield plot runs/s2_long_6x6 --kind msd --at adhesion.tau=1e4 --at adhesion.sigma=1.3 -o docs/figures/figS2_msd_long_sigma1.3.png
 
 # Section 7, 4R at the paper's T: the sigma = 1.5, tau = 1e4 point continued from T = 1e5 to 1.8e5 (a copy,
-# resumed with the longer duration, the one change a resume accepts; about 1 h on one core at box 75)
+# resumed with the longer duration, the one change a resume accepts; about 1 h on one core, measured with a fixed 75-site box)
 for S15 in runs/s2_long_6x6/runs/sigma1.5_tau10000.0_s0-*; do
   [ -f runs/s2_s15_T18e4.h5 ] || { cp "$S15/out.h5" runs/s2_s15_T18e4.h5; cp "$S15/out.ckpt.h5" runs/s2_s15_T18e4.ckpt.h5; }
   mpfield run "$S15/config.toml" --set time.duration=180000 -o runs/s2_s15_T18e4.h5 --resume || [ $? -eq 1 ]   # 1: failed (here a cell vanished at t = 1.23e5, §5): analysed below
@@ -124,20 +121,20 @@ done
 
 # SI: adhesion forms (constant omega, relaxed 4 x 4 tissue)
 python -m benchmarks.paper.adhesion_forms --json docs/figures/adhesion_forms.json
-# SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (box 75, about 2.6 h on one core at 113 steps/s)
+# SI: production stability, sigma = 1.5, tau = 1e3 at full length: 6 x 6 (about 2.6 h on one core at 113 steps/s, measured with fixed 75-site boxes)
 run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a health check: here a cell vanished): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
 python -m benchmarks.paper.s15_collapse -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
 python -u -m benchmarks.paper.s15_mechanism -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
-# and on the paper's 10 x 10 tissue (box 75: about 6.3 h on one core)
+# and on the paper's 10 x 10 tissue (wall time not yet measured)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5 || [ $? -eq 1 ]
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
 
 # Sensitivity to the open choices (reduced runs)
 F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
 run configs/reproduce/fig2_solid_6x6.toml --set model.velocity=cell --set time.duration=10000 -o runs/sens_solid_cell.h5
-run "$F" --set model.kappa=0.75 --set box.size=60 -o runs/sens_fluid_kappa075.h5   # with box 48 it leaks at t = 1921
+run "$F" --set model.kappa=0.75 -o runs/sens_fluid_kappa075.h5   # (with a fixed 48-site box it leaked at t = 1921; the committed run had box 60)
 run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
 python -m benchmarks.paper.sensitivity > docs/figures/sensitivity.txt
 
