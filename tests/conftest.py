@@ -23,6 +23,11 @@ from mpfield import Config  # noqa: E402
 RELAX_TIME = 300.0
 
 
+# The physics validation runs (tests/physics) use the default adaptive boxes: every physics test must
+# hold with them (issue 15); the engine tests keep fixed 40-site boxes unless they say otherwise.
+AUTO = {"size": "auto"}
+
+
 def cfg_dict(**tables):
     """A small config mapping (4x4 cells in 60x52, box 40, dt = 0.2, t from 0), updated per table."""
     d = {

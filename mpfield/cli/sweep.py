@@ -50,10 +50,10 @@ def plan_cmd(spec, directory, overrides):
 @click.option("--only", "only", multiple=True, metavar="KEY=VALUE",
               help="run only the points with this swept value (or seed=N); repeatable: all must match")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="change a numerical setting (box.size, box.leak, time.substeps, output.fields_every, "
-                   "output.checkpoint_seconds) of the selected runs that have not started and, with "
-                   "--retry-failed, of the failed ones, first, e.g. box.size=75 after a leak; recorded in the "
-                   "run's overrides.toml and summary.csv (repeatable)")
+              help="change a numerical setting (box.size, box.max, box.leak, time.substeps, "
+                   "output.fields_every, output.checkpoint_seconds) of the selected runs that have not "
+                   "started and, with --retry-failed, of the failed ones, first, e.g. box.size=auto after a "
+                   "fixed box leaked; recorded in the run's overrides.toml and summary.csv (repeatable)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @cli_errors
 def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, mem, partition, account,

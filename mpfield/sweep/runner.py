@@ -185,13 +185,14 @@ def _index_ranges(indices: list[int]) -> str:
     return ",".join(parts)
 
 
-NUMERICAL_KEYS = ("box.size", "box.leak", "time.substeps", "output.fields_every", "output.checkpoint_seconds")
+NUMERICAL_KEYS = ("box.size", "box.max", "box.leak", "time.substeps", "output.fields_every",
+                  "output.checkpoint_seconds")
 
 
 def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: bool = False) -> list[str]:
-    """Change a numerical setting of the runs among ``rows`` that have not started (``{"box.size": 75}``
-    for a point known to need a larger box) and, with ``retry_failed``, of the failed ones (after a
-    leak), before they run. Only :data:`NUMERICAL_KEYS`, on which no other default depends, so the
+    """Change a numerical setting of the runs among ``rows`` that have not started (``{"box.max": 80}``
+    for a point whose boxes reached their largest size, or ``{"box.size": "auto"}`` for a fixed-box
+    point that leaked) and, with ``retry_failed``, of the failed ones, before they run. Only :data:`NUMERICAL_KEYS`, on which no other default depends, so the
     result equals planning the run with that change; each run's config.toml is rewritten and the change
     recorded in its overrides.toml (merged with earlier ones; a re-plan keeps it, summary.csv lists
     it). Runs in progress or complete keep their config: a changed box or step mid-run would not be
@@ -261,7 +262,7 @@ def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], li
         elif st == FAILED:
             skipped.append(Outcome(r.id, FAILED, failure_reason(run_dir(directory, r.id))
                                    + " (use --retry-failed to run it again, with --set KEY=VALUE to change a "
-                                     "numerical setting first, e.g. --set box.size=N after a leak)"))
+                                     "numerical setting first, e.g. --set box.size=auto after a fixed box leaked)"))
         elif st == RUNNING:
             skipped.append(Outcome(r.id, RUNNING, "being written by another process; skipped"))
     return todo, skipped

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_cfg, new_sim, pairs_set
+from conftest import AUTO, make_cfg, new_sim, pairs_set
 
 pytestmark = pytest.mark.physics
 
@@ -34,7 +34,7 @@ def assert_monotone(F):
 
 @pytest.mark.parametrize("omega", [0.0, 0.5, -1.0, 2.0])
 def test_local_velocity_energy_never_increases(relaxed_4x4, omega):
-    sim = new_sim(make_cfg(adhesion={"mean": omega, "sigma": 0.0}), relaxed_4x4)
+    sim = new_sim(make_cfg(box=AUTO, adhesion={"mean": omega, "sigma": 0.0}), relaxed_4x4)
     assert len(pairs_set(sim)) == 48
     F = run_energy(sim, 2000)
     assert_monotone(F)
@@ -52,12 +52,12 @@ def test_local_velocity_energy_never_increases_per_pair_omega_from_pins(relaxed_
     with no contribution. Both are asserted at every step. The fixed-set case is the first 280 steps.
     """
     rng = np.random.default_rng(7)
-    sim0 = new_sim(make_cfg(), relaxed_4x4)
+    sim0 = new_sim(make_cfg(box=AUTO), relaxed_4x4)
     pairs = sorted(pairs_set(sim0))
     pins = [{"cells": [i, j], "omega": float(w), "start": 0.0, "end": 1.0e4}
             for (i, j), w in zip(pairs, rng.standard_normal(len(pairs)))]
     pinned = {(p["cells"][0], p["cells"][1]): p["omega"] for p in pins}
-    sim = new_sim(make_cfg(adhesion={"pins": pins}), relaxed_4x4)
+    sim = new_sim(make_cfg(box=AUTO, adhesion={"pins": pins}), relaxed_4x4)
 
     def omega_now():
         return dict(zip(map(tuple, np.asarray(sim.neighbour_pairs()).reshape(-1, 2).tolist()), sim.omega()))
@@ -78,7 +78,7 @@ def test_local_velocity_energy_never_increases_per_pair_omega_from_pins(relaxed_
 # over 300 steps; omega = 0 (only the repulsion drives the rigid velocities) is run for 2000.
 @pytest.mark.parametrize("omega, nsteps", [(0.0, 2000), (0.5, 300), (-1.0, 2000)])
 def test_cell_velocity_energy_never_increases(relaxed_4x4, omega, nsteps):
-    sim = new_sim(make_cfg(model={"velocity": "cell"}, adhesion={"mean": omega}), relaxed_4x4)
+    sim = new_sim(make_cfg(box=AUTO, model={"velocity": "cell"}, adhesion={"mean": omega}), relaxed_4x4)
     F = run_energy(sim, nsteps)
     assert_monotone(F)
 
@@ -87,7 +87,7 @@ def test_cell_velocity_is_stopped_by_health_check_at_omega_2(relaxed_4x4):
     """MODEL §3: rigid advection under Heun is not dissipative; 'cell' blows up at constant omega = 2.
     The run must end in a SimulationError, not run on into garbage."""
     from mpfield import SimulationError
-    sim = new_sim(make_cfg(model={"velocity": "cell"}, adhesion={"mean": 2.0}), relaxed_4x4)
+    sim = new_sim(make_cfg(box=AUTO, model={"velocity": "cell"}, adhesion={"mean": 2.0}), relaxed_4x4)
     with pytest.raises(SimulationError) as ei:
         for _ in range(100):
             sim.advance(100)

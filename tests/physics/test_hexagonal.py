@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_cfg, new_sim, pairs_set
+from conftest import AUTO, make_cfg, new_sim, pairs_set
 from reference import psi6
 
 pytestmark = pytest.mark.physics
@@ -24,15 +24,15 @@ def check_hexagonal(sim, N, Lx, Ly):
 
 
 def test_relaxed_4x4_is_hexagonal(relaxed_4x4):
-    sim = new_sim(make_cfg(), relaxed_4x4)
+    sim = new_sim(make_cfg(box=AUTO), relaxed_4x4)
     sim.advance(1)
     check_hexagonal(sim, 16, 60, 52)
 
 
 def test_relaxed_10x10_paper_tissue_is_hexagonal():
-    """The paper's system: 10 x 10 cells in 150 x 130, box 40, relaxed for 300 time units
+    """The paper's system: 10 x 10 cells in 150 x 130, adaptive boxes, relaxed for 300 time units
     (1500 steps: ~3 s, so it runs in the default suite; the 4x4 case above is the reduced variant)."""
-    cfg = make_cfg(domain={"Lx": 150, "Ly": 130}, cells={"nx": 10, "ny": 10})
+    cfg = make_cfg(box=AUTO, domain={"Lx": 150, "Ly": 130}, cells={"nx": 10, "ny": 10})
     sim = new_sim(cfg)
     sim.advance(1500)
     check_hexagonal(sim, 100, 150, 130)

@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from conftest import make_cfg, new_sim, pairs_set
+from conftest import AUTO, make_cfg, new_sim, pairs_set
 
 pytestmark = pytest.mark.physics
 
@@ -49,7 +49,7 @@ def laplace_area_fraction(gamma, R, mu):
 @pytest.mark.parametrize("model", [{}, {"mu": 60.0}])
 def test_isolated_cell_relaxes_to_laplace_area(model):
     # nx = 1, ny = 2 (ny must be even): two cells 44.7 sites apart, boxes disjoint: both isolated
-    cfg = make_cfg(domain={"Lx": 40, "Ly": 80}, cells={"nx": 1, "ny": 2}, box={"size": 36}, model=model)
+    cfg = make_cfg(box=AUTO, domain={"Lx": 40, "Ly": 80}, cells={"nx": 1, "ny": 2}, model=model)
     sim = new_sim(cfg)
     for _ in range(30):                       # up to 3000 time units; measured: max|mu| < 1e-6 by t = 700
         sim.advance(500)
