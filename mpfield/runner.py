@@ -183,18 +183,42 @@ def check_resumable(old: Config, new: Config, out) -> None:
 
 
 # ---- [init] from -------------------------------------------------------------------------------
-def _rebox(phi, origin, cfg: Config, key: str):
-    """Move source boxes of another size onto ``box.size`` boxes centred on the same centres of mass
-    (values move unchanged; a smaller box must not cut off phi above box.leak)."""
+def _keeps_boxes(cfg: Config, src_cfg: Config | None, shape: np.ndarray) -> bool:
+    """Whether the source's boxes are used as they are: every box B x B for a fixed box.size = B;
+    for adaptive boxes, a source run with adaptive boxes and the same [box] settings."""
+    if not cfg.box.auto:
+        return bool(np.all(shape == cfg.box.size))
+    return src_cfg is not None and src_cfg.box == cfg.box and bool(np.all(shape <= np.array(cfg.box_limits)))
+
+
+def _rebox(phi, origin, shape, cfg: Config, key: str):
+    """The source's fields on the lattice, cut into boxes for ``cfg``'s box mode around the same
+    centres of mass (values move unchanged, nothing is interpolated): fixed ``box.size`` boxes
+    centred on each cell, or adaptive boxes fitted to each cell as
+    :meth:`~mpfield.engine.simulation.Simulation.set_fields` fits them. Origins stay the images
+    nearest the source's, so unwrapped positions continue. ConfigError when a box cuts off phi
+    above box.leak."""
     from .engine import boxes
-    d, B = cfg.domain, cfg.box.size
-    full = boxes.to_lattice(phi, origin, d.Lx, d.Ly)
-    new_origin = boxes.origin_for_centre(boxes.box_centres(phi, origin), B)
-    cut = boxes.border_mass_outside(full, new_origin, B)
-    if np.any(cut > cfg.box.leak):
-        raise ConfigError(f"{key} is invalid: box.size = {B} cuts off phi = {cut.max():.3g} > box.leak of the "
-                          f"source's {phi.shape[1]}-site boxes; use a larger box.size")
-    return boxes.from_lattice(full, new_origin, B), new_origin
+    d, bx = cfg.domain, cfg.box
+    full = boxes.to_lattice(phi, origin, d.Lx, d.Ly, shape)
+    centres = boxes.box_centres(phi, origin, shape)
+    if bx.auto:
+        new_origin, new_shape = boxes.fit_boxes(full, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
+    else:
+        new_shape = boxes.uniform_shape(cfg.n_cells, bx.size)
+        new_origin = boxes.origin_for_centre(centres, bx.size)
+    cut = boxes.border_mass_outside(full, new_origin, new_shape)
+    if np.any(cut > bx.leak):
+        i = int(np.argmax(cut))
+        src = f"{shape[i, 0]} x {shape[i, 1]}"
+        new = f"{new_shape[i, 0]} x {new_shape[i, 1]}"
+        lim = f"{cfg.box_limits[0]} x {cfg.box_limits[1]}"
+        fix = ("use a larger box.size or box.size = 'auto'" if not bx.auto else
+               f"raise box.max (boxes reach at most {lim})" if bx.max is not None else
+               f"the domain allows boxes of at most {lim}")
+        raise ConfigError(f"{key} is invalid: cell {i}'s {new} box cuts off phi = {cut[i]:.3g} > box.leak = "
+                          f"{bx.leak:g} of its field (a {src} box in the source); {fix}")
+    return boxes.from_lattice(full, new_origin, new_shape), new_origin, new_shape
 
 
 def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
@@ -202,7 +226,9 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
 
     From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
     stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
-    The clock restarts at step 0 and the generator at ``run.seed``.
+    The clock restarts at step 0 and the generator at ``run.seed``. The boxes are kept when they
+    suit the config's box mode (:func:`_keeps_boxes`), else the fields are re-boxed for it
+    (:func:`_rebox`): fixed into adaptive boxes and back, or between box sizes.
     """
     src = Path(cfg.init.from_).expanduser()
     if not src.is_absolute():
@@ -221,7 +247,7 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
                 fmt = f.attrs.get(S.A_FORMAT)
         except OSError as e:
             raise ConfigError(f"{key} is invalid: not a readable HDF5 file ({e})") from None
-    n, B, d = cfg.n_cells, cfg.box.size, cfg.domain
+    n, d = cfg.n_cells, cfg.domain
     if fmt == S.CHECKPOINT_FORMAT:
         if cfg.init.frame is not None:
             raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} is a checkpoint "
@@ -229,6 +255,9 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
         ck = read_checkpoint(src)
         st = ck.state
         phi, origin, pairs, omega = st["phi"], st["origin"], st["pairs"], st["omega"]
+        shape = st.get("shape")
+        if shape is None:                    # schema 1: every box the size of its slice
+            shape = np.tile(np.array(np.shape(phi)[1:], np.int64), (np.shape(phi)[0], 1))
         src_text, frame, kind = ck.config_text, -1, "checkpoint"
         src_cfg = Config.from_toml_text(src_text, source=str(src))
         L = (src_cfg.domain.Lx, src_cfg.domain.Ly)
@@ -247,7 +276,7 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
             if frame not in set(ff.tolist()):
                 raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} has fields at "
                                   f"frames {ff.tolist()[:12]}{' ...' if len(ff) > 12 else ''}")
-            phi, origin = tr.boxes(frame)
+            phi, origin, shape = tr.box_fields(frame)
             pairs, omega = tr.neighbours(frame)
             pin_pairs, _ = tr.pins_at(frame)
             if len(pin_pairs):
@@ -255,14 +284,21 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
                                "pinned omega as their starting value", src.name, frame, len(pin_pairs))
             src_text, kind = tr.config_text, "trajectory"
             L = (tr.Lx, tr.Ly)
+            try:
+                src_cfg = tr.config
+            except ConfigError:
+                src_cfg = None
     else:
         raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
     if phi.shape[0] != n or L != (d.Lx, d.Ly):
         raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells on {L[0]} x {L[1]}; "
                           f"this config needs {n} cells on {d.Lx} x {d.Ly}")
-    if phi.shape[1] != B:
-        phi, origin = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), cfg, key)
-    state = {"phi": np.asarray(phi, np.float64), "origin": np.asarray(origin, np.int64),
+    shape = np.asarray(shape, np.int64).reshape(n, 2)
+    if not _keeps_boxes(cfg, src_cfg, shape):
+        phi, origin, shape = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), shape, cfg, key)
+    elif not cfg.box.auto:
+        phi = np.asarray(phi)[:, :cfg.box.size, :cfg.box.size]     # an adaptive buffer's headroom (zeros)
+    state = {"phi": np.asarray(phi, np.float64), "shape": shape, "origin": np.asarray(origin, np.int64),
              "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
              "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
              "rng": rng_to_array(np.random.default_rng(cfg.run.seed))}
@@ -278,7 +314,8 @@ def capture(sim: Simulation, pins: PinSchedule, with_fields: bool) -> Frame:
     return Frame(time=sim.t, step=sim.step_index, com=sim.centres(), area=sim.areas(),
                  energy=sim.free_energy(), pairs=sim.neighbour_pairs(), omega=sim.omega(),
                  pin_pairs=pin_pairs, pin_omega=pin_omega,
-                 phi=sim.boxes() if with_fields else None, origin=sim.origins() if with_fields else None)
+                 phi=sim.boxes() if with_fields else None, origin=sim.origins() if with_fields else None,
+                 shape=sim.box_shapes() if with_fields else None)
 
 
 def set_threads(n: int | None) -> None:
@@ -383,7 +420,7 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
                         ck.counts["frames"])
         else:
             remove_checkpoints(out)
-            writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.box.size,
+            writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.initial_box_side,
                                              equilibration=cfg.output.equilibration_frames,
                                              attrs=_root_attrs(cfg, text, command, init_attrs))
             sim = Simulation(cfg) if init_state is None else Simulation.from_state(cfg, init_state)

@@ -29,11 +29,46 @@ TINY = {
 }
 
 
+# AUTO: 2 x 2 cells in 40 x 36 with adaptive boxes (box.size = "auto", the default) whose first resize
+# comes early: the discs start at r0 = R/2 in 32 x 32 boxes and grow fast (J0 = 0.05); with a low
+# grow threshold (box.grow = 3e-5, just above box.shrink) the boxes grow to 36 x 32 at step 56.
+AUTO = {
+    "domain": {"Lx": 40, "Ly": 36},
+    "cells": {"nx": 2, "ny": 2},
+    "model": {"J0": 0.05},
+    "box": {"size": "auto", "grow": 3e-5},
+    "adhesion": {"sigma": 0.5, "tau": 20.0},
+    "time": {"substeps": 5, "equilibrate": 0.0, "duration": 40.0, "output_every": 2.0},
+    "output": {"fields_every": 1, "checkpoint_seconds": 1e6},
+}
+AUTO_FIRST_RESIZE = 56       # step of the first resize of AUTO (tests check it)
+
+
 def tiny(**tables) -> dict:
-    d = copy.deepcopy(TINY)
+    return _merge(TINY, tables)
+
+
+def auto(**tables) -> dict:
+    return _merge(AUTO, tables)
+
+
+def _merge(base, tables) -> dict:
+    d = copy.deepcopy(base)
     for t, entries in tables.items():
         d.setdefault(t, {}).update(entries)
     return d
+
+
+def interrupt_at(step: int):
+    """An ``on_progress`` for runner.run that raises SIGINT in this process at the first progress
+    call at or after ``step``: the run checkpoints there and raises RunInterrupted (a deterministic
+    stop between two steps; runner.run needs handle_signals=True, the default, in the main thread)."""
+    import signal
+
+    def on_progress(p):
+        if p.step >= step:
+            signal.raise_signal(signal.SIGINT)
+    return on_progress
 
 
 def write_toml(path: Path, data: dict) -> Path:
@@ -60,6 +95,45 @@ def assert_same_datasets(a, b) -> None:
         x, y = np.asarray(da[k]), np.asarray(db[k])
         assert x.dtype == y.dtype and x.shape == y.shape, k
         assert x.tobytes() == y.tobytes(), f"dataset {k} differs"
+
+
+# ---- schema 1 (square boxes of one size, before adaptive boxes) ---------------------------------
+SCHEMA1_PHI_AXES = "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1)"
+
+
+def to_schema1(src, dst) -> Path:
+    """Copy trajectory ``src`` (schema 2, fixed boxes B x B) to ``dst`` in the layout of schema 1:
+    no ``fields/shape``; ``fields/phi`` (K, N, B, B) with maxshape (None, N, B, B), chunks
+    (1, N, B, B), gzip 4 + shuffle and schema 1's axes text; ``schema_version = 1``."""
+    import shutil
+    shutil.copy(src, dst)
+    with h5py.File(dst, "r+") as f:
+        B = int(f.attrs["box_size"])
+        for g in ("", "equilibration/"):
+            if g and "equilibration" not in f:
+                continue
+            shape = f[g + "fields/shape"][()]
+            assert np.all(shape == B), "schema 1 holds B x B boxes only"
+            old = f[g + "fields/phi"]
+            K, N = old.shape[:2]
+            phi = np.zeros((K, N, B, B), np.float32)
+            phi[:, :, :old.shape[2], :old.shape[3]] = old[()]
+            units = old.attrs["units"]
+            del f[g + "fields/phi"], f[g + "fields/shape"]
+            ds = f.create_dataset(g + "fields/phi", data=phi, maxshape=(None, N, B, B), chunks=(1, N, B, B),
+                                  compression="gzip", compression_opts=4, shuffle=True)
+            ds.attrs["units"] = units
+            ds.attrs["axes"] = SCHEMA1_PHI_AXES
+        f.attrs["schema_version"] = 1
+    return Path(dst)
+
+
+def checkpoint_to_schema1(path) -> None:
+    """Rewrite a checkpoint of fixed boxes in place as schema 1 wrote it: no ``shape``, version 1."""
+    with h5py.File(path, "r+") as f:
+        assert f["phi"].shape[1] == f["phi"].shape[2] and np.all(f["shape"][()] == f["phi"].shape[1])
+        del f["shape"]
+        f.attrs["schema_version"] = 1
 
 
 def mpfield_cmd(*args) -> list[str]:

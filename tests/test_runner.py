@@ -22,9 +22,11 @@ from mpfield.io import checkpoint as C
 from mpfield.io import schema as S
 from mpfield.io.lock import lock_path
 
-from runhelpers import assert_same_datasets, datasets, mpfield_cmd, popen, tiny, write_toml
+from runhelpers import (AUTO_FIRST_RESIZE, assert_same_datasets, auto, checkpoint_to_schema1, datasets,
+                         interrupt_at, mpfield_cmd, popen, tiny, to_schema1, write_toml)
 
-KILL = tiny(time={"duration": 600.0, "output_every": 6.0}, output={"fields_every": 5}, box={"size": 40})
+# the kill tests run the default adaptive boxes: 12 resizes between steps 710 and 2744 of 3020
+KILL = tiny(time={"duration": 600.0, "output_every": 6.0}, output={"fields_every": 5}, box={"size": "auto"})
 
 
 def test_schedule_is_integer_steps():
@@ -58,6 +60,9 @@ def test_run_writes_the_layout(tiny_run):
         np.testing.assert_array_equal(tr.step, cfg.time.n_equilibrate + 10 * np.arange(21))
         np.testing.assert_array_equal(tr.time, 2.0 * np.arange(21))
         np.testing.assert_array_equal(tr.field_frames, [0, 3, 6, 9, 12, 15, 18])
+        assert tr.box_size == 32 and tr.describe_boxes() == "fixed 32 x 32"
+        for k in tr.field_frames:
+            np.testing.assert_array_equal(tr.box_shapes(k), np.full((16, 2), 32))
         assert tr.equilibration.n_frames == 2 and list(tr.equilibration.time) == [-4.0, -2.0]
         assert tr.status == "complete" and tr.run_state == "complete"
         a = tr.attrs
@@ -113,6 +118,8 @@ def test_resume_refuses_a_different_config(tiny_run):
         runner.run(cfg.replace({"adhesion.sigma": 0.7, "model.kappa": 2.0}), out, resume=True)
     with pytest.raises(ConfigError, match="time.duration"):
         runner.run(cfg.replace({"time.duration": 20.0}), out, resume=True)
+    with pytest.raises(ConfigError, match=r"box\.size: 32 -> 'auto'"):     # the box mode is part of the run
+        runner.run(cfg.replace({"box.size": "auto"}), out, resume=True)
 
 
 def test_resume_of_a_complete_run_does_nothing(tiny_run):
@@ -260,12 +267,21 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
         assert "--resume" in err.splitlines()[-1]
         ck = C.read_checkpoint(ckpt)
         assert ck.counts["frames"] == _frames(out)         # the checkpoint is of the last state
-    # the interrupted file opens with h5py and holds a prefix of the uninterrupted run
+    # the interrupted file opens with h5py and holds a prefix of the uninterrupted run (its box
+    # axes those of the frames it holds: the reference's later, larger boxes pad with zeros)
     part, ref = datasets(out), datasets(reference)
     n = len(part["time"])
     assert 0 < n < len(ref["time"])
     np.testing.assert_array_equal(part["com"], ref["com"][:n])
-    np.testing.assert_array_equal(part["fields/phi"], ref["fields/phi"][:len(part["fields/phi"])])
+    k, _, X, Y = part["fields/phi"].shape
+    np.testing.assert_array_equal(part["fields/phi"], ref["fields/phi"][:k, :, :X, :Y])
+    assert not ref["fields/phi"][:k, :, X:].any() and not ref["fields/phi"][:k, :, :, Y:].any()
+    np.testing.assert_array_equal(part["fields/shape"], ref["fields/shape"][:k])
+    # the resumed stretch holds a resize: a field frame after the checkpoint has other box shapes
+    ck = C.latest_checkpoint(out)
+    later = ref["fields/frame"][ref["step"][ref["fields/frame"]] > int(ck.state["step"])]
+    assert any(not np.array_equal(ref["fields/shape"][list(ref["fields/frame"]).index(f)], ck.state["shape"])
+               for f in later), "no resize after the checkpoint"
     info = subprocess.run(mpfield_cmd("info", out), capture_output=True, text=True)
     assert info.returncode == 0 and "state:       interrupted" in info.stdout
     r = subprocess.run(mpfield_cmd("run", cfg_path, "--resume", "--quiet"), capture_output=True, text=True,
@@ -280,15 +296,207 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
 def test_init_from_a_source_with_another_box_size(tiny_run, tmp_path):
     """[init] from a checkpoint with 32-site boxes into 40-site boxes: the same fields on the lattice,
     re-boxed around the same centres of mass (values move unchanged, nothing is interpolated)."""
-    from mpfield.engine import boxes
-    from mpfield.io import checkpoint as C
     cfg0, src, _, _ = tiny_run
     ck = C.latest_checkpoint(src)
     cfg = Config.from_dict(tiny(init={"from": str(ck.path)}, box={"size": 40}))
     state, _ = runner.initial_state(cfg, tmp_path)
     assert state["phi"].shape == (16, 40, 40)
-    d = cfg.domain
-    np.testing.assert_array_equal(boxes.to_lattice(state["phi"], state["origin"], d.Lx, d.Ly),
-                                  boxes.to_lattice(ck.state["phi"], ck.state["origin"], d.Lx, d.Ly))
-    np.testing.assert_allclose(boxes.box_centres(state["phi"], state["origin"]),
-                               boxes.box_centres(ck.state["phi"], ck.state["origin"]), atol=1e-12)
+    np.testing.assert_array_equal(state["shape"], np.full((16, 2), 40))
+    np.testing.assert_array_equal(_lattice(cfg, state), _lattice(cfg0, ck.state))
+    np.testing.assert_allclose(_centres(state), _centres(ck.state), atol=1e-12)
+
+
+# ---- adaptive boxes: frames, resume across a resize, [init] from across box modes ----------------
+def _lattice(cfg, st):
+    from mpfield.engine import boxes
+    return boxes.to_lattice(np.asarray(st["phi"], float), st["origin"], cfg.domain.Lx, cfg.domain.Ly, st["shape"])
+
+
+def _centres(st):
+    from mpfield.engine import boxes
+    return boxes.box_centres(np.asarray(st["phi"], float), st["origin"], st["shape"])
+
+
+@pytest.fixture(scope="module")
+def auto_run(tmp_path_factory):
+    """The AUTO tissue run uninterrupted: 200 steps, boxes 32 x 32 that grow to 36 x 32 at step 56."""
+    d = tmp_path_factory.mktemp("auto")
+    cfg = Config.from_dict(auto())
+    runner.run(cfg, d / "auto.h5")
+    return cfg, d / "auto.h5"
+
+
+def test_auto_frames_hold_the_engine_boxes(auto_run):
+    """Every field frame of a run whose boxes resize holds the engine's boxes: the same shapes and
+    origins, the windows as float32, and the same fields on the lattice as Simulation.fields()."""
+    from mpfield import Simulation
+    cfg, out = auto_run
+    sim = Simulation(cfg)
+    seen = set()
+    with open_trajectory(out) as tr:
+        assert tr.box_size == "auto" and len(tr.field_frames) == tr.n_frames == 21
+        for k in tr.field_frames:
+            sim.advance(int(tr.step[k]) - sim.step_index)
+            shape = sim.box_shapes()
+            seen.add(tuple(map(tuple, shape)))
+            phi, origin, stored = tr.box_fields(k)
+            np.testing.assert_array_equal(stored, shape)
+            np.testing.assert_array_equal(origin, sim.origins())
+            mx, my = shape.max(axis=0)
+            np.testing.assert_array_equal(phi, sim.boxes()[:, :mx, :my].astype(np.float32))
+            np.testing.assert_array_equal(tr.fields(k), sim.fields().astype(np.float32).astype(float))
+        assert tr.describe_boxes() == "auto, 36 x 32 sites at frame 20 (the last with fields)"
+    assert len(seen) >= 2                                  # the boxes resized during the run
+    with h5py.File(out, "r") as f:
+        assert f["fields/phi"].shape == (21, 4, 36, 32)      # the largest sides, not the engine's buffer
+        assert f.attrs[S.A_BOX] == "auto" and f.attrs[S.A_SCHEMA] == S.SCHEMA_VERSION
+
+
+def test_resume_across_a_resize_is_bitwise(auto_run, tmp_path):
+    """Stopped (SIGINT, checkpoint) at step 30, before the boxes grow at step 56, and resumed: the
+    file equals the uninterrupted run's, dataset by dataset."""
+    cfg, ref = auto_run
+    out = tmp_path / "a.h5"
+    with pytest.raises(runner.RunInterrupted):
+        runner.run(cfg, out, on_progress=interrupt_at(25))
+    ck = C.latest_checkpoint(out)
+    step = int(ck.state["step"])
+    assert 0 < step < AUTO_FIRST_RESIZE
+    np.testing.assert_array_equal(ck.state["shape"], np.full((4, 2), 32))        # before the resize
+    with open_trajectory(ref) as tr:
+        assert np.all(tr.box_shapes(-1) == [36, 32])                             # after it
+        assert np.all(tr.box_shapes(int(np.searchsorted(tr.step, AUTO_FIRST_RESIZE)) - 1) == 32)
+    runner.run(cfg, out, resume=True)
+    assert_same_datasets(out, ref)
+
+
+def test_resume_with_a_resized_buffer_is_bitwise(auto_run, tmp_path):
+    """Stopped after the resize (the engine's buffer grown, boxes 36 x 32), resumed: bitwise."""
+    cfg, ref = auto_run
+    out = tmp_path / "a.h5"
+    with pytest.raises(runner.RunInterrupted):
+        runner.run(cfg, out, on_progress=interrupt_at(AUTO_FIRST_RESIZE + 20))
+    ck = C.latest_checkpoint(out)
+    assert np.any(ck.state["shape"] != 32) and ck.state["phi"].shape[1:] != (32, 32)
+    runner.run(cfg, out, resume=True)
+    assert_same_datasets(out, ref)
+
+
+def _check_fitted(cfg, state, source_lattice):
+    """Adaptive boxes fitted to the fields: sides on the box.min + k box.step grid, within the
+    limits; the border rows of a side below its limit at most box.shrink (at the limit: box.leak);
+    the fields on the lattice are the source's but for values dropped outside the new boxes, at
+    most box.shrink (box.leak where a side is at its limit)."""
+    shape, bx, lim = state["shape"], cfg.box, np.array(cfg.box_limits)
+    assert np.all((shape - bx.min) % bx.step == 0) and np.all(shape <= lim)
+    for i, (sx, sy) in enumerate(shape):
+        box = np.abs(state["phi"][i, :sx, :sy])
+        for rows, at_limit in (((box[0], box[-1]), sx == lim[0]), ((box[:, 0], box[:, -1]), sy == lim[1])):
+            assert np.concatenate(rows).max() <= (bx.leak if at_limit else bx.shrink), i
+    new = _lattice(cfg, state)
+    kept = new != 0
+    np.testing.assert_array_equal(new[kept], source_lattice[kept])
+    dropped = np.abs(source_lattice[~kept]).max()
+    assert dropped <= (bx.leak if np.any(shape == lim) else bx.shrink)
+
+
+def test_init_from_fixed_into_auto_boxes(tiny_run, tmp_path):
+    """Sources with fixed boxes into box.size = "auto": every cell gets the adaptive box fitted to
+    its field. From 40-site boxes (a checkpoint) the fitted boxes are smaller (32 x 32); from the
+    32-site boxes of a trajectory frame too (values at most box.shrink dropped, the centres kept);
+    the run starts from them."""
+    from mpfield import Simulation
+    cfg0, src, _, _ = tiny_run
+    big = Config.from_dict(tiny(box={"size": 40}))
+    sim = Simulation(big)
+    sim.advance(50)
+    C.write_checkpoint(tmp_path / "big.h5", sim.state(), counts={}, config_text=big.to_toml(), attrs={})
+    cfg = Config.from_dict(tiny(init={"from": str(C.checkpoint_path(tmp_path / "big.h5"))}, box={"size": "auto"}))
+    state, _ = runner.initial_state(cfg, tmp_path)
+    _check_fitted(cfg, state, sim.fields())
+    assert np.all(state["shape"] < 40)
+
+    cfg = Config.from_dict(tiny(init={"from": str(src)}, box={"size": "auto"},
+                                time={"equilibrate": 0.0, "duration": 2.0},
+                                output={"fields_every": 1, "equilibration_frames": False}))
+    state, attrs = runner.initial_state(cfg, tmp_path)
+    with open_trajectory(src) as tr:
+        phi, origin, shape = tr.box_fields(tr.field_frames[-1])
+        st0 = {"phi": phi, "origin": origin, "shape": shape}
+        assert attrs[S.A_INIT_FRAME] == tr.field_frames[-1]
+    _check_fitted(cfg, state, _lattice(cfg0, st0))
+    np.testing.assert_allclose(_centres(state), _centres(st0), atol=1e-4)
+    runner.run(cfg, tmp_path / "b.h5")
+    with open_trajectory(tmp_path / "b.h5") as tr:
+        phi, origin, shape = tr.box_fields(0)
+        np.testing.assert_array_equal(shape, state["shape"])
+        np.testing.assert_array_equal(origin, state["origin"])
+        np.testing.assert_array_equal(tr.fields(0), _lattice(cfg, state).astype(np.float32))
+        assert tr.box_size == "auto" and tr.attrs[S.A_INIT_KIND] == "trajectory"
+
+
+def test_init_from_auto_into_fixed_boxes_and_too_small_a_box(auto_run, tmp_path):
+    """A source with adaptive boxes (36 x 32) into fixed boxes: 32 x 32 boxes around the same centres
+    cut off only values below box.leak (allowed, the rest unchanged); 24 x 24 boxes would cut off
+    more: a ConfigError naming the cell and the boxes, nothing written."""
+    cfg0, src = auto_run
+    ck = C.latest_checkpoint(src)
+    cfg = Config.from_dict(auto(init={"from": str(ck.path)}, box={"size": 32}))
+    state, _ = runner.initial_state(cfg, tmp_path)
+    np.testing.assert_array_equal(state["shape"], np.full((4, 2), 32))
+    assert state["phi"].shape == (4, 32, 32)
+    new, old = _lattice(cfg, state), _lattice(cfg0, ck.state)
+    kept = new != 0
+    np.testing.assert_array_equal(new[kept], old[kept])
+    assert 0 < np.abs(old[~kept]).max() <= cfg.box.leak
+    runner.run(cfg.replace({"time.duration": 2.0}), tmp_path / "fixed.h5")
+    with open_trajectory(tmp_path / "fixed.h5") as tr:
+        assert tr.box_size == 32 and np.all(tr.box_shapes(0) == 32)
+    small = cfg.replace({"box.size": 24})
+    with pytest.raises(ConfigError, match=r"\[init\] from .* is invalid: cell \d+'s 24 x 24 box cuts off phi = "
+                                          r".* > box.leak = 0.001 of its field \(a 36 x 32 box in the source\); "
+                                          r"use a larger box.size"):
+        runner.run(small, tmp_path / "small.h5")
+    assert not (tmp_path / "small.h5").exists()
+
+
+def test_init_from_auto_into_auto_keeps_or_refits_the_boxes(auto_run, tmp_path):
+    """Same [box] settings: the source's boxes as they are (the checkpoint's state exactly); other
+    settings (box.step = 8): boxes fitted on the config's grid, 32 x 32 (the largest on it in
+    40 x 36) instead of 36 x 32."""
+    cfg0, src = auto_run
+    ck = C.latest_checkpoint(src)
+    cfg = Config.from_dict(auto(init={"from": str(ck.path)}))
+    state, _ = runner.initial_state(cfg, tmp_path)
+    for k in ("phi", "shape", "origin", "pairs", "omega"):
+        assert state[k].tobytes() == ck.state[k].tobytes(), k
+    other = cfg.replace({"box.step": 8})
+    state, _ = runner.initial_state(other, tmp_path)
+    _check_fitted(other, state, _lattice(cfg0, ck.state))
+    assert np.all(ck.state["shape"] == [36, 32]) and np.all(state["shape"] == 32)
+
+
+# ---- schema 1 ------------------------------------------------------------------------------------
+def test_schema_1_file_and_checkpoint_resume_and_init(tiny_run, tmp_path):
+    """A run of the previous schema (file and checkpoint without shapes) stopped half-way resumes to
+    the datasets of an uninterrupted run (the file rebuilt in schema 2), and its file is an [init]
+    from source like the schema 2 one."""
+    cfg, ref, _, _ = tiny_run
+    out = tmp_path / "old.h5"
+    with pytest.raises(runner.RunInterrupted):
+        runner.run(cfg, out, on_progress=interrupt_at(100))
+    to_schema1(out, tmp_path / "v1.h5")
+    (tmp_path / "v1.h5").replace(out)
+    checkpoint_to_schema1(C.checkpoint_path(out))
+    with open_trajectory(out) as tr:
+        assert tr.schema_version == 1
+    assert "shape" not in C.latest_checkpoint(out).state
+    runner.run(cfg, out, resume=True)
+    assert_same_datasets(out, ref)
+    with open_trajectory(out) as tr:
+        assert tr.schema_version == S.SCHEMA_VERSION
+    old = to_schema1(ref, tmp_path / "ref_v1.h5")
+    a, _ = runner.initial_state(cfg.replace({"init.from": str(old)}), tmp_path)
+    b, _ = runner.initial_state(cfg.replace({"init.from": str(ref)}), tmp_path)
+    for k in a:
+        assert np.asarray(a[k]).tobytes() == np.asarray(b[k]).tobytes(), k

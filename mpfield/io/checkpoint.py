@@ -1,6 +1,9 @@
 """Checkpoints ``<out stem>.ckpt.h5``: ``Simulation.state()``, the output's row counts and the resolved
 config, written atomically (temp file, fsync, rename; the previous one kept as ``.prev``).
 
+The state is stored as it is, bitwise: ``phi`` the zero-padded box buffer (any Mx, My) with ``shape``
+the box sides. Checkpoints of schema 1 (no ``shape``: every box the size of its slice) still load.
+
 Setting the environment variable ``MPFIELD_TEST_PAUSE_IN_CHECKPOINT=<seconds>`` sleeps inside every
 write, after the data is in the temp file and before it is renamed, so that tests can kill a run there.
 """
@@ -92,10 +95,12 @@ def read_checkpoint(path) -> Checkpoint:
         with h5py.File(path, "r") as f:
             if f.attrs.get(S.A_FORMAT) != S.CHECKPOINT_FORMAT:
                 raise SchemaError(f"{path}: not an mpfield checkpoint")
-            if int(f.attrs.get(S.A_SCHEMA, -1)) != S.SCHEMA_VERSION:
-                raise SchemaError(f"{path}: checkpoint schema_version {f.attrs.get(S.A_SCHEMA)!r}, "
-                                  f"this mpfield reads {S.SCHEMA_VERSION}")
-            state = {k: f[k][()] for k in S.CKPT_STATE}
+            ver = int(f.attrs.get(S.A_SCHEMA, -1))
+            if ver not in S.READABLE_SCHEMAS:
+                raise SchemaError(f"{path}: checkpoint schema_version {ver}, "
+                                  f"this mpfield reads {', '.join(map(str, S.READABLE_SCHEMAS))}")
+            keys = [k for k in S.CKPT_STATE if not (ver == 1 and k in S.CKPT_SCHEMA1_MISSING)]
+            state = {k: f[k][()] for k in keys}
             counts, attrs = {}, {}
             for k, v in f.attrs.items():
                 if k.startswith(S.CKPT_COUNT_PREFIX):

@@ -12,13 +12,19 @@ counters (:data:`COUNTERS`):
 - ``pairs``   P: one row per geometric neighbour pair, summed over frames (CSR),
 - ``pins``    Q: one row per active pin, summed over frames (CSR),
 - ``fields``  K: one row per frame with stored fields.
+
+Box fields of different sizes (adaptive boxes, ``box.size = "auto"``) share one zero-padded dataset
+``fields/phi`` (K, N, X, Y) whose last two axes grow to the largest box side stored so far; each
+field frame stores every cell's sides in ``fields/shape`` (K, N, 2), and cell i's box of frame k is
+``phi[k, i, :sx, :sy]`` (zero outside). Version history: docs/output.md.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_SCHEMAS = (1, 2)         # 1: square boxes of one size, no fields/shape (read as B x B)
 TRAJECTORY_FORMAT = "mpfield-trajectory"
 CHECKPOINT_FORMAT = "mpfield-checkpoint"
 
@@ -44,7 +50,7 @@ A_COMMAND = "command"
 A_CREATED = "created"
 A_CPU = "cpu_model"
 A_N_CELLS = "n_cells"
-A_BOX = "box_size"
+A_BOX = "box_size"                # "auto" or the fixed side B (an int)
 A_LX = "Lx"
 A_LY = "Ly"
 A_DT = "dt"
@@ -67,7 +73,9 @@ class DatasetSpec:
 
     name: path inside the group; counter: which of :data:`COUNTERS` sizes axis 0 (``offsets``
     datasets have counter + 1 rows); dtype; inner: shape after axis 0, with ``"N"`` (cells) and
-    ``"B"`` (box side) as symbols; units and axes: the attributes written on the dataset.
+    ``"X"``, ``"Y"`` (box sides: axes that start at 0 and grow to the largest side written, chunked
+    by the chunk side given at creation) as symbols; units and axes: the attributes written on the
+    dataset.
     """
     name: str
     counter: str
@@ -78,8 +86,21 @@ class DatasetSpec:
     compress: bool = False
     plus_one: bool = False
 
-    def shape_after_0(self, n_cells: int, box: int) -> tuple[int, ...]:
-        return tuple({"N": n_cells, "B": box}.get(s, s) for s in self.inner)
+    @property
+    def grows(self) -> bool:
+        """True when axes after 0 grow too (the box sides of ``fields/phi``)."""
+        return any(s in ("X", "Y") for s in self.inner)
+
+    def shape_after_0(self, n_cells: int) -> tuple[int, ...]:
+        """Shape after axis 0 at creation (box axes empty)."""
+        return tuple({"N": n_cells, "X": 0, "Y": 0}.get(s, s) for s in self.inner)
+
+    def maxshape_after_0(self, n_cells: int) -> tuple:
+        """h5py maxshape after axis 0 (None: unlimited)."""
+        return tuple({"N": n_cells, "X": None, "Y": None}.get(s, s) for s in self.inner)
+
+    def chunks_after_0(self, n_cells: int, chunk_side: int) -> tuple[int, ...]:
+        return tuple({"N": n_cells, "X": chunk_side, "Y": chunk_side}.get(s, s) for s in self.inner)
 
 
 def _energy(term: str) -> DatasetSpec:
@@ -106,20 +127,25 @@ FRAME_DATASETS: tuple[DatasetSpec, ...] = (
     DatasetSpec("fields/frame", "fields", "int64", (), "frame index", "field frame; index into this group's frames"),
     DatasetSpec("fields/origin", "fields", "int64", ("N", 2), "sites",
                 "field frame, cell, (x, y); unwrapped box origin o_i (MODEL §1)"),
-    DatasetSpec("fields/phi", "fields", "float32", ("N", "B", "B"), "1",
-                "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1)", compress=True),
+    DatasetSpec("fields/shape", "fields", "int64", ("N", 2), "sites",
+                "field frame, cell, (sx, sy); box sides: cell i's box is phi[k, i, :sx, :sy]"),
+    DatasetSpec("fields/phi", "fields", "float32", ("N", "X", "Y"), "1",
+                "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1), zero-padded to the "
+                "largest box side stored (0 outside each cell's fields/shape window)", compress=True),
 )
+SHAPE_DATASET = "fields/shape"    # absent in schema 1 (every box B x B, B = the box_size attribute)
+DEFAULT_CHUNK_SIDE = 32           # box axes' chunk side when the writer is given no side
 
 COMPRESSION = "gzip"
 COMPRESSION_OPTS = 4
 
 
-def chunk_rows(spec: DatasetSpec, n_cells: int, box: int) -> int:
+def chunk_rows(spec: DatasetSpec, n_cells: int) -> int:
     """Rows per chunk along axis 0: one field frame per chunk; ~32 kB for the rest."""
     if spec.compress:
         return 1
     n = 1
-    for s in spec.shape_after_0(n_cells, box):
+    for s in spec.shape_after_0(n_cells):
         n *= s
     return max(1, min(1024, 4096 // n))
 
@@ -135,5 +161,6 @@ def count_key(group: str, counter: str) -> str:
 
 
 # ---- checkpoint --------------------------------------------------------------------------------
-CKPT_STATE = ("phi", "origin", "pairs", "omega", "step", "t", "rng")   # datasets = Simulation.state()
+CKPT_STATE = ("phi", "shape", "origin", "pairs", "omega", "step", "t", "rng")  # datasets = Simulation.state()
+CKPT_SCHEMA1_MISSING = ("shape",)   # absent in schema-1 checkpoints (every box the size of its slice)
 CKPT_COUNT_PREFIX = "count:"        # attrs "count:frames", "count:equilibration/pairs", ...

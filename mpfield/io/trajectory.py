@@ -40,8 +40,10 @@ class Frame:
     energy: dict of the :data:`~mpfield.io.schema.ENERGY_TERMS` [energy];
     pairs (n_pairs, 2) int, i < j; omega (n_pairs,) float64 [energy];
     pin_pairs (n_pins, 2) int, i < j; pin_omega (n_pins,) float64 [energy];
-    phi (n_cells, B, B) (stored as float32) and origin (n_cells, 2) int64, or None when the frame
-    stores no fields.
+    phi (n_cells, Mx, My) box fields (stored as float32), origin (n_cells, 2) int64 and shape
+    (n_cells, 2) int64 box sides, or None when the frame stores no fields. Cell i's box is
+    ``phi[i, :shape[i, 0], :shape[i, 1]]`` and phi must be 0 outside it (a zero-padded buffer, as
+    :meth:`mpfield.Simulation.boxes`); shape None: every box is the whole slice (Mx, My).
     """
     time: float
     step: int
@@ -54,10 +56,44 @@ class Frame:
     pin_omega: np.ndarray
     phi: np.ndarray | None = None
     origin: np.ndarray | None = None
+    shape: np.ndarray | None = None
 
 
 def _empty_counts(groups) -> dict[str, int]:
     return {S.count_key(g, c): 0 for g in groups for c in S.COUNTERS}
+
+
+def _chunk_side(box) -> int:
+    """Chunk side of the box axes: a fixed box side, or :data:`~mpfield.io.schema.DEFAULT_CHUNK_SIDE`."""
+    if isinstance(box, (bytes, str)):
+        return S.DEFAULT_CHUNK_SIDE
+    return max(1, int(box))
+
+
+def _window_mask(shape: np.ndarray, Mx: int, My: int) -> np.ndarray:
+    """(n_cells, Mx, My) bool: True on each cell's window ``[:sx, :sy]``."""
+    shape = np.asarray(shape, dtype=np.int64)
+    a, b = np.arange(Mx), np.arange(My)
+    return (a[None, :, None] < shape[:, 0, None, None]) & (b[None, None, :] < shape[:, 1, None, None])
+
+
+def _frame_boxes(frame: Frame, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's box fields cut to its largest sides (float32) and its shapes; ValueError when
+    the shapes do not fit phi or phi is not 0 outside the windows."""
+    phi = np.asarray(frame.phi)
+    if phi.ndim != 3 or phi.shape[0] != n_cells:
+        raise ValueError(f"frame phi has shape {phi.shape}, expected ({n_cells}, Mx, My)")
+    if frame.shape is None:
+        shape = np.tile(np.array(phi.shape[1:], np.int64), (n_cells, 1))
+    else:
+        shape = np.asarray(frame.shape, dtype=np.int64).reshape(n_cells, 2)
+    if np.any(shape < 1) or np.any(shape[:, 0] > phi.shape[1]) or np.any(shape[:, 1] > phi.shape[2]):
+        raise ValueError(f"frame box shapes do not fit its phi buffer {phi.shape[1:]}")
+    mx, my = int(shape[:, 0].max()), int(shape[:, 1].max())
+    inside = phi[:, :mx, :my]
+    if np.any(phi[:, mx:, :]) or np.any(phi[:, :, my:]) or np.any(inside[~_window_mask(shape, mx, my)]):
+        raise ValueError("frame phi is not 0 outside the box windows given by its shape")
+    return inside.astype(np.float32), shape
 
 
 class TrajectoryWriter:
@@ -76,7 +112,7 @@ class TrajectoryWriter:
 
     # ---- construction -------------------------------------------------------------------------
     @staticmethod
-    def _layout(f: h5py.File, groups, n_cells: int, box: int, attrs: dict) -> None:
+    def _layout(f: h5py.File, groups, n_cells: int, chunk_side: int, attrs: dict) -> None:
         for k, v in attrs.items():
             f.attrs[k] = v
         f.create_dataset(S.STATUS, shape=(), dtype=f"S{S.STATUS_LEN}")
@@ -84,10 +120,12 @@ class TrajectoryWriter:
         f[S.STATUS].attrs["axes"] = "scalar; running / complete / failed: <reason>"
         for g in groups:
             for spec in S.FRAME_DATASETS:
-                inner = spec.shape_after_0(n_cells, box)
                 rows = 1 if spec.plus_one else 0
-                kw = dict(shape=(rows, *inner), maxshape=(None, *inner), dtype=spec.dtype,
-                          chunks=(S.chunk_rows(spec, n_cells, box), *inner))
+                kw = dict(shape=(rows, *spec.shape_after_0(n_cells)),
+                          maxshape=(None, *spec.maxshape_after_0(n_cells)), dtype=spec.dtype,
+                          chunks=(S.chunk_rows(spec, n_cells), *spec.chunks_after_0(n_cells, chunk_side)))
+                if spec.grows:
+                    kw["fillvalue"] = 0
                 if spec.compress:
                     kw.update(compression=S.COMPRESSION, compression_opts=S.COMPRESSION_OPTS, shuffle=True)
                 ds = f.create_dataset(S.group_path(g, spec.name), **kw)
@@ -98,13 +136,18 @@ class TrajectoryWriter:
                 f[g].attrs["axes"] = "frame group: frames at negative times (equilibration)"
 
     @classmethod
-    def create(cls, path, *, n_cells: int, box: int, equilibration: bool, attrs: dict) -> "TrajectoryWriter":
+    def create(cls, path, *, n_cells: int, box, equilibration: bool, attrs: dict) -> "TrajectoryWriter":
         """Create ``path`` (overwriting), write ``attrs`` and every dataset, status ``running``,
-        and switch to SWMR mode."""
+        and switch to SWMR mode.
+
+        ``box`` sets the chunk side of the box axes of ``fields/phi``: a fixed box side, the
+        initial side of adaptive boxes, or ``"auto"`` (:data:`~mpfield.io.schema.DEFAULT_CHUNK_SIDE`).
+        It does not limit the box sizes a frame may have.
+        """
         groups = (S.MAIN, S.EQUILIBRATION) if equilibration else (S.MAIN,)
         f = h5py.File(path, "w", libver="latest")
         try:
-            cls._layout(f, groups, n_cells, box, attrs)
+            cls._layout(f, groups, n_cells, _chunk_side(box), attrs)
             f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
             f.swmr_mode = True
             f.flush()
@@ -119,33 +162,47 @@ class TrajectoryWriter:
 
         The file is rebuilt: a copy holding the kept rows is written beside it and renamed over it
         (a file whose writer was killed cannot be reopened for writing by HDF5 without clearing its
-        consistency flags). Root attributes are kept, updated with ``attrs_update``.
+        consistency flags). Root attributes are kept, updated with ``attrs_update``. The box axes of
+        ``fields/phi`` are cut to the largest sides of the kept frames (as a run that never wrote
+        the dropped frames has them). A file of schema 1 is rebuilt in the current schema
+        (``fields/shape`` = B x B for its frames).
         """
         path = Path(path)
         tmp = path.with_name(path.name + ".resume.tmp")
         with h5py.File(path, "r", swmr=True) as old:
             attrs = {k: old.attrs[k] for k in old.attrs}
             attrs.update(attrs_update or {})
-            n_cells, box = int(attrs[S.A_N_CELLS]), int(attrs[S.A_BOX])
+            attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
+            n_cells = int(attrs[S.A_N_CELLS])
+            chunk_side = int(old[S.group_path(S.MAIN, "fields/phi")].chunks[2])
             groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in old else (S.MAIN,)
             missing = [S.count_key(g, c) for g in groups for c in S.COUNTERS if S.count_key(g, c) not in counts]
             if missing:
                 raise SchemaError(f"{path}: the checkpoint has no counts for {', '.join(missing)}; "
                                   "the output does not belong to this checkpoint")
             with h5py.File(tmp, "w", libver="latest") as new:
-                cls._layout(new, groups, n_cells, box, attrs)
+                cls._layout(new, groups, n_cells, chunk_side, attrs)
                 for g in groups:
+                    shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, "fields/phi")
+                    old_shape = old[shape_name] if shape_name in old else np.broadcast_to(   # schema 1: B x B
+                        np.array(old[phi_name].shape[2:], np.int64), (old[phi_name].shape[0], n_cells, 2))
+                    kept = np.asarray(old_shape[:counts[S.count_key(g, "fields")]], np.int64)
+                    mx, my = (int(kept[..., 0].max()), int(kept[..., 1].max())) if len(kept) else (0, 0)
                     for spec in S.FRAME_DATASETS:
                         n = counts[S.count_key(g, spec.counter)] + (1 if spec.plus_one else 0)
                         name = S.group_path(g, spec.name)
-                        src, dst = old[name], new[name]
+                        src, dst = (old_shape if name == shape_name else old[name]), new[name]
                         if src.shape[0] < n:
                             raise SchemaError(f"{path}: dataset {name} has {src.shape[0]} rows, the checkpoint "
                                               f"needs {n}; the output does not belong to this checkpoint")
-                        dst.resize(n, axis=0)
-                        step = max(1, 64 * S.chunk_rows(spec, n_cells, box))
+                        if spec.grows:
+                            dst.resize((n, n_cells, mx, my))
+                        else:
+                            dst.resize(n, axis=0)
+                        step = max(1, 64 * S.chunk_rows(spec, n_cells))
                         for a in range(0, n, step):
-                            dst[a:min(n, a + step)] = src[a:min(n, a + step)]
+                            b = min(n, a + step)
+                            dst[a:b] = src[a:b, :, :mx, :my] if spec.grows else src[a:b]
                 new[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
         os.replace(tmp, path)
         f = h5py.File(path, "a", libver="latest")
@@ -180,8 +237,13 @@ class TrajectoryWriter:
         touched = []
         if frame.phi is not None:
             kf = c[S.count_key(g, "fields")]
-            touched.append(self._append(g, "fields/phi", np.asarray(frame.phi, np.float32)[None], kf))
+            ds = self.f[S.group_path(g, "fields/phi")]
+            phi, shape = _frame_boxes(frame, ds.shape[1])
+            ds.resize((kf + 1, ds.shape[1], max(ds.shape[2], phi.shape[1]), max(ds.shape[3], phi.shape[2])))
+            ds[kf, :, :phi.shape[1], :phi.shape[2]] = phi
+            touched.append(ds)
             touched.append(self._append(g, "fields/origin", np.asarray(frame.origin, np.int64)[None], kf))
+            touched.append(self._append(g, S.SHAPE_DATASET, shape[None], kf))
             touched.append(self._append(g, "fields/frame", [k], kf))
             c[S.count_key(g, "fields")] = kf + 1
         for csr, pairs, omega in (("neighbours", frame.pairs, frame.omega), ("pins", frame.pin_pairs, frame.pin_omega)):
@@ -244,14 +306,26 @@ class Trajectory:
     Every property reads the file afresh (after an SWMR refresh), sized by the number of frames in
     ``time``, so it is consistent while a run is still writing. Use as a context manager or call
     :meth:`close`.
+
+    ``box_size`` is ``"auto"`` (adaptive boxes) or the fixed side B; ``schema_version`` the file's
+    layout version (files of schema 1, square B x B boxes without ``fields/shape``, read the same).
     """
 
     def __init__(self, f: h5py.File, group: str = S.MAIN, *, owner: bool = True):
         self.f, self.group, self._owner = f, group, owner
         self.path = Path(f.filename)
         a = f.attrs
-        self.n_cells, self.box_size = int(a[S.A_N_CELLS]), int(a[S.A_BOX])
+        self.n_cells = int(a[S.A_N_CELLS])
+        box = a[S.A_BOX]
+        box = box.decode() if isinstance(box, bytes) else box
+        self.box_size = "auto" if isinstance(box, str) and box == "auto" else int(box)
         self.Lx, self.Ly = int(a[S.A_LX]), int(a[S.A_LY])
+        self.schema_version = int(a[S.A_SCHEMA])
+
+    @property
+    def box_auto(self) -> bool:
+        """True when the run had adaptive boxes (``box.size = "auto"``)."""
+        return self.box_size == "auto"
 
     # ---- plumbing -----------------------------------------------------------------------------
     def _ds(self, name: str) -> h5py.Dataset:
@@ -319,7 +393,8 @@ class Trajectory:
         n, t = self.n_frames, self.time
         rng = f"t = {t[0]:.6g} .. {t[-1]:.6g}" if n else "no frames yet"
         lines += [f"frames:      {n} ({rng}), {len(self.field_frames)} with fields",
-                  f"cells:       {self.n_cells} in {self.Lx} x {self.Ly}, box {self.box_size}, dt = {a.get(S.A_DT)}"]
+                  f"cells:       {self.n_cells} in {self.Lx} x {self.Ly}, dt = {a.get(S.A_DT)}",
+                  f"boxes:       {self.describe_boxes()}"]
         eq = self.equilibration
         if eq is not None:
             te = eq.time
@@ -341,6 +416,18 @@ class Trajectory:
                   "config:"]
         lines += ["    " + line for line in self.config_text.rstrip().splitlines()]
         return "\n".join(lines)
+
+    def describe_boxes(self) -> str:
+        """``fixed 32 x 32`` or ``auto, 28..36 x 32..40 sites at frame 18 (the last with fields)``."""
+        if not self.box_auto:
+            return f"fixed {self.box_size} x {self.box_size}"
+        ff = self.field_frames
+        if not len(ff):
+            return "auto (no frame with fields yet)"
+        shape = self.box_shapes(int(ff[-1]))
+        lo, hi = shape.min(axis=0), shape.max(axis=0)
+        span = [f"{a}" if a == b else f"{a}..{b}" for a, b in zip(lo, hi)]
+        return f"auto, {span[0]} x {span[1]} sites at frame {int(ff[-1])} (the last with fields)"
 
     @property
     def equilibration(self) -> "Trajectory | None":
@@ -441,28 +528,53 @@ class Trajectory:
         fr = self._ds("fields/frame")[:]
         return fr[fr < self.n_frames]
 
-    def boxes(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
-        """Box fields phi (n_cells, B, B) float32 and origins (n_cells, 2) int64 of one frame."""
+    def _field_row(self, frame: int) -> int:
         frame = self._frame_index(frame)
         ff = self.field_frames
         hit = np.flatnonzero(ff == frame)
         if not len(hit):
             raise KeyError(f"frame {frame} has no stored fields (output.fields_every); "
                            f"frames with fields: {ff.tolist()[:20]}{' ...' if len(ff) > 20 else ''}")
-        k = int(hit[0])
-        return self._ds("fields/phi")[k], self._ds("fields/origin")[k]
+        return int(hit[0])
+
+    def _shape_row(self, k: int) -> np.ndarray:
+        name = S.group_path(self.group, S.SHAPE_DATASET)
+        if name in self.f:
+            return self._ds(S.SHAPE_DATASET)[k]
+        side = self._ds("fields/phi").shape[2:]           # schema 1: every box B x B
+        return np.tile(np.array(side, np.int64), (self.n_cells, 1))
+
+    def box_shapes(self, frame: int) -> np.ndarray:
+        """(n_cells, 2) int64: every cell's box sides (sx, sy) in one frame with fields."""
+        return self._shape_row(self._field_row(frame))
+
+    def box_fields(self, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Box fields, origins and sides of one frame: phi (n_cells, Mx, My) float32, zero-padded to
+        the frame's largest sides (cell i's box is ``phi[i, :sx, :sy]``, 0 outside), origin
+        (n_cells, 2) int64 and shape (n_cells, 2) int64 ``(sx, sy)``."""
+        k = self._field_row(frame)
+        shape = self._shape_row(k)
+        mx, my = int(shape[:, 0].max()), int(shape[:, 1].max())
+        return self._ds("fields/phi")[k, :, :mx, :my], self._ds("fields/origin")[k], shape
+
+    def boxes(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Box fields phi (n_cells, Mx, My) float32 (zero-padded, see :meth:`box_fields`) and origins
+        (n_cells, 2) int64 of one frame. Fixed boxes: Mx = My = B."""
+        phi, origin, _ = self.box_fields(frame)
+        return phi, origin
 
     def fields(self, frame: int) -> np.ndarray:
         """(n_cells, Lx, Ly) float64 fields of one frame on the full lattice, x-major (float32 values)."""
         from ..engine.boxes import to_lattice
-        phi, origin = self.boxes(frame)
-        return to_lattice(phi.astype(np.float64), origin, self.Lx, self.Ly)
+        phi, origin, shape = self.box_fields(frame)
+        return to_lattice(phi.astype(np.float64), origin, self.Lx, self.Ly, shape)
 
 
 def open_trajectory(path) -> Trajectory:
     """Open a trajectory for reading (also while its run is going, or after it was killed).
 
-    Raises SchemaError when the file is not an mpfield trajectory of this schema version, and
+    Reads every schema in :data:`~mpfield.io.schema.READABLE_SCHEMAS` (schema 1: square boxes of
+    one size). Raises SchemaError when the file is not an mpfield trajectory of such a version, and
     FileNotFoundError when it does not exist.
     """
     path = Path(path)
@@ -478,8 +590,10 @@ def open_trajectory(path) -> Trajectory:
         if fmt != S.TRAJECTORY_FORMAT:
             raise SchemaError(f"{path}: not an mpfield trajectory (format attribute {fmt!r}, "
                               f"expected {S.TRAJECTORY_FORMAT!r})")
-        if ver is None or int(ver) != S.SCHEMA_VERSION:
-            raise SchemaError(f"{path}: schema_version {ver!r}, this mpfield reads {S.SCHEMA_VERSION}")
+        if ver is None or int(ver) not in S.READABLE_SCHEMAS:
+            shown = int(ver) if isinstance(ver, (int, np.integer)) else repr(ver)
+            raise SchemaError(f"{path}: schema_version {shown}, this mpfield reads "
+                              f"{', '.join(map(str, S.READABLE_SCHEMAS))}")
         return Trajectory(f)
     except BaseException:
         f.close()

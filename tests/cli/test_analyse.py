@@ -17,6 +17,7 @@ import pytest
 
 from mpfield.analysis import (d_diff, hexatic, msd, neighbour_changes, power_law_fit, summarise)
 from mpfield.analysis.report import CSV_COLUMNS, N_BOOT, analyse, format_table
+from mpfield.io import schema as S
 from mpfield.io.trajectory import open_trajectory
 from trajhelpers import invoke, synthetic_config, write_synthetic
 
@@ -52,7 +53,7 @@ def test_analyse_prints_table_and_json_equals_api(quick, tmp_path):
     for k in ("alpha", "beta", "beta_stderr_lsq", "beta_stderr_boot"):
         assert s["fit"][k] == ref[k], k
     assert (s["n_cells"], s["n_frames"]) == (ref["n_cells"], ref["n_frames"]) == (16, 11)
-    assert s["schema_version"] == 1
+    assert s["schema_version"] == S.SCHEMA_VERSION
     assert s["config_sha256"] == ref["sha"]
     with open_trajectory(quick) as tr:
         assert s["config_sha256"] == tr.attrs["config_sha256"]   # the writer's hash of the same text

@@ -14,7 +14,12 @@ from mpfield.io import checkpoint as C
 
 
 def state(rng, step=5):
-    return {"phi": rng.random((3, 8, 8)), "origin": rng.integers(-9, 9, (3, 2)),
+    """A state of 3 cells with boxes of different sides in a zero-padded buffer with headroom."""
+    shape = np.array([[8, 8], [12, 8], [8, 16]])
+    phi = np.zeros((3, 20, 18))
+    for i, (sx, sy) in enumerate(shape):
+        phi[i, :sx, :sy] = rng.random((sx, sy))
+    return {"phi": phi, "shape": shape, "origin": rng.integers(-9, 9, (3, 2)),
             "pairs": np.array([[0, 1], [1, 2]]), "omega": rng.normal(size=2), "step": np.int64(step),
             "t": np.float64(step * 0.2), "rng": np.arange(6, dtype=np.uint64)}
 
@@ -26,6 +31,8 @@ def test_round_trip_is_exact(tmp_path, rng):
                            attrs={"cpu_model": "x"})
     assert p == tmp_path / "run.ckpt.h5" and not C.temp_path(out).exists()
     ck = C.read_checkpoint(p)
+    assert sorted(ck.state) == sorted(st)
+    assert ck.state["phi"].shape == (3, 20, 18)            # the buffer as it is, headroom included
     for k, v in st.items():
         assert np.asarray(ck.state[k]).tobytes() == np.asarray(v).tobytes(), k
         assert np.asarray(ck.state[k]).dtype == np.asarray(v).dtype, k
@@ -67,3 +74,27 @@ def test_pause_hook_holds_the_write_in_the_temp_file(tmp_path, rng, monkeypatch)
     assert int(C.latest_checkpoint(out).state["step"]) == 1     # the old one is still in place
     th.join()
     assert int(C.latest_checkpoint(out).state["step"]) == 2
+
+
+def test_schema_1_checkpoint_loads_without_shape(tmp_path, rng):
+    """A checkpoint of schema 1 (square boxes, no shape) loads; its state has no shape, which
+    Simulation.from_state reads as every box the size of its slice."""
+    import h5py
+    from mpfield.io import schema as S
+    out = tmp_path / "run.h5"
+    st = state(rng)
+    st["phi"] = rng.random((3, 8, 8))
+    del st["shape"]
+    with h5py.File(C.checkpoint_path(out), "w") as f:        # the layout schema 1 wrote
+        f.attrs[S.A_FORMAT] = S.CHECKPOINT_FORMAT
+        f.attrs[S.A_SCHEMA] = 1
+        f.attrs[S.A_CONFIG] = ""
+        for k, v in st.items():
+            f.create_dataset(k, data=v)
+    ck = C.latest_checkpoint(out)
+    assert ck is not None and "shape" not in ck.state
+    assert ck.state["phi"].tobytes() == st["phi"].tobytes()
+    with h5py.File(C.checkpoint_path(out), "r+") as f:      # schema 2 needs its shape
+        f.attrs[S.A_SCHEMA] = 2
+    with pytest.raises(SchemaError, match="unreadable"):
+        C.read_checkpoint(C.checkpoint_path(out))

@@ -1,4 +1,5 @@
-"""TrajectoryWriter / open_trajectory: layout, round trip, SWMR reading, schema checks."""
+"""TrajectoryWriter / open_trajectory: layout, round trip, SWMR reading, schema checks, boxes of
+varying shapes (schema 2) and files of schema 1."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from mpfield import SchemaError, open_trajectory
 from mpfield.engine.boxes import to_lattice
 from mpfield.io import schema as S
 from mpfield.io.trajectory import Frame, TrajectoryWriter
+
+from runhelpers import assert_same_datasets, to_schema1
 
 N, B, LX, LY = 3, 8, 20, 16
 
@@ -69,6 +72,7 @@ def check_group(tr, frames):
         assert phi.dtype == np.float32
         np.testing.assert_array_equal(phi, frames[k].phi.astype(np.float32))
         np.testing.assert_array_equal(origin, frames[k].origin)
+        np.testing.assert_array_equal(tr.box_shapes(k), np.full((N, 2), B))
         np.testing.assert_array_equal(tr.fields(k), to_lattice(frames[k].phi.astype(np.float32).astype(float),
                                                                frames[k].origin, LX, LY))
     missing = [k for k in range(len(frames)) if k not in with_fields]
@@ -102,6 +106,8 @@ def test_every_dataset_has_units_and_axes_and_grows_along_frames(tmp_path, rng):
                 assert f[n].maxshape[0] is None and f[n].chunks is not None, n
         assert f["fields/phi"].chunks == (1, N, B, B)
         assert f["fields/phi"].compression == S.COMPRESSION
+        assert f["fields/phi"].maxshape == (None, N, None, None) and f["fields/phi"].fillvalue == 0
+        assert f["fields/phi"].shape == (3, N, B, B) and f["fields/shape"].shape == (3, N, 2)
         expected = {S.group_path(g, d.name) for g in (S.MAIN, S.EQUILIBRATION) for d in S.FRAME_DATASETS}
         assert set(names) == expected | {S.STATUS}
 
@@ -166,3 +172,139 @@ def test_resume_truncates_to_counts(tmp_path, rng):
     with open_trajectory(path) as tr:
         check_group(tr, frames)
         assert tr.attrs[S.A_RESUMED] == "now"
+
+
+# ---- boxes of varying shapes (adaptive boxes, schema 2) ----------------------------------------
+def ragged_frame(rng, k, sides, headroom=3):
+    """A frame whose cells have boxes ``sides`` (N, 2), held in a zero-padded buffer with headroom
+    (as Simulation.boxes() holds them)."""
+    f = frame(rng, k, False)
+    sides = np.asarray(sides, np.int64)
+    mx, my = sides.max(axis=0) + headroom
+    phi = np.zeros((N, mx, my))
+    for i, (sx, sy) in enumerate(sides):
+        phi[i, :sx, :sy] = rng.random((sx, sy)) + 0.1      # no zero inside a window
+    f.phi, f.origin, f.shape = phi, rng.integers(-30, 30, (N, 2)), sides
+    return f
+
+
+SIDES = [[[8, 8], [8, 12], [12, 8]],      # 12 x 12 at most
+         [[8, 8], [8, 8], [8, 8]],        # smaller than the dataset's box axes
+         [[16, 8], [8, 8], [12, 14]],     # grows both box axes (boxes stay below LX x LY)
+         [[8, 12], [12, 12], [8, 8]]]
+
+
+def test_boxes_of_varying_shapes_round_trip(tmp_path, rng):
+    """Each frame's windows come back exactly (float32), zero-padded to the frame's largest sides;
+    the box axes of fields/phi grow to the largest sides stored and earlier frames read 0 there;
+    fields() puts every window on the lattice."""
+    path = tmp_path / "r.h5"
+    frames = [ragged_frame(rng, k, s) for k, s in enumerate(SIDES)]
+    w = TrajectoryWriter.create(path, n_cells=N, box=8, equilibration=False, attrs={**attrs(), S.A_BOX: "auto"})
+    for fr in frames:
+        w.write_frame(fr)
+    w.close()
+    with h5py.File(path, "r") as f:
+        assert f["fields/phi"].shape == (4, N, 16, 14)           # the largest sides over the frames
+        assert f["fields/phi"].chunks == (1, N, 8, 8)
+        np.testing.assert_array_equal(f["fields/shape"][()], SIDES)
+        assert not f["fields/phi"][0, :, 12:, :].any() and not f["fields/phi"][0, :, :, 12:].any()
+    with open_trajectory(path) as tr:
+        assert tr.box_size == "auto" and tr.box_auto and tr.schema_version == S.SCHEMA_VERSION
+        for k, fr in enumerate(frames):
+            phi, origin, shape = tr.box_fields(k)
+            mx, my = np.max(SIDES[k], axis=0)
+            assert phi.shape == (N, mx, my) and phi.dtype == np.float32
+            np.testing.assert_array_equal(phi, fr.phi[:, :mx, :my].astype(np.float32))
+            np.testing.assert_array_equal(shape, SIDES[k])
+            np.testing.assert_array_equal(tr.box_shapes(k), SIDES[k])
+            np.testing.assert_array_equal(origin, fr.origin)
+            p2, o2 = tr.boxes(k)
+            np.testing.assert_array_equal(p2, phi)
+            expect = to_lattice(fr.phi.astype(np.float32).astype(float), fr.origin, LX, LY, fr.shape)
+            np.testing.assert_array_equal(tr.fields(k), expect)
+            assert np.count_nonzero(tr.fields(k)) == sum(sx * sy for sx, sy in SIDES[k])
+        assert "auto, 8..12 x 8..12 sites at frame 3" in tr.describe()
+
+
+def test_writer_refuses_phi_outside_the_windows(tmp_path, rng):
+    w = TrajectoryWriter.create(tmp_path / "r.h5", n_cells=N, box="auto", equilibration=False,
+                                attrs={**attrs(), S.A_BOX: "auto"})
+    fr = ragged_frame(rng, 0, SIDES[0])
+    fr.phi[1, 9, 0] = 1e-3                     # cell 1's box is 8 x 12: row 9 is outside it
+    with pytest.raises(ValueError, match="not 0 outside"):
+        w.write_frame(fr)
+    fr = ragged_frame(rng, 0, SIDES[0])
+    fr.shape = np.array([[8, 8], [8, 99], [12, 8]])
+    with pytest.raises(ValueError, match="do not fit"):
+        w.write_frame(fr)
+    assert w.counts()["fields"] == 0 and w.f["fields/phi"].shape == (0, N, 0, 0)   # nothing written
+    w.close()
+    with open_trajectory(tmp_path / "r.h5") as tr:
+        assert tr.n_frames == 0 and tr.describe_boxes() == "auto (no frame with fields yet)"
+
+
+def test_resume_cuts_the_box_axes_to_the_kept_frames(tmp_path, rng):
+    """Frames written after the checkpoint grew the box axes; the resumed file has the axes of the
+    kept frames, so it ends equal, dataset by dataset, to a file that never held the dropped frames."""
+    frames = [ragged_frame(rng, k, s) for k, s in enumerate(SIDES)]
+    dropped = ragged_frame(rng, 2, [[18, 8], [8, 8], [8, 15]])
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    for path in (a, b):
+        w = TrajectoryWriter.create(path, n_cells=N, box=8, equilibration=False, attrs=attrs())
+        for fr in frames[:2]:
+            w.write_frame(fr)
+        counts = w.counts()
+        if path == a:
+            w.write_frame(dropped)              # the killed run got further
+            assert w.f["fields/phi"].shape[2:] == (18, 15)
+        w.close()
+        w = TrajectoryWriter.resume(path, counts)
+        with h5py.File(path, "r", swmr=True) as f:
+            assert f["fields/phi"].shape == (2, N, 12, 12) and f["fields/phi"].chunks == (1, N, 8, 8)
+        for fr in frames[2:]:
+            w.write_frame(fr)
+        w.close()
+    assert_same_datasets(a, b)
+    with open_trajectory(a) as tr:
+        np.testing.assert_array_equal(tr.box_shapes(3), SIDES[3])
+
+
+# ---- schema 1 ------------------------------------------------------------------------------------
+def test_schema_1_files_still_open(tmp_path, rng):
+    """A file in schema 1's layout (no fields/shape, phi (K, N, B, B) with fixed box axes) reads
+    the same as the schema 2 file it came from, every box B x B."""
+    new, old = tmp_path / "new.h5", tmp_path / "old.h5"
+    frames, eq = write(new, rng)
+    to_schema1(new, old)
+    with h5py.File(old, "r") as f:
+        assert "fields/shape" not in f and f["fields/phi"].maxshape == (None, N, B, B)
+        assert f.attrs[S.A_SCHEMA] == 1
+    with open_trajectory(old) as tr:
+        assert tr.schema_version == 1 and tr.box_size == B and not tr.box_auto
+        check_group(tr, frames)
+        check_group(tr.equilibration, eq)
+        assert f"boxes:       fixed {B} x {B}" in tr.describe()
+    # resuming a schema 1 file rebuilds it in schema 2 with its frames' shapes B x B
+    w = TrajectoryWriter.resume(old, {"frames": 5, "pairs": int(sum(len(f.pairs) for f in frames[:5])),
+                                      "pins": int(sum(len(f.pin_pairs) for f in frames[:5])), "fields": 2,
+                                      "equilibration/frames": 2, "equilibration/pairs": sum(len(f.pairs) for f in eq),
+                                      "equilibration/pins": sum(len(f.pin_pairs) for f in eq),
+                                      "equilibration/fields": 2})
+    for fr in frames[5:]:
+        w.write_frame(fr)
+    w.set_status(S.STATUS_COMPLETE)
+    w.close()
+    assert_same_datasets(old, new)
+    with open_trajectory(old) as tr:
+        assert tr.schema_version == S.SCHEMA_VERSION
+
+
+@pytest.mark.parametrize("version", [0, S.SCHEMA_VERSION + 1])
+def test_unknown_schema_versions_are_refused(tmp_path, rng, version):
+    path = tmp_path / "t.h5"
+    write(path, rng, n=2)
+    with h5py.File(path, "r+") as f:
+        f.attrs[S.A_SCHEMA] = version
+    with pytest.raises(SchemaError, match=f"schema_version {version}.*reads 1, 2"):
+        open_trajectory(path)
