@@ -181,7 +181,7 @@ class BoxParams:
     max: int | None = _f(None, "sites", "auto: largest box side (default: as large as the domain allows)")
     step: int = _f(4, "sites", "auto: a side moves in or out by this many sites")
     grow: float = _f(2e-4, "-", "auto: a side whose border row has phi above this moves out by step")
-    shrink: float = _f(2e-5, "-", "auto: a side whose step + 1 outer rows have |phi| at most this moves in by step")
+    shrink: float = _f(2e-5, "-", "auto: a side whose step + 1 outer rows have abs(phi) at most this moves in by step")
 
     def __post_init__(self):
         if isinstance(self.size, str):
