@@ -180,8 +180,8 @@ class BoxParams:
     min: int = _f(16, "sites", "auto: smallest box side")
     max: int | None = _f(None, "sites", "auto: largest box side (default: as large as the domain allows)")
     step: int = _f(4, "sites", "auto: a side moves in or out by this many sites")
-    grow: float = _f(2e-4, "-", "auto: a side whose border row has phi above this moves out by step")
-    shrink: float = _f(2e-5, "-", "auto: a side whose step + 1 outer rows have abs(phi) at most this moves in by step")
+    grow: float | None = _f(None, "-", "auto: a side whose border row has phi above this moves out by step (default leak / 5)")
+    shrink: float | None = _f(None, "-", "auto: a side whose step + 1 outer rows have abs(phi) at most this moves in by step (default leak / 50)")
 
     def __post_init__(self):
         if isinstance(self.size, str):
@@ -197,9 +197,14 @@ class BoxParams:
             _fail("box", "min", self.min, f"must be at least 8 and at least 2 box.step = {2 * self.step}")
         if self.max is not None and self.max < self.min:
             _fail("box", "max", self.max, f"must be at least box.min = {self.min}")
-        if not 0 < self.grow < self.leak:
+        # the thresholds follow box.leak unless given; they matter (and are checked) for auto boxes only
+        if self.grow is None:
+            object.__setattr__(self, "grow", self.leak / 5)
+        if self.shrink is None:
+            object.__setattr__(self, "shrink", self.leak / 50)
+        if self.auto and not 0 < self.grow < self.leak:
             _fail("box", "grow", self.grow, f"must lie in (0, box.leak = {self.leak:g})")
-        if not 0 < self.shrink < self.grow:
+        if self.auto and not 0 < self.shrink < self.grow:
             _fail("box", "shrink", self.shrink, f"must lie in (0, box.grow = {self.grow:g})")
 
     @property
@@ -389,10 +394,14 @@ class Config:
                 _fail("box", "min", bx.min, f"too large for the domain {d.Lx} x {d.Ly}: the largest box it allows "
                       f"is {lim[0]} x {lim[1]} (a box must be smaller than the period and, with the adhesion "
                       f"halo {halo}, at most twice it)")
-            if bx.max is not None and bx.max > max(lim):
-                _fail("box", "max", bx.max, f"too large for the domain {d.Lx} x {d.Ly}: at most {max(lim)}")
+            dom = self.domain_box_limits
+            if bx.max is not None and bx.max > max(dom):
+                _fail("box", "max", bx.max, f"too large for the domain {d.Lx} x {d.Ly}: at most {max(dom)}")
             side = self.initial_box_side
             if side > min(lim):
+                if bx.max is not None and min(lim) < min(dom):
+                    _fail("box", "max", bx.max, f"too small: the initial disc (cells.init_radius = {r0:g}) needs a "
+                          f"{side}-site box")
                 _fail("cells", "init_radius", r0, f"too large: the initial disc needs a {side}-site box, the domain "
                       f"allows {min(lim)}")
         else:
@@ -458,6 +467,8 @@ class Config:
                     v = [{"cells": list(p.cells), "omega": p.omega, "start": p.start, "end": p.end} for p in v]
                 if table == "output" and key == "path" and not include_output_path:
                     continue
+                if table == "box" and (key, v) in (("grow", sec.leak / 5), ("shrink", sec.leak / 50)):
+                    continue      # the default that follows box.leak: left out, so it follows a changed leak
                 if v is None:
                     continue
                 d[key] = v
@@ -482,18 +493,27 @@ class Config:
         """Halo width 2n+1 of the adhesion stencil S^n L S^n (MODEL §3)."""
         return 2 * self.adhesion.n_smooth + 1
 
-    @property
-    def box_limits(self) -> tuple[int, int]:
-        """Largest box side per axis (x, y): box.max if given, else what the domain allows (a side
-        below the period L and, with the adhesion halo, at most 2 L), on the grid min + k step."""
+    def _grid_limits(self, cap: int | None) -> tuple[int, int]:
         bx, d, h = self.box, self.domain, self.halo
         out = []
         for L in (d.Lx, d.Ly):
             top = min(L - 1, 2 * L - 2 * h)
-            if bx.max is not None:
-                top = min(top, bx.max)
+            if cap is not None:
+                top = min(top, cap)
             out.append(bx.min + max(0, (top - bx.min)) // bx.step * bx.step if top >= bx.min else top)
         return out[0], out[1]
+
+    @property
+    def domain_box_limits(self) -> tuple[int, int]:
+        """Largest box side per axis (x, y) the domain allows: below the period L and, with the
+        adhesion halo, at most 2 L, on the grid box.min + k box.step."""
+        return self._grid_limits(None)
+
+    @property
+    def box_limits(self) -> tuple[int, int]:
+        """Largest box side per axis (x, y): :attr:`domain_box_limits`, capped by box.max (rounded
+        down to the grid box.min + k box.step) when given."""
+        return self._grid_limits(self.box.max)
 
     @property
     def initial_box_side(self) -> int:
@@ -504,7 +524,10 @@ class Config:
         if not bx.auto:
             return bx.size
         r0, lam = self.cells.init_radius, self.model.lam
-        # phi(r) <= shrink  <=>  r >= r0 + lam atanh(1 - 2 shrink); border row at distance side/2 - 1
+        # phi(r) <= shrink  <=>  r >= r0 + lam atanh(1 - 2 shrink); the border row is about side/2 - 1
+        # from the centre (side/2 - 3/2 at worst, as origin_for_centre rounds: then the border holds
+        # slightly more than shrink, e.g. 1.7e-5 against 2e-5 for R = 8, r0 = 4 -- the box then just
+        # does not shrink at once)
         r = r0 + lam * math.atanh(1.0 - 2.0 * bx.shrink)
         need = 2 * math.ceil(r + 1)
         k = max(0, math.ceil((need - bx.min) / bx.step))

@@ -111,3 +111,13 @@ def test_box_size_is_auto_by_default_and_an_integer_keeps_a_fixed_box():
     lim = Config.from_dict({"domain": {"Lx": 60, "Ly": 52}}).box_limits
     assert lim == (56, 48)                                     # min 16 + k 4, below the period
     assert Config.from_dict({"domain": {"Lx": 60, "Ly": 52}, "box": {"max": 40}}).box_limits == (40, 40)
+
+
+def test_box_thresholds_follow_the_leak_and_matter_only_for_auto_boxes():
+    assert Config.from_dict({"box": {"size": 40, "leak": 1e-4}}).box.leak == 1e-4   # fixed: grow/shrink unused
+    b = Config.from_dict({"box": {"leak": 1e-4}}).box
+    assert (b.grow, b.shrink) == (1e-4 / 5, 1e-4 / 50)
+    assert Config.from_dict({}).replace({"box.leak": 1e-4}).box.grow == 1e-4 / 5       # follows a changed leak
+    assert Config.from_dict({"box": {"max": 50}}).box_limits == (48, 48)              # rounded down to the grid
+    with pytest.raises(ConfigError, match=r"\[box\] max = 24 .*initial disc"):
+        Config.from_dict({"box": {"max": 24}})

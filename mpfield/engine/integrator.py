@@ -163,11 +163,17 @@ class Stepper:
             side = SIDES[int(diag[i, K.D_EDGE_SIDE])]
             sx, sy = int(st.shape[i, 0]), int(st.shape[i, 1])
             if self.cfg.box.auto:
-                lim = self.cfg.box_limits[0 if side in ("-x", "+x") else 1]
-                hint = (f"its {sx} x {sy} box cannot grow past box.max = {lim} along {side[1]}; "
-                        "raise box.max (or the domain)" if self.cfg.box.max is not None else
-                        f"its {sx} x {sy} box cannot grow past {lim} along {side[1]}, the most the "
-                        "domain allows")
+                ax = 0 if side in ("-x", "+x") else 1
+                lim = self.cfg.box_limits[ax]
+                size = (sx, sy)[ax]
+                if size + self.cfg.box.step <= lim:
+                    hint = (f"both sides of its {sx} x {sy} box along {side[1]} passed box.grow and only one "
+                            f"step fits below the largest side {lim}")
+                elif self.cfg.box.max is not None and lim < self.cfg.domain_box_limits[ax]:
+                    hint = f"its {sx} x {sy} box cannot grow past box.max = {self.cfg.box.max} along {side[1]}; raise box.max"
+                else:
+                    hint = (f"its {sx} x {sy} box cannot grow past {lim} along {side[1]}, the most the "
+                            "domain allows")
             else:
                 B = sx
                 hint = f"the cell outgrew its {B} x {B} box; use box.size = 'auto' or box.size = {B + max(8, B // 4)}"

@@ -84,6 +84,12 @@ class Simulation:
             shape = np.tile(np.array(phi.shape[1:], np.int64), (n, 1))
         if np.any(shape < 1) or np.any(shape[:, 0] > phi.shape[1]) or np.any(shape[:, 1] > phi.shape[2]):
             raise ConfigError(f"state box shapes do not fit its phi buffer {phi.shape[1:]}")
+        if config.box.auto and np.any(shape > np.array(config.box_limits)):
+            raise ConfigError(f"state boxes ({_describe(shape)}) are larger than the config allows "
+                              f"({config.box_limits[0]} x {config.box_limits[1]}, box.max and the domain)")
+        for i, (sx, sy) in enumerate(shape):
+            if np.any(phi[i, sx:, :]) or np.any(phi[i, :, sy:]):
+                raise ConfigError(f"state phi of cell {i} is not 0 outside its {sx} x {sy} box")
         if not config.box.auto and np.any(shape != config.box.size):
             raise ConfigError(f"state boxes are {_describe(shape)}, box.size = {config.box.size} needs every "
                               f"box {config.box.size} x {config.box.size} (use [init] from to change box mode)")
@@ -182,7 +188,8 @@ class Simulation:
             i = int(np.argmax(cut))
             raise ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {shape[i, 0]} x "
                              f"{shape[i, 1]} box (more than box.leak = {bx.leak:g}); "
-                             + ("raise box.max" if bx.auto else "use a larger box.size or box.size = 'auto'"))
+                             + (("raise box.max" if bx.max is not None else "the domain allows no larger box")
+                                if bx.auto else "use a larger box.size or box.size = 'auto'"))
         self._state.phi = np.ascontiguousarray(boxes.from_lattice(phi, origin, shape))
         self._state.origin = origin
         self._state.shape = shape

@@ -583,7 +583,8 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     A side whose border row has phi > grow moves out by step (new sites 0) unless the box would pass
     its max; a side whose step + 1 outermost rows all have |phi| <= shrink moves in by step (dropping
     only such values) unless the box would fall below min (then the side with the smaller band goes
-    first; ties: the lower side). ``plan[i] = (d-x, d+x, d-y, d+y)``: sites added (> 0) or removed
+    first; ties: the lower side). A box at its largest size that must grow on one side moves by step
+    instead when the other side's step outermost rows hold at most grow (they are dropped). ``plan[i] = (d-x, d+x, d-y, d+y)``: sites added (> 0) or removed
     (< 0) on each side. ``diag[i]`` gets the statistics of the box before the move, with D_EDGE the
     largest border value over the sides that do not grow (what the leak check judges).
     Returns the largest new (sx, sy) over the cells (to size the buffer).
@@ -624,12 +625,28 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
                         g_lo = False
                     else:
                         g_hi = False
+                # at the largest size a box that must grow on one side moves instead, by dropping the
+                # step outermost rows of the other side when they hold at most box.grow
+                t_lo = False
+                t_hi = False
+                if g_lo and not g_hi and s2 + step > smax and not k_hi:
+                    t_lo = _side_max(phi, shape, i, hi, step, True) <= grow
+                if g_hi and not g_lo and s2 + step > smax and not k_lo:
+                    t_hi = _side_max(phi, shape, i, lo, step, True) <= grow
                 if g_lo and s2 + step > smax:
                     g_lo = False
                 if g_hi and s2 + step > smax:
                     g_hi = False
                 d_lo = step * (int(g_lo) - int(k_lo))
                 d_hi = step * (int(g_hi) - int(k_hi))
+                if t_lo:
+                    d_lo = step
+                    d_hi = -step
+                    g_lo = True
+                if t_hi:
+                    d_lo = -step
+                    d_hi = step
+                    g_hi = True
                 if not g_lo and b_lo > edge:
                     edge = b_lo
                     eside = lo
