@@ -130,6 +130,11 @@ class Stepper:
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside
         [0.05, 3] pi R^2, or phi above box.leak on a box border (MODEL §5)."""
+        lo, hi = diag[:, K.D_MIN].min(), diag[:, K.D_MAX].max()
+        ar_lo, ar_hi = diag[:, K.D_AREA].min(), diag[:, K.D_AREA].max()
+        if (diag[:, K.D_BAD].max() == 0 and lo >= -0.5 and hi <= 1.5 and ar_lo >= 0.05 * self.area0
+                and ar_hi <= 3.0 * self.area0 and diag[:, K.D_EDGE].max() <= self.cfg.box.leak):
+            return                    # the common case: every check passes (NaN fails every comparison)
         step = st.step
         t = self.time_of(step)
         where = f"step {step} (t = {t:.6g})"

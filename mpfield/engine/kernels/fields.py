@@ -115,22 +115,30 @@ def scatter_squares(phi, origin, shape, out):
     """
     n = phi.shape[0]
     Lx, Ly = out.shape
+    ox = np.empty(n, np.int64)
+    oy = np.empty(n, np.int64)
+    for i in range(n):               # the wrapped origins once, not a modulo per row and cell
+        ox[i] = origin[i, 0] % Lx
+        oy[i] = origin[i, 1] % Ly
     for x in prange(Lx):
-        for y in range(Ly):
-            out[x, y] = 0.0
+        row = out[x]
+        row[:] = 0.0
         for i in range(n):
-            a = (x - origin[i, 0]) % Lx
+            a = x - ox[i]
+            if a < 0:
+                a += Lx
             if a >= shape[i, 0]:
                 continue
             sy = shape[i, 1]
-            oy = origin[i, 1] % Ly
-            n1 = min(sy, Ly - oy)
+            o = oy[i]
+            f = phi[i, a]
+            n1 = min(sy, Ly - o)
             for b in range(n1):
-                q = phi[i, a, b]
-                out[x, oy + b] += q * q
+                q = f[b]
+                row[o + b] += q * q
             for b in range(n1, sy):
-                q = phi[i, a, b]
-                out[x, b - n1] += q * q
+                q = f[b]
+                row[b - n1] += q * q
 
 
 @njit(cache=True)
