@@ -52,7 +52,7 @@ def to_lattice(phi: np.ndarray, origin: np.ndarray, Lx: int, Ly: int, shape=None
     """
     n, Mx, My = phi.shape
     if shape is None:
-        shape = uniform_shape(n, 0) + np.array([Mx, My])
+        shape = np.tile(np.array([Mx, My], np.int64), (n, 1))
     out = np.zeros((n, Lx, Ly))
     for i in range(n):
         sx, sy = int(shape[i, 0]), int(shape[i, 1])

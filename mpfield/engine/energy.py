@@ -59,10 +59,7 @@ class Workspace:
         self.pad = np.zeros((n, Mx + 2, My + 2))
         self.mu = np.zeros((n, Mx, My))
         self.dims = (Mx, My)
-
-    @property
-    def arrays(self) -> K.Work:
-        return K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu)
+        self.arrays = K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu)
 
 
 def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
