@@ -20,7 +20,7 @@ from typing import Any, Mapping
 from .errors import ConfigError
 
 ADHESION_FORMS = ("regularised", "squared", "linear")
-VELOCITY_MODES = ("local", "cell")
+VELOCITY_MODES = ("local", "cell", "pressure")
 
 
 def _f(default, unit: str, doc: str, key: str | None = None):
@@ -82,7 +82,7 @@ class ModelParams:
     xi: float = _f(3.0, "energy time / site^2", "friction coefficient xi")
     J0: float = _f(0.01, "1 / (energy time)", "relaxation rate J0")
     D_phi: float = _f(0.0, "1 / sqrt(time)", "amplitude of the interface-localised field noise")
-    velocity: str = _f("local", "-", "velocity reading: 'local' (v = mu grad phi / xi) or 'cell' (rigid)")
+    velocity: str = _f("local", "-", "velocity reading: 'local' (v = mu grad phi / xi), 'cell' (rigid, own mu) or 'pressure' (rigid, interaction pressure of all cells; celadro's)")
 
     def __post_init__(self):
         for k in ("gamma", "lam", "xi", "J0"):

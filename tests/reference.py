@@ -118,15 +118,38 @@ class RefModel:
         mu -= 2.0 * lam * du * smooth(lap(smooth(Yf, self.n)), self.n)
         return mu
 
+    def interaction_mu(self, phi, W):
+        """mu^int: the repulsion and adhesion parts of mu (MODEL §3, "pressure")."""
+        lam = self.lam
+        s2 = phi ** 2
+        mi = (4.0 * self.kappa / lam) * phi * (s2.sum(axis=0)[None] - s2)
+        u, du = b_and_db(phi, self.form, self.cap)
+        Yf = np.einsum("ij,jxy->ixy", W, u)
+        return mi - 2.0 * lam * du * smooth(lap(smooth(Yf, self.n)), self.n)
+
+    def pressure(self, phi, W):
+        """P(x) = sum_m phi_m mu_m^int on the lattice."""
+        return np.sum(phi * self.interaction_mu(phi, W), axis=0)
+
+    def cell_velocities(self, phi, W):
+        """(N, 2) rigid velocities of the "cell" or "pressure" reading (MODEL §3)."""
+        gx, gy = central(phi, X), central(phi, Y)
+        if self.velocity == "pressure":
+            f = self.pressure(phi, W)[None]
+        elif self.velocity == "cell":
+            f = self.chemical_potential(phi, W)
+        else:
+            raise ValueError("the local reading has no velocity per cell")
+        return np.stack([np.sum(f * gx, axis=(1, 2)), np.sum(f * gy, axis=(1, 2))], axis=1) / self.xi
+
     def rhs(self, phi, W):
         mu = self.chemical_potential(phi, W)
         gx, gy = central(phi, X), central(phi, Y)
         if self.velocity == "local":
             adv = mu * (gx * gx + gy * gy) / self.xi
         else:
-            vx = np.sum(mu * gx, axis=(1, 2)) / self.xi
-            vy = np.sum(mu * gy, axis=(1, 2)) / self.xi
-            adv = vx[:, None, None] * gx + vy[:, None, None] * gy
+            v = self.cell_velocities(phi, W)
+            adv = v[:, 0, None, None] * gx + v[:, 1, None, None] * gy
         return -self.J0 * mu - adv
 
     # -- §4 ---------------------------------------------------------------------------------------

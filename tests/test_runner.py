@@ -382,6 +382,25 @@ def test_resume_with_a_resized_buffer_is_bitwise(auto_run, tmp_path):
     assert_same_datasets(out, ref)
 
 
+def test_resume_with_the_pressure_reading_is_bitwise(tmp_path):
+    """model.velocity = "pressure" (MODEL §3) with OU adhesion and resizing boxes: stopped between two
+    steps and resumed, the file equals the uninterrupted run's; and `[init] from` takes its fields."""
+    cfg = Config.from_dict(auto(model={"J0": 0.05, "velocity": "pressure"}))
+    ref = tmp_path / "ref.h5"
+    runner.run(cfg, ref)
+    out = tmp_path / "a.h5"
+    with pytest.raises(runner.RunInterrupted):
+        runner.run(cfg, out, on_progress=interrupt_at(AUTO_FIRST_RESIZE + 10))
+    assert 0 < int(C.latest_checkpoint(out).state["step"]) < cfg.time.n_total
+    runner.run(cfg, out, resume=True)
+    assert_same_datasets(out, ref)
+    with open_trajectory(ref) as tr:
+        assert not np.array_equal(tr.box_shapes(0), tr.box_shapes(-1))      # the boxes resized
+    d = auto(model={"J0": 0.05, "velocity": "local"}, init={"from": str(ref)})
+    res = runner.run(Config.from_dict(d), tmp_path / "b.h5")
+    assert res.status == "complete"
+
+
 def _check_fitted(cfg, state, source_lattice):
     """Adaptive boxes fitted to the fields: sides on the box.min + k box.step grid, within the
     limits; the border rows of a side below its limit at most box.shrink (at the limit: box.leak);

@@ -42,6 +42,8 @@ class Workspace:
         self.n_cells, self.halo = n_cells, halo
         self.area = np.zeros(n_cells)
         self.sum2 = np.zeros((Lx, Ly))
+        self.press = np.zeros((Lx, Ly))
+        self.vel = np.zeros((n_cells, 2))
         self.terms = np.zeros((n_cells, 4))
         self.dims = (0, 0)
         self.fit(Mx, My)
@@ -58,8 +60,10 @@ class Workspace:
         self.T = np.zeros((n, Mx + 2 * h, My + 2 * h))
         self.pad = np.zeros((n, Mx + 2, My + 2))
         self.mu = np.zeros((n, Mx, My))
+        self.pm = np.zeros((n, Mx, My))
         self.dims = (Mx, My)
-        self.arrays = K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu)
+        self.arrays = K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu,
+                             self.pm, self.press, self.vel)
 
 
 def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
@@ -72,7 +76,7 @@ def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
 def _prepare(phi, origin, shape, params, work):
     work.fit(phi.shape[1], phi.shape[2])
     fields.prepare(phi, shape, params, work.u, work.area)
-    fields.scatter_squares(phi, origin, shape, work.sum2)
+    fields.scatter_sum(phi, origin, shape, True, work.sum2)
 
 
 def chemical_potential(phi, origin, shape, pedges, params, work: Workspace) -> np.ndarray:
@@ -101,7 +105,15 @@ def free_energy(phi, origin, shape, pedges, params, work: Workspace) -> dict[str
 
 
 def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray) -> np.ndarray:
-    """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, Mx, My) (MODEL §3), on each window."""
+    """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, Mx, My) (MODEL §3), on each window.
+
+    The rigid velocities of the "cell" and "pressure" readings are left in ``work.vel``.
+    """
     _prepare(phi, origin, shape, params, work)
-    fields.rhs(phi, origin, shape, pedges, params, work.arrays, out)
+    if params.velocity == K.VELOCITY_CODES["pressure"]:
+        fields.interaction_terms(phi, origin, shape, pedges, params, work.arrays)
+        fields.scatter_sum(work.pm, origin, shape, False, work.press)
+        fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)
+    else:
+        fields.rhs(phi, origin, shape, pedges, params, work.arrays, out)
     return out

@@ -250,3 +250,27 @@ class Simulation:
         mu = energy.chemical_potential(s.phi, s.origin, s.shape, pedges, st.params, st.work)
         d = self.config.domain
         return boxes.to_lattice(mu, s.origin, d.Lx, d.Ly, s.shape)
+
+    def cell_velocities(self) -> np.ndarray:
+        """(n_cells, 2) float64 [sites / time]: the rigid velocity v_i of the "cell" or "pressure"
+        reading on the current state (MODEL §3); the "local" reading has a velocity field, not one
+        per cell, and raises ValueError."""
+        if self.config.model.velocity == "local":
+            raise ValueError("cell_velocities: model.velocity = 'local' has a velocity field "
+                             "v_i(x) = mu_i grad phi_i / xi, not one velocity per cell")
+        self._rhs()
+        return self._stepper.work.vel.copy()
+
+    def interaction_pressure(self) -> np.ndarray:
+        """(Lx, Ly) float64: P(x) = sum_m phi_m mu_m^int of the current state (MODEL §3, "pressure")."""
+        if self.config.model.velocity != "pressure":
+            raise ValueError("interaction_pressure: only for model.velocity = 'pressure'")
+        self._rhs()
+        return self._stepper.work.press.copy()
+
+    def _rhs(self) -> np.ndarray:
+        _, pedges = self._interaction()
+        st, s = self._stepper, self._state
+        st.fit(s.phi.shape[1], s.phi.shape[2])
+        out = np.zeros_like(s.phi)
+        return energy.rhs(s.phi, s.origin, s.shape, pedges, st.params, st.work, out)

@@ -46,7 +46,7 @@ def _engine_vs_reference(B, velocity, nsteps=100):
     return np.max(np.abs(sim.fields() - phi)), pairs
 
 
-@pytest.mark.parametrize("velocity", ["local", "cell"])
+@pytest.mark.parametrize("velocity", ["local", "cell", "pressure"])
 def test_box_engine_matches_full_lattice_reference(velocity):
     res = {}
     for B in (32, 40, 48):

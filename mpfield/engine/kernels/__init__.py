@@ -34,12 +34,15 @@ Work = namedtuple("Work", [
     "pad",    # (n, Mx + 2, My + 2) phi_i with a zero ring round its window
     "sum2",   # (Lx, Ly) sum_j phi_j^2 on the lattice
     "mu",     # (n, Mx, My) chemical potential
+    "pm",     # (n, Mx, My) phi_i mu_i^int ("pressure" reading)
+    "press",  # (Lx, Ly) interaction pressure P = sum_m phi_m mu_m^int on the lattice ("pressure")
+    "vel",    # (n, 2) rigid cell velocities of the last RHS ("cell" and "pressure")
 ])
 
 Partners = namedtuple("Partners", ["start", "nbr", "omega", "xp", "nxp", "yp", "nyp"])
 
 FORM_CODES = {"regularised": 0, "squared": 1, "linear": 2}
-VELOCITY_CODES = {"local": 0, "cell": 1}
+VELOCITY_CODES = {"local": 0, "cell": 1, "pressure": 2}
 
 # Maximum number of periodic pieces of one box interval against another (boxes up to 2 L).
 MAX_PIECES = 4

@@ -107,13 +107,14 @@ def prepare(phi, shape, params, u, area):
 
 
 @njit(cache=True, parallel=True)
-def scatter_squares(phi, origin, shape, out):
-    """out(x) = sum_j phi_j(x)^2 on the full lattice ``out`` (Lx, Ly), cells added in index order.
+def scatter_sum(f, origin, shape, square, out):
+    """out(x) = sum_j f_j(x) (or f_j(x)^2 when ``square``) on the full lattice ``out`` (Lx, Ly),
+    cells added in index order: the lattice sum of phi^2, and the interaction pressure P.
 
     Parallel over lattice rows x: each row is written by one thread only, so the sum order (cell
     order) does not depend on the number of threads.
     """
-    n = phi.shape[0]
+    n = f.shape[0]
     Lx, Ly = out.shape
     ox = np.empty(n, np.int64)
     oy = np.empty(n, np.int64)
@@ -131,14 +132,20 @@ def scatter_squares(phi, origin, shape, out):
                 continue
             sy = shape[i, 1]
             o = oy[i]
-            f = phi[i, a]
+            fr = f[i, a]
             n1 = min(sy, Ly - o)
-            for b in range(n1):
-                q = f[b]
-                row[o + b] += q * q
-            for b in range(n1, sy):
-                q = f[b]
-                row[b - n1] += q * q
+            if square:
+                for b in range(n1):
+                    q = fr[b]
+                    row[o + b] += q * q
+                for b in range(n1, sy):
+                    q = fr[b]
+                    row[b - n1] += q * q
+            else:
+                for b in range(n1):
+                    row[o + b] += fr[b]
+                for b in range(n1, sy):
+                    row[b - n1] += fr[b]
 
 
 @njit(cache=True)
@@ -274,14 +281,16 @@ def rhs(phi, origin, shape, pe, params, work, out):
     pe : Partners, the interaction edges with omega_ij (0: not an adhesion partner; see
         ``boxmaps.interaction_edges``).
     params : Params.  work : Work, with ``u``, ``area`` (:func:`prepare`) and ``sum2``
-        (:func:`scatter_squares`) filled for this ``phi``.
+        (:func:`scatter_sum` of the squares) filled for this ``phi``.
+    Readings "local" (0) and "cell" (1); "pressure" is :func:`interaction_terms` + :func:`scatter_sum`
+    + :func:`pressure_rhs`. The "cell" velocities go to ``work.vel``.
     out : (n_cells, Mx, My) float64, written on each window.
     """
     n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
     cell_mode = params.velocity == 1
-    pad, mu = work.pad, work.mu
+    pad, mu, vel = work.pad, work.mu, work.vel
     for i in prange(n):
         sx, sy = shape[i, 0], shape[i, 1]
         need_y = _interactions(i, phi, origin, shape, pe, params, work)
@@ -297,6 +306,8 @@ def rhs(phi, origin, shape, pe, params, work, out):
                     vy += m_i[a, b] * gy
             vx *= inv_xi
             vy *= inv_xi
+            vel[i, 0] = vx
+            vel[i, 1] = vy
             for a in range(sx):
                 for b in range(sy):
                     gx, gy = _grad_at(pd, a + 1, b + 1)
@@ -307,6 +318,96 @@ def rhs(phi, origin, shape, pe, params, work, out):
                     gx, gy = _grad_at(pd, a + 1, b + 1)
                     m = m_i[a, b]
                     o_i[a, b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+
+
+@njit(cache=True, parallel=True)
+def interaction_terms(phi, origin, shape, pe, params, work):
+    """mu_i into ``work.mu`` and phi_i mu_i^int into ``work.pm`` on every box (MODEL §3, "pressure").
+
+    mu^int is the interaction part of mu: (4 kappa/lam) phi_i sum_{j != i} phi_j^2
+    - 2 lam b'(phi_i) S^n L S^n Y_i (the Cahn-Hilliard and area terms excluded; the squared and
+    linear forms through their b and n). Arguments as in :func:`rhs`.
+    """
+    n = phi.shape[0]
+    c_rep = 4.0 * params.kappa / params.lam
+    c_adh = 2.0 * params.lam
+    form = params.form
+    c = params.cap
+    h = params.halo
+    for i in prange(n):
+        need_y = _interactions(i, phi, origin, shape, pe, params, work)
+        _mu_cell(i, shape, params, work, need_y)
+        sx, sy = shape[i, 0], shape[i, 1]
+        pad, P2, T, pm = work.pad[i], work.P2[i], work.T[i], work.pm[i]
+        for a in range(sx):
+            for b in range(sy):
+                p = pad[a + 1, b + 1]
+                pm[a, b] = p * c_rep * p * P2[a, b]
+        if need_y:
+            for a in range(sx):
+                for b in range(sy):
+                    p = pad[a + 1, b + 1]
+                    pm[a, b] -= p * c_adh * adhesion_db(p, form, c) * T[a + h, b + h]
+
+
+@njit(cache=True)
+def _pressure_velocity(i, origin, shape, P, pd):
+    """xi v_i = sum_x P(x) grad phi_i(x) over box i and the ring of sites just outside it (there
+    grad phi_i is -/+ phi_i(border)/2 along the normal, 0 along the border), in a fixed order.
+    pd : phi_i with a zero ring (``work.pad[i]``); P : (Lx, Ly) lattice pressure."""
+    Lx, Ly = P.shape
+    sx, sy = shape[i, 0], shape[i, 1]
+    vx = 0.0
+    vy = 0.0
+    if sx == 0 or sy == 0:
+        return vx, vy
+    ox = origin[i, 0] % Lx
+    oy = origin[i, 1] % Ly
+    xm = (ox - 1) % Lx
+    xp = (ox + sx) % Lx
+    for b in range(sy):
+        y = (oy + b) % Ly
+        vx += P[xm, y] * (0.5 * pd[1, b + 1]) - P[xp, y] * (0.5 * pd[sx, b + 1])
+    ym = (oy - 1) % Ly
+    yp = (oy + sy) % Ly
+    for a in range(sx):
+        x = (ox + a) % Lx
+        vy += P[x, ym] * (0.5 * pd[a + 1, 1]) - P[x, yp] * (0.5 * pd[a + 1, sy])
+    n1 = min(sy, Ly - oy)
+    for a in range(sx):
+        row = P[(ox + a) % Lx]
+        for b in range(sy):
+            q = row[oy + b] if b < n1 else row[b - n1]
+            gx, gy = _grad_at(pd, a + 1, b + 1)
+            vx += q * gx
+            vy += q * gy
+    return vx, vy
+
+
+@njit(cache=True, parallel=True)
+def pressure_rhs(phi, origin, shape, params, work, out):
+    """RHS = -J0 mu_i - v_i . grad phi_i with the rigid "pressure" velocity (MODEL §3)
+
+        v_i = (1/xi) sum_x P(x) grad phi_i(x),   P = ``work.press`` (:func:`scatter_sum` of ``work.pm``)
+
+    (:func:`_pressure_velocity`). ``work.mu`` and ``work.pad`` from :func:`interaction_terms`; the
+    velocities go to ``work.vel``.
+    """
+    n = phi.shape[0]
+    J0v = params.J0
+    inv_xi = 1.0 / params.xi
+    P, vel = work.press, work.vel
+    for i in prange(n):
+        pd, m_i, o_i = work.pad[i], work.mu[i], out[i]
+        wx, wy = _pressure_velocity(i, origin, shape, P, pd)
+        vx = wx * inv_xi
+        vy = wy * inv_xi
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        for a in range(shape[i, 0]):
+            for b in range(shape[i, 1]):
+                gx, gy = _grad_at(pd, a + 1, b + 1)
+                o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
 
 
 @njit(cache=True, parallel=True)
