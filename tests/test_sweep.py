@@ -191,8 +191,10 @@ def test_local_end_to_end(local_sweep):
     keys, rows = sweep.read_manifest(local_sweep)
     assert [r.status for r in rows] == ["complete"] * 4
     s = (local_sweep / "summary.csv").read_text().splitlines()
-    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides,source"
+    assert s[0] == ("id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,shape_index,"
+                    "shape_frac_above,overrides,source")
     assert len(s) == 5
+    assert all(line.split(",")[8:10] == ["nan", "nan"] for line in s[1:])     # small_sweep stores no fields
     for r in rows:
         with open_trajectory(local_sweep / "runs" / r.id / "out.h5") as tr:
             cfg = tr.config
@@ -296,6 +298,42 @@ def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, c
     short.write_text("\n".join(old.read_text().splitlines()[:2]) + "\n" + old.read_text().splitlines()[2][:30] + "\n")
     r = invoke("sweep", "analyse", d, "--keep", short)
     assert r.exit_code == 2 and "line 3" in r.stderr and "truncated" in r.stderr
+
+
+def test_keep_reads_a_summary_written_before_the_shape_index(local_sweep, tmp_path, caplog):
+    """A summary.csv without the shape_index, shape_frac_above columns is carried with nan there,
+    and its rows compare with their reruns on the metrics they have (no false 'differ')."""
+    d = tmp_path / "small"
+    shutil.copytree(local_sweep, d)
+    lines = [line.split(",") for line in (d / "summary.csv").read_text().splitlines()]
+    assert lines[0][8:10] == ["shape_index", "shape_frac_above"]
+    old = tmp_path / "old_layout.csv"
+    old.write_text("\n".join(",".join(c[:8] + c[10:]) for c in lines) + "\n")
+    _, rows = sweep.read_manifest(d)
+    lost = rows[2]
+    shutil.rmtree(d / "runs" / lost.id)
+    caplog.clear()
+    r = invoke("sweep", "analyse", d, "--keep", old)
+    assert r.exit_code == 0, r.stderr
+    assert "written before the shape index" in caplog.text and "differ" not in caplog.text
+    new = (d / "summary.csv").read_text().splitlines()
+    assert new[0].split(",") == lines[0]
+    row = next(x.split(",") for x in new if x.startswith(lost.id))
+    assert row[4:10] == next(c for c in lines if c[0] == lost.id)[4:10] and row[-1] == f"kept:{old}"
+
+
+def test_summarise_run_reads_the_shape_index(tmp_path):
+    """The sweep's shape columns are the analysis summary's mean q and fraction above 4.5."""
+    from mpfield.analysis import summarise
+    from trajhelpers import write_synthetic
+    p = write_synthetic(tmp_path / "f.h5")
+    with open_trajectory(p) as tr:
+        q = summarise(tr)["shape_index"]
+    m = sweep.summarise_run(p)
+    assert m["shape_index"] == q["mean"] and 3.5 < m["shape_index"] < 3.6
+    assert m["shape_frac_above"] == q["fraction_above"] == 0.0
+    m = sweep.summarise_run(write_synthetic(tmp_path / "n.h5", with_fields=False))
+    assert np.isnan(m["shape_index"]) and np.isnan(m["shape_frac_above"]) and np.isfinite(m["D_diff"])
 
 
 def _alive(pid: int) -> bool:
@@ -601,11 +639,33 @@ def test_figures_from_the_summary(local_sweep, tmp_path):
         png = tmp_path / f"{name}.png"
         fig.savefig(png, dpi=60)
         _not_blank(png, ink)
-    assert len(heatmaps(local_sweep).axes) == 6               # three maps and their colour bars
+    assert len(heatmaps(local_sweep).axes) == 6               # three maps and their colour bars (no fields: no q)
     legend = [t.get_text() for t in msd_curves(local_sweep, {"adhesion.tau": 1000.0}).axes[0].get_legend().texts]
     assert len(legend) == 2 and all("beta" in t for t in legend)
     with pytest.raises(ValueError, match="no run"):
         msd_curves(local_sweep, {"adhesion.tau": 5.0})
+
+
+def test_heatmap_of_the_mean_shape_index(tmp_path):
+    """A summary_mean.csv with shape_index values adds a fourth map (mean q over tau x sigma)."""
+    pytest.importorskip("matplotlib")
+    from mpfield.plotting.sweep import heatmaps
+    d = tmp_path / "sw"
+    d.mkdir()
+    cols = ["D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above"]
+    lines = ["adhesion.tau,adhesion.sigma,n_seeds," + ",".join(x for q in cols for x in (q, q + "_sem"))]
+    for tau in (10.0, 100.0, 1000.0):
+        for sigma in (0.5, 1.1):
+            vals = [1e-3 * tau, 0.9, 0.1, 0.5, 3.7 + 0.1 * sigma + 1e-4 * tau, 0.01]
+            lines.append(f"{tau},{sigma},2," + ",".join(f"{v!r},0.0" for v in vals))
+    (d / "summary_mean.csv").write_text("\n".join(lines) + "\n")
+    fig = heatmaps(d)
+    assert len(fig.axes) == 8 and fig.axes[3].get_title().startswith("mean shape index")
+    mesh = fig.axes[3].collections[0]
+    assert np.nanmax(mesh.get_array()) == pytest.approx(3.7 + 0.11 + 0.1)
+    png = tmp_path / "h.png"
+    fig.savefig(png, dpi=60)
+    _not_blank(png, 0.3)
 
 
 def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):

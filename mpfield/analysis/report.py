@@ -2,9 +2,10 @@
 
 :func:`analyse` reads the datasets of a trajectory (any object with the attributes of
 :class:`mpfield.io.Trajectory`: ``time, com, offsets, pairs, n_cells, Lx, Ly, n_frames,
-config_text, attrs, run_state``; this module never opens files itself) and returns an
-:class:`Analysis`: the time series (MSD from t = 0, window MSD, ⟨ΔN_i⟩, |ψ6|) and the scalars
-(N, T, D_diff, α, β with its errors, final ⟨ΔN_i⟩, final |ψ6|). :func:`summarise` is the same as a
+config_text, attrs, run_state``, and for the shape index ``field_frames`` and ``box_fields``;
+this module never opens files itself) and returns an :class:`Analysis`: the time series (MSD from
+t = 0, window MSD, ⟨ΔN_i⟩, |ψ6|, mean shape index q) and the scalars (N, T, D_diff, α, β with its
+errors, final ⟨ΔN_i⟩, final |ψ6|, the distribution of q). :func:`summarise` is the same as a
 JSON-ready dict, the form the sweep layer stores per run::
 
     from mpfield import open_trajectory
@@ -24,6 +25,12 @@ Choices (all recorded in the summary):
   (default: every frame but the first). Its error ``beta_stderr_lsq`` is the least-squares standard
   error (assumes independent points, usually too small for one MSD curve); a moving-block bootstrap
   error ``beta_stderr_boot`` (``N_BOOT`` resamples, seed 0) is reported beside it.
+- The shape index ``q = P / √A`` of every cell's φ = ½ contour
+  (:mod:`~mpfield.analysis.shape`) is computed on the frames that store fields; its statistics
+  (``shape_index``: mean, median, fraction with ``q > q_threshold``, histogram on the fixed bins
+  :data:`~mpfield.analysis.shape.Q_BIN_EDGES`) pool every cell of every such frame. A file
+  without stored fields (``output.fields_every = 0``) is analysed as before, with
+  ``shape_index`` None and ``shape_index_error`` saying why.
 - A run that is not complete (interrupted, failed, still running) is analysed over the frames
   present; ``complete`` is False and ``note`` says so.
 """
@@ -40,11 +47,13 @@ from .fit import PowerLawFit, power_law_fit
 from .hexatic import hexatic
 from .msd import d_diff, msd
 from .neighbours import neighbour_changes
+from .shape import LEVEL, Q_BIN_EDGES, Q_THRESHOLD, ShapeIndexResult, shape_index_frames, shape_statistics
 
-__all__ = ["Analysis", "analyse", "summarise", "format_table", "CSV_COLUMNS", "N_BOOT"]
+__all__ = ["Analysis", "analyse", "summarise", "format_table", "CSV_COLUMNS", "N_BOOT", "Q_THRESHOLD"]
 
 N_BOOT = 1000          # bootstrap resamples for beta_stderr_boot (seeded: reproducible)
-CSV_COLUMNS = ("t", "msd", "msd_window", "mean_dN", "psi6")
+CSV_COLUMNS = ("t", "msd", "msd_window", "mean_dN", "psi6", "shape_index")
+NO_FIELDS = "the file stores no fields (output.fields_every = 0): no shape index"
 COMPLETE = "complete"
 
 
@@ -82,7 +91,13 @@ class Analysis:
         ``MSD(T) / (4 T)`` [lattice units² / time]; None with fewer than two frames.
     meta : dict
         n_cells, n_frames, T, run_state, complete, note, schema_version, config_sha256, Lx, Ly,
-        msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input.
+        msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input,
+        q_threshold, shape_index_error.
+    shape_index : (n_frames,) float64
+        Mean over cells of the shape index ``q = P / √A`` [dimensionless] at the frames that store
+        fields, NaN at the others (and everywhere in a file without fields).
+    shape : ShapeIndexResult or None
+        Per-cell perimeter, area and q of every field frame; None without stored fields.
     """
 
     t: np.ndarray
@@ -93,6 +108,8 @@ class Analysis:
     fit: PowerLawFit | None
     D_diff: float | None
     meta: dict = field(default_factory=dict)
+    shape_index: np.ndarray | None = None
+    shape: ShapeIndexResult | None = None
 
     @property
     def msd_fitted(self) -> np.ndarray:
@@ -135,10 +152,26 @@ class Analysis:
             "fit": fit,
             "final_mean_dN": _num(self.mean_dn[-1]),
             "final_psi6": _num(self.psi6[-1]),
+            "shape_index": self._shape_summary(),
+            "shape_index_error": m.get("shape_index_error"),
         }
 
+    def _shape_summary(self) -> dict | None:
+        """The ``shape_index`` entry of :meth:`summary` (None without fields)."""
+        s = self.shape
+        if s is None or not len(s.frames):
+            return None
+        stats = shape_statistics(s.q, threshold=self.meta.get("q_threshold", Q_THRESHOLD), bin_edges=Q_BIN_EDGES)
+        means = s.mean
+        return {"level": LEVEL, "n_field_frames": int(len(s.frames)),
+                "t_first": _num(s.t[0]), "t_last": _num(s.t[-1]),
+                "final_mean": _num(means[-1]), **stats,
+                "note": "q = P / sqrt(A) of every cell's phi = 1/2 contour (marching squares); statistics "
+                        "pooled over every cell of every frame with stored fields"}
 
-def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -> Analysis:
+
+def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT,
+            q_threshold=Q_THRESHOLD, shape=True) -> Analysis:
     """Compute every observable of ``traj`` over the frames it holds.
 
     Parameters
@@ -154,6 +187,12 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
         Remove the tissue's centre-of-mass motion before computing MSDs (off in the paper).
     n_boot : int
         Bootstrap resamples for ``beta_stderr_boot`` (0: skip).
+    q_threshold : float
+        The summary's ``shape_index.fraction_above`` counts the cells with ``q > q_threshold``
+        (default :data:`~mpfield.analysis.shape.Q_THRESHOLD` = 4.5: strip-shaped cells).
+    shape : bool
+        Compute the shape index (reads every stored field frame); False skips it (``shape_index``
+        None, ``shape_index_error`` says so), for callers that need only the MSD or ΔN.
 
     Returns
     -------
@@ -162,7 +201,8 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
     Raises
     ------
     ValueError
-        The trajectory holds no frames, or ``fit_range`` is not two increasing numbers.
+        The trajectory holds no frames, ``fit_range`` is not two increasing numbers, or
+        ``q_threshold`` is not a finite number.
     """
     n = int(traj.n_frames)
     if n == 0:
@@ -171,6 +211,9 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
         fit_range = tuple(float(x) for x in fit_range)
         if len(fit_range) != 2 or not fit_range[1] > fit_range[0]:
             raise ValueError(f"fit range must be two times T0 < T1, got {fit_range!r}")
+    q_threshold = float(q_threshold)
+    if not math.isfinite(q_threshold):
+        raise ValueError(f"q threshold must be a finite number, got {q_threshold!r}")
     t = np.asarray(traj.time, dtype=np.float64)[:n]
     com = np.asarray(traj.com, dtype=np.float64)[:n]
     graph = getattr(traj, "neighbour_graph", None)
@@ -188,6 +231,19 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
     m_window = msd(com, origin="window", drift=drift)
     mean_dn = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
     order = hexatic(com, offsets, pairs, traj.Lx, traj.Ly).order
+
+    shape_res, shape_error = None, None
+    q_mean = np.full(n, np.nan)
+    if not shape:
+        shape_error = "not computed (analyse(..., shape=False))"
+    else:
+        ff = np.asarray(getattr(traj, "field_frames", ()), dtype=np.int64)
+        ff = ff[ff < n]                 # a run still writing may have added frames since n was read
+        if len(ff):
+            shape_res = shape_index_frames(traj, frames=ff)
+            q_mean[shape_res.frames] = shape_res.mean
+        else:
+            shape_error = NO_FIELDS
 
     D = d_diff(lag, m_first) if n >= 2 and lag[-1] > 0 else None
     fitted = m_window if window else m_first
@@ -217,9 +273,10 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
         "msd_origin": "window" if window else "first", "drift_subtracted": bool(drift),
         "fit_range_requested": list(fit_range) if fit_range is not None else None,
         "fit_error": fit_error, "warnings": warnings,
+        "q_threshold": q_threshold, "shape_index_error": shape_error,
     }
     return Analysis(t=t, msd=m_first, msd_window=m_window, mean_dn=mean_dn, psi6=order, fit=fit,
-                    D_diff=D, meta=meta)
+                    D_diff=D, meta=meta, shape_index=q_mean, shape=shape_res)
 
 
 def _planned_duration(traj):
@@ -229,9 +286,9 @@ def _planned_duration(traj):
         return None
 
 
-def summarise(traj, fit_range=None, window=False, drift=False) -> dict:
+def summarise(traj, fit_range=None, window=False, drift=False, *, q_threshold=Q_THRESHOLD) -> dict:
     """``analyse(traj, ...).summary()``: the JSON summary of ``mpfield analyse`` as a dict."""
-    return analyse(traj, fit_range=fit_range, window=window, drift=drift).summary()
+    return analyse(traj, fit_range=fit_range, window=window, drift=drift, q_threshold=q_threshold).summary()
 
 
 def _fmt(x, spec=".4g"):
@@ -256,6 +313,14 @@ def format_table(summary: dict) -> str:
                  ("fit", f"{origin}, t = {_fmt(f['t_min'])} .. {_fmt(f['t_max'])} ({f['n_points']} points)")]
     rows += [("final <dN_i>", _fmt(s["final_mean_dN"])),
              ("final |psi6|", _fmt(s["final_psi6"], ".4f"))]
+    q = s.get("shape_index")
+    if q is None:
+        rows.append(("shape index q", "n/a (no stored fields)" if s.get("shape_index_error") == NO_FIELDS
+                     else f"n/a ({s.get('shape_index_error')})"))
+    else:
+        above = "n/a" if q["fraction_above"] is None else f"{100 * q['fraction_above']:.1f} %"
+        rows.append(("shape index q", f"mean {_fmt(q['mean'], '.4f')}, median {_fmt(q['median'], '.4f')}, "
+                                      f"{above} above {q['threshold']:g} ({q['n_field_frames']} field frames)"))
     if s["drift_subtracted"]:
         rows.append(("drift", "tissue centre-of-mass motion subtracted"))
     w = max(len(k) for k, _ in rows)

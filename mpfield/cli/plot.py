@@ -141,7 +141,7 @@ def snapshot_of(path, frame=None, track=None, labels=False):
         t = tr.time
         com = tr.com
         try:
-            a = analyse(tr, n_boot=0)
+            a = analyse(tr, n_boot=0, shape=False)      # the figure draws MSD and dN only
         except ValueError:
             a = None
         state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"

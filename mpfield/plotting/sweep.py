@@ -21,7 +21,9 @@ TAU, SIGMA = "adhesion.tau", "adhesion.sigma"
 SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values match the planned ones
 HEATMAPS = (("D_diff", r"$D_\mathrm{diff}$ [sites$^2$/time]"),
             ("dN_final", r"final $\langle \Delta N_i \rangle$"),
-            ("psi6_final", r"final $|\psi_6|$"))
+            ("psi6_final", r"final $|\psi_6|$"),
+            ("shape_index", r"mean shape index $q = P/\sqrt{A}$"))
+METRIC_COLUMNS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above")
 
 
 def _round(x):
@@ -44,8 +46,7 @@ def _means(sweep_dir) -> list[dict]:
         if k not in rows[0]:
             raise ValueError(f"{sweep_dir} does not sweep {k}; the τ–σ figures need both adhesion.tau and "
                              "adhesion.sigma")
-    others = [k for k in rows[0] if k not in (TAU, SIGMA, "n_seeds") and not k.startswith(
-        ("D_diff", "beta", "dN_final", "psi6_final"))]
+    others = [k for k in rows[0] if k not in (TAU, SIGMA, "n_seeds") and not k.startswith(METRIC_COLUMNS)]
     for k in others:
         if len({repr(r[k]) for r in rows}) > 1:
             raise ValueError(f"{sweep_dir} also sweeps {k}; the τ–σ figures need one value of every other key")
@@ -73,12 +74,20 @@ def _edges(c: np.ndarray, log: bool) -> np.ndarray:
     return 10 ** e if log else e
 
 
+def _has_values(rows, q) -> bool:
+    """The column ``q`` exists and holds a finite value for some point."""
+    return q in rows[0] and any(isinstance(r[q], (int, float)) and np.isfinite(float(r[q])) for r in rows)
+
+
 def heatmaps(sweep_dir) -> Figure:
-    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ."""
+    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ, and
+    the mean shape index q when the summary has it (runs with stored fields; a sweep without
+    fields, or a summary_mean.csv written before the shape index, draws the three of the paper)."""
     rows = _means(sweep_dir)
-    fig = Figure(figsize=(13, 4), layout="constrained")
-    axes = fig.subplots(1, 3)
-    for ax, (q, label) in zip(axes, HEATMAPS):
+    panels = [h for h in HEATMAPS if h[0] != "shape_index" or _has_values(rows, "shape_index")]
+    fig = Figure(figsize=(13 * len(panels) / 3, 4), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, (q, label) in zip(axes, panels):
         taus, sigmas, Z, _ = _grid(rows, q)
         Zm = np.ma.masked_invalid(Z)
         norm = None
@@ -170,7 +179,7 @@ def msd_curves(sweep_dir, at: dict) -> Figure:
         with open_trajectory(out) as tr:
             if tr.run_state != "complete":
                 continue
-            a = analyse(tr, n_boot=0)
+            a = analyse(tr, n_boot=0, shape=False)
         curves.setdefault(float(r[SIGMA]) if SIGMA in r else 0.0, []).append((a.t - a.t[0], a.msd))
     if not curves:
         raise ValueError(f"--at {at}: none of the {len(sel)} matching runs of {sweep_dir} is complete")
@@ -194,4 +203,4 @@ def msd_curves(sweep_dir, at: dict) -> Figure:
     return fig
 
 
-__all__ = ["heatmaps", "lines", "msd_curves"]
+__all__ = ["heatmaps", "lines", "msd_curves", "HEATMAPS"]

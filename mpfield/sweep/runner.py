@@ -23,7 +23,8 @@ from ..config import Config
 from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
 from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
-from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, LEGACY_METRICS, MANIFEST, METRICS, OUT,
+                   PEAK, PENDING,
                    RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
                    _parse_value, failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
                    run_overrides, run_status, write_manifest, write_overrides)
@@ -490,15 +491,19 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
 
 # ---- analysis ----------------------------------------------------------------------------------
 def summarise_run(out) -> dict:
-    """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i> and final
-    |psi6| of one trajectory, from :func:`mpfield.analysis.summarise` (what ``mpfield analyse`` prints)."""
+    """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i>, final
+    |psi6|, the mean shape index q over every cell of every field frame (``shape_index``) and the
+    fraction of those with q > 4.5 (``shape_frac_above``; both NaN for a run without stored fields)
+    of one trajectory, from :func:`mpfield.analysis.summarise` (what ``mpfield analyse`` prints)."""
     from ..analysis import summarise
     from ..io.trajectory import open_trajectory
     with open_trajectory(out) as tr:
         s = summarise(tr)
     nan = lambda x: math.nan if x is None else float(x)  # noqa: E731
+    q = s["shape_index"] or {}
     return {"D_diff": nan(s["D_diff"]), "beta": nan((s["fit"] or {}).get("beta")),
-            "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"])}
+            "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"]),
+            "shape_index": nan(q.get("mean")), "shape_frac_above": nan(q.get("fraction_above"))}
 
 
 @dataclass(frozen=True)
@@ -518,11 +523,15 @@ def read_kept_rows(directory, path) -> dict:
     """The rows of an earlier ``summary.csv`` of this sweep (``analyse(..., keep=path)``), by run id,
     checked against DIR's manifest: same columns, every id a planned run with the same swept values
     and seed. The id names the grid point and seed, not the base config: the file must come from the
-    same spec (a copy of this sweep's own summary, e.g. kept when its trajectories were deleted)."""
+    same spec (a copy of this sweep's own summary, e.g. kept when its trajectories were deleted).
+    A summary written before the shape index was added (columns without ``shape_index`` and
+    ``shape_frac_above``) is read too: its rows carry NaN there (a warning says so), and those
+    metrics are left out when a row is compared with its rerun."""
     keys, rows = read_manifest(directory)
     by_id = {r.id: r for r in rows}
     path = Path(path)
     need = ["id", *keys, "seed", *METRICS, "overrides"]
+    legacy = ["id", *keys, "seed", *LEGACY_METRICS, "overrides"]
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
@@ -530,13 +539,18 @@ def read_kept_rows(directory, path) -> dict:
             table = [(reader.line_num, t) for t in reader]
     except FileNotFoundError:
         raise ConfigError(f"--keep {path}: no such file") from None
-    if [h for h in header if h != "source"] != need:
+    columns = [h for h in header if h != "source"]
+    if columns not in (need, legacy):
         raise ConfigError(f"--keep {path}: not a summary.csv of this sweep (columns {', '.join(header) or 'none'}; "
                           f"expected {', '.join(need)})")
+    present = METRICS if columns == need else LEGACY_METRICS
+    if columns == legacy:
+        logger.warning("--keep %s was written before the shape index: its rows carry nan in %s", path,
+                       ", ".join(q for q in METRICS if q not in present))
     kept = {}
     for n, t in table:
         if None in t or any(v is None for v in t.values()):
-            raise ConfigError(f"--keep {path}, line {n}: {len(need)} cells expected (a truncated or extended row)")
+            raise ConfigError(f"--keep {path}, line {n}: {len(header)} cells expected (a truncated or extended row)")
         r = by_id.get(t["id"])
         if r is None:
             raise ConfigError(f"--keep {path}, line {n}: run {t['id']!r} is not planned in {directory} "
@@ -548,12 +562,12 @@ def read_kept_rows(directory, path) -> dict:
         if t["id"] in kept:
             raise ConfigError(f"--keep {path}, line {n}: run {t['id']} appears twice")
         try:
-            metrics = {q: float(t[q]) for q in METRICS}
+            metrics = {q: float(t[q]) if q in present else math.nan for q in METRICS}
         except ValueError:
             raise ConfigError(f"--keep {path}, line {n}: a metric of run {t['id']} is not a number") from None
         earlier = t.get("source") or ""
         kept[t["id"]] = {"id": r.id, **r.values, "seed": r.seed, **metrics, "overrides": t["overrides"],
-                         "source": earlier if earlier.startswith("kept:") else f"kept:{path}"}
+                         "source": earlier if earlier.startswith("kept:") else f"kept:{path}", "_metrics": present}
     return kept
 
 
@@ -586,7 +600,7 @@ def analyse(directory, *, keep=None) -> Summary:
             continue
         d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
              "overrides": format_overrides(run_overrides(rdir)), "source": "run"}
-        if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in (*METRICS, "overrides")):
+        if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in (*kept[r.id]["_metrics"], "overrides")):
             differ.append(r.id)
         out.append(d)
     means = []

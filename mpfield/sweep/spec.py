@@ -30,7 +30,9 @@ OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
-METRICS = ("D_diff", "beta", "dN_final", "psi6_final")
+METRICS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above")
+# the metrics of summary.csv files written before the shape index was added (still accepted by --keep)
+LEGACY_METRICS = METRICS[:4]
 
 
 

@@ -39,6 +39,8 @@ def test_analysis_imports_only_numpy_and_itself():
     allowed = {"numpy", "math", "dataclasses", "typing", "__future__",
                "hashlib"}   # report.py: sha256 of the config text in the summary (stdlib)
     for path in sorted(ANALYSIS.glob("*.py")):
+        # the shape index's marching-squares kernel is numba; shape.py imports it on first use only
+        allowed_here = allowed | {"numba"} if path.name == "_shape_kernel.py" else allowed
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -50,7 +52,7 @@ def test_analysis_imports_only_numpy_and_itself():
             else:
                 continue
             for name in names:
-                assert name.split(".")[0] in allowed, f"{path.name} imports {name}"
+                assert name.split(".")[0] in allowed_here, f"{path.name} imports {name}"
 
 
 def test_importing_analysis_loads_no_engine_h5py_or_matplotlib():

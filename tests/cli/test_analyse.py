@@ -17,6 +17,7 @@ import pytest
 
 from mpfield.analysis import (d_diff, hexatic, msd, neighbour_changes, power_law_fit, summarise)
 from mpfield.analysis.report import CSV_COLUMNS, N_BOOT, analyse, format_table
+from mpfield.analysis.shape import Q_BIN_EDGES, Q_THRESHOLD, shape_index_frames
 from mpfield.io import schema as S
 from mpfield.io.trajectory import open_trajectory
 from trajhelpers import invoke, synthetic_config, write_synthetic
@@ -83,7 +84,7 @@ def test_csv_time_series(quick, tmp_path):
     r = invoke("analyse", quick, "--json", tmp_path / "s.json", "--csv", c)
     assert r.exit_code == 0, r.output
     rows = list(csv.reader(c.open()))
-    assert tuple(rows[0]) == CSV_COLUMNS == ("t", "msd", "msd_window", "mean_dN", "psi6")
+    assert tuple(rows[0]) == CSV_COLUMNS == ("t", "msd", "msd_window", "mean_dN", "psi6", "shape_index")
     data = np.array(rows[1:], dtype=float)
     with open_trajectory(quick) as tr:
         t, com, off, pairs = tr.time, tr.com, tr.offsets, tr.pairs
@@ -92,6 +93,65 @@ def test_csv_time_series(quick, tmp_path):
         np.testing.assert_array_equal(data[:, 2], msd(com, origin="window"))
         np.testing.assert_array_equal(data[:, 3], neighbour_changes(off, pairs, tr.n_cells).mean(axis=1))
         np.testing.assert_array_equal(data[:, 4], hexatic(com, off, pairs, tr.Lx, tr.Ly).order)
+        shape = shape_index_frames(tr)
+    np.testing.assert_array_equal(shape.frames, np.arange(11))       # quickstart stores every frame's fields
+    np.testing.assert_array_equal(data[:, 5], np.nanmean(shape.q, axis=1))
+
+
+def test_shape_index_in_the_summary_equals_the_api(quick, tmp_path):
+    js = tmp_path / "s.json"
+    r = invoke("analyse", quick, "--json", js, "--q-threshold", 3.8)
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    q = s["shape_index"]
+    assert s["shape_index_error"] is None
+    with open_trajectory(quick) as tr:
+        ref = shape_index_frames(tr)
+    x = ref.q.ravel()
+    assert np.isfinite(x).all() and q["n"] == x.size == 16 * 11 and q["n_empty"] == 0
+    assert q["n_field_frames"] == 11 and q["t_first"] == 0.0 and q["t_last"] == 30.0
+    assert q["mean"] == float(np.mean(x)) and q["median"] == float(np.median(x))
+    assert q["final_mean"] == float(np.mean(ref.q[-1]))
+    assert q["threshold"] == 3.8 and q["fraction_above"] == float(np.mean(x > 3.8))
+    assert q["histogram"]["edges"] == [float(e) for e in Q_BIN_EDGES]
+    assert q["histogram"]["counts"] == np.histogram(x, Q_BIN_EDGES)[0].tolist()
+    assert 3.5 < q["min"] <= q["median"] <= q["max"] < 5.0           # compact cells of a 4 x 4 tissue
+    assert "shape index q" in r.stdout and "above 3.8" in r.stdout
+    with open_trajectory(quick) as tr:
+        assert summarise(tr)["shape_index"]["threshold"] == Q_THRESHOLD == 4.5
+    r = invoke("analyse", quick, "--json", js, "--q-threshold", "nan")
+    assert r.exit_code == 2 and "--q-threshold" in r.stderr
+
+
+def test_a_file_without_fields_analyses_without_shape(tmp_path):
+    p = write_synthetic(tmp_path / "nofields.h5", with_fields=False)
+    js, c = tmp_path / "s.json", tmp_path / "s.csv"
+    r = invoke("analyse", p, "--json", js, "--csv", c)
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    assert s["shape_index"] is None and "stores no fields" in s["shape_index_error"]
+    assert s["D_diff"] is not None and s["final_psi6"] is not None
+    assert "shape index q" in r.stdout and "n/a (no stored fields)" in r.stdout
+    rows = list(csv.DictReader(c.open()))
+    assert len(rows) == 6 and all(row["shape_index"] == "nan" for row in rows)
+
+
+def test_shape_index_on_every_other_frame(tmp_path):
+    """Fields every second frame: the mean q series is NaN at the frames without fields; the
+    synthetic cells are tanh discs of radius 7, q close to 2 sqrt(pi)."""
+    p = write_synthetic(tmp_path / "half.h5", fields_every=2)
+    with open_trajectory(p) as tr:
+        a = analyse(tr, n_boot=0)
+    assert np.isnan(a.shape_index[1::2]).all() and np.isfinite(a.shape_index[::2]).all()
+    np.testing.assert_array_equal(a.shape.frames, [0, 2, 4])
+    s = a.summary()["shape_index"]
+    assert s["n"] == 3 * 16 and s["fraction_above"] == 0.0
+    assert s["mean"] == pytest.approx(2 * np.sqrt(np.pi), rel=2e-3)
+    with open_trajectory(p) as tr:
+        b = analyse(tr, n_boot=0, shape=False)          # callers that need only the MSD skip the fields
+    assert b.shape is None and np.isnan(b.shape_index).all()
+    assert b.summary()["shape_index"] is None and "not computed" in b.summary()["shape_index_error"]
+    np.testing.assert_array_equal(b.msd, a.msd)
 
 
 def test_fit_range_window_and_drift_options(quick, tmp_path):
