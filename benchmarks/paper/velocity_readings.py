@@ -30,9 +30,10 @@ from mpfield import open_trajectory
 from mpfield.analysis.report import analyse
 
 TISSUE = [  # (key, label, local run, pressure run)
-    ("fluid", "fluid σ = 1.1, τ = 1e3", "fig2_fluid_6x6_local", "fig2_fluid_6x6_pressure"),
-    ("solid", "solid σ = 0.1, τ = 1e3", "fig2_solid_6x6_local", "fig2_solid_6x6_pressure"),
-    ("s15", "σ = 1.5, τ = 1e3", "fluid_s15_6x6_local", "fluid_s15_6x6_pressure"),
+    ("solid", "solid σ = 0.1, T = 2000", "short_solid_6x6_local", "short_solid_6x6_pressure"),
+    ("fluid", "fluid σ = 1.1, T = 2000", "short_fluid_6x6_local", "short_fluid_6x6_pressure"),
+    ("s15", "σ = 1.5, T = 2000", "short_s15_6x6_local", "short_s15_6x6_pressure"),
+    ("fig2_fluid", "reduced Fig. 2 fluid σ = 1.1, T = 2e4", "fig2_fluid_6x6_local", "fig2_fluid_6x6_pressure"),
 ]
 T1 = [  # (key, label, local run, pressure run, red pair, blue pair)
     ("t1_paper", "T1, paper's protocol (0.4; red +10 → −10, blue +10)", "t1_paper_protocol_4x4_local",
@@ -48,6 +49,8 @@ def _num(x):
 def tissue_row(path: Path) -> dict:
     """The numbers of one tissue run (any state: a failed run is analysed over the frames it wrote)."""
     with open_trajectory(path) as tr:
+        if tr.n_frames < 2:
+            return {"file": str(path), "state": tr.run_state, "status": tr.status, "T": None}
         a = analyse(tr)
         d = analyse(tr, drift=True, shape=False)
         s = a.summary()
@@ -77,6 +80,10 @@ def t1_row(path: Path, red, blue) -> dict:
     blue pair the other way round; and how the run ended."""
     with open_trajectory(path) as tr:
         n = tr.n_frames
+        if n == 0:
+            return {"file": str(path), "state": tr.run_state, "status": tr.status, "t_last": None,
+                    "red_contact_first": None, "red_contact_last": None, "blue_contact_first": None,
+                    "blue_contact_last": None, "t1": False}
         p0, _ = tr.neighbours(0)
         p1, _ = tr.neighbours(n - 1)
         row = {"file": str(path), "state": tr.run_state, "status": tr.status, "t_last": float(tr.time[-1]),
@@ -104,12 +111,15 @@ def figures(runs: Path, out: Path, res: dict) -> None:
     for ax_row, (key, label, loc, pre) in zip(axes, rows):
         for ax, name, reading in ((ax_row[0], loc, "local"), (ax_row[1], pre, "pressure")):
             path = runs / f"{name}.h5"
-            if not path.exists():
+            r = res["tissue"][key].get(reading) or {}
+            if not path.exists() or r.get("T") is None:
                 ax.set_axis_off()
+                if r:
+                    ax.text(0.5, 0.5, f"\"{reading}\": {r['status'][:60]}...", ha="center", wrap=True, fontsize=8,
+                            transform=ax.transAxes)
                 continue
             phi, Lx, Ly, t = _last_fields(path)
             draw_tissue(ax, phi, Lx, Ly, colours=tissue_colours(len(phi)))
-            r = res["tissue"][key].get(reading) or {}
             ax.set_title(f"{label}\n\"{reading}\", t = {t:g} ({r.get('state', '?')})", fontsize=9)
         ax = ax_row[2]
         for reading, colour in (("local", "tab:blue"), ("pressure", "tab:red")):
@@ -132,12 +142,15 @@ def figures(runs: Path, out: Path, res: dict) -> None:
     for ax_row, (key, label, loc, pre, red, blue) in zip(axes, T1):
         for ax, name, reading in ((ax_row[0], loc, "local"), (ax_row[1], pre, "pressure")):
             path = runs / f"{name}.h5"
-            if not path.exists():
+            r = res["t1"][key].get(reading) or {}
+            if not path.exists() or r.get("t_last") is None:
                 ax.set_axis_off()
+                if r:
+                    ax.text(0.5, 0.5, f"\"{reading}\": {r['status'][:70]}...", ha="center", wrap=True, fontsize=8,
+                            transform=ax.transAxes)
                 continue
             phi, Lx, Ly, t = _last_fields(path)
             draw_tissue(ax, phi, Lx, Ly, colours=tissue_colours(len(phi), red=red, blue=blue))
-            r = res["t1"][key].get(reading) or {}
             ax.set_title(f"{label}\n\"{reading}\", t = {t:g}: T1 {'yes' if r.get('t1') else 'no'} "
                          f"({r.get('state', '?')})", fontsize=8)
     fig.tight_layout()
@@ -157,6 +170,9 @@ def table(res: dict) -> str:
             r = res["tissue"].get(key, {}).get(reading)
             if not r:
                 continue
+            if r["T"] is None:
+                lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) |" + " — |" * 8)
+                continue
             lines.append(f"| {label} | {reading} | {r['state']}, {r['T']:g} | {_f(r['D_diff'])} | {_f(r['beta'])} | "
                          f"{_f(r['final_mean_dN'])} | {_f(r['final_psi6'])} | {_f(r['D_diff_drift_removed'])}, "
                          f"{_f(r['beta_drift_removed'])} | {_f(r['mean_displacement'])} | {_f(r['q_mean'], '.3f')} | "
@@ -167,6 +183,9 @@ def table(res: dict) -> str:
         for reading in ("local", "pressure"):
             r = res["t1"].get(key, {}).get(reading)
             if not r:
+                continue
+            if r["t_last"] is None:
+                lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) | — | — | no |")
                 continue
             lines.append(f"| {label} | {reading} | {r['state']}, {r['t_last']:g} | {r['red_contact_first']} → "
                          f"{r['red_contact_last']} | {r['blue_contact_first']} → {r['blue_contact_last']} | "
