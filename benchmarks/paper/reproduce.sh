@@ -138,5 +138,20 @@ run "$F" --set model.kappa=0.75 -o runs/sens_fluid_kappa075.h5   # (with a fixed
 run "$F" --set model.velocity=cell -o runs/sens_fluid_cell.h5 || true   # fails: see docs/reproduction.md
 python -m benchmarks.paper.sensitivity > docs/figures/sensitivity.txt
 
+# Which velocity reading (§8): "local" against celadro's "pressure" (MODEL §3); the pressure runs that
+# blow up (a time-step instability, docs/model.md) exit 1 and are tabulated as failed
+for k in solid fluid s15; do
+  for v in local pressure; do
+    run configs/reproduce/velocity/short_${k}_6x6_${v}.toml -o runs/velocity/short_${k}_6x6_${v}.h5 || [ $? -eq 1 ]
+  done
+done
+run configs/reproduce/fig2_fluid_6x6.toml -o runs/velocity/fig2_fluid_6x6_local.h5
+run configs/reproduce/velocity/fig2_fluid_6x6_pressure.toml -o runs/velocity/fig2_fluid_6x6_pressure.h5 || [ $? -eq 1 ]
+run configs/reproduce/t1_paper_protocol_4x4.toml --set box.size=auto -o runs/velocity/t1_paper_protocol_4x4_local.h5 || [ $? -eq 1 ]
+run configs/reproduce/velocity/t1_paper_protocol_4x4_pressure.toml -o runs/velocity/t1_paper_protocol_4x4_pressure.h5 || [ $? -eq 1 ]
+run configs/t1_small.toml -o runs/velocity/t1_small_local.h5
+run configs/reproduce/velocity/t1_small_pressure.toml -o runs/velocity/t1_small_pressure.h5
+python -m benchmarks.paper.velocity_readings --out docs/figures > docs/figures/velocity_readings.txt   # also docs/figures/velocity_readings.json, docs/figures/velocity_readings.png, docs/figures/velocity_t1.png
+
 # The verdicts, computed from the outputs above (docs/figures/verdicts.md; rules in the script)
 python -m benchmarks.paper.report_verdicts > /dev/null

@@ -135,8 +135,7 @@ def figures(runs: Path, out: Path, res: dict) -> None:
         ax.set_ylabel("fraction of cells")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "velocity_readings.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "velocity_readings.png")
 
     fig, axes = plt.subplots(len(T1), 2, figsize=(8, 3.8 * len(T1)), squeeze=False)
     for ax_row, (key, label, loc, pre, red, blue) in zip(axes, T1):
@@ -154,8 +153,16 @@ def figures(runs: Path, out: Path, res: dict) -> None:
             ax.set_title(f"{label}\n\"{reading}\", t = {t:g}: T1 {'yes' if r.get('t1') else 'no'} "
                          f"({r.get('state', '?')})", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "velocity_t1.png", dpi=90)
+    _save(fig, out / "velocity_t1.png")
+
+
+def _save(fig, path: Path) -> None:
+    """PNG with a 64-colour palette (the report's figures must stay under 10 MB in all)."""
+    import matplotlib.pyplot as plt
+    from PIL import Image
+    fig.savefig(path, dpi=72)
     plt.close(fig)
+    Image.open(path).convert("RGB").quantize(64).save(path, optimize=True)
 
 
 def _f(x, spec=".3g"):
