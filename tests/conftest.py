@@ -56,6 +56,18 @@ def new_sim(cfg, phi=None):
     return sim
 
 
+def run_with_threads(script: str, n: int) -> None:
+    """Run ``script`` in a fresh interpreter with NUMBA_NUM_THREADS = n from the repository root; it
+    must print its numba thread count last (checked, so a thread test cannot pass on one thread)."""
+    import os
+    import subprocess
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(n))
+    r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                       cwd=str(Path(__file__).parents[1]), timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == str(n)
+
+
 def box_of(sim, i, B):
     """Cell i's box (B, B) cut out of sim.fields() at sim.origins()[i] (MODEL §1 mapping)."""
     phi = sim.fields()[i]

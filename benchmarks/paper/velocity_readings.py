@@ -104,23 +104,15 @@ def figures(runs: Path, out: Path, res: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpfield.plotting.snapshot import draw_tissue, tissue_colours
 
     rows = [r for r in TISSUE if r[0] in res["tissue"]]
     fig, axes = plt.subplots(len(rows), 3, figsize=(12, 3.8 * len(rows)), squeeze=False)
     for ax_row, (key, label, loc, pre) in zip(axes, rows):
         for ax, name, reading in ((ax_row[0], loc, "local"), (ax_row[1], pre, "pressure")):
-            path = runs / f"{name}.h5"
             r = res["tissue"][key].get(reading) or {}
-            if not path.exists() or r.get("T") is None:
-                ax.set_axis_off()
-                if r:
-                    ax.text(0.5, 0.5, f"\"{reading}\": {r['status'][:60]}...", ha="center", wrap=True, fontsize=8,
-                            transform=ax.transAxes)
-                continue
-            phi, Lx, Ly, t = _last_fields(path)
-            draw_tissue(ax, phi, Lx, Ly, colours=tissue_colours(len(phi)))
-            ax.set_title(f"{label}\n\"{reading}\", t = {t:g} ({r.get('state', '?')})", fontsize=9)
+            t = _snapshot(ax, runs / f"{name}.h5", r, reading, "T", {})
+            if t is not None:
+                ax.set_title(f"{label}\n\"{reading}\", t = {t:g} ({r.get('state', '?')})", fontsize=9)
         ax = ax_row[2]
         for reading, colour in (("local", "tab:blue"), ("pressure", "tab:red")):
             r = res["tissue"][key].get(reading)
@@ -140,20 +132,27 @@ def figures(runs: Path, out: Path, res: dict) -> None:
     fig, axes = plt.subplots(len(T1), 2, figsize=(8, 3.8 * len(T1)), squeeze=False)
     for ax_row, (key, label, loc, pre, red, blue) in zip(axes, T1):
         for ax, name, reading in ((ax_row[0], loc, "local"), (ax_row[1], pre, "pressure")):
-            path = runs / f"{name}.h5"
             r = res["t1"][key].get(reading) or {}
-            if not path.exists() or r.get("t_last") is None:
-                ax.set_axis_off()
-                if r:
-                    ax.text(0.5, 0.5, f"\"{reading}\": {r['status'][:70]}...", ha="center", wrap=True, fontsize=8,
-                            transform=ax.transAxes)
-                continue
-            phi, Lx, Ly, t = _last_fields(path)
-            draw_tissue(ax, phi, Lx, Ly, colours=tissue_colours(len(phi), red=red, blue=blue))
-            ax.set_title(f"{label}\n\"{reading}\", t = {t:g}: T1 {'yes' if r.get('t1') else 'no'} "
-                         f"({r.get('state', '?')})", fontsize=8)
+            t = _snapshot(ax, runs / f"{name}.h5", r, reading, "t_last", {"red": red, "blue": blue})
+            if t is not None:
+                ax.set_title(f"{label}\n\"{reading}\", t = {t:g}: T1 {'yes' if r.get('t1') else 'no'} "
+                             f"({r.get('state', '?')})", fontsize=8)
     fig.tight_layout()
     _save(fig, out / "velocity_t1.png")
+
+
+def _snapshot(ax, path: Path, row: dict, reading: str, length_key: str, highlight: dict):
+    """The last field frame of ``path`` into ``ax`` (its time), or the run's failure as text (None)."""
+    from mpfield.plotting.snapshot import draw_tissue, tissue_colours
+    if not path.exists() or row.get(length_key) is None:
+        ax.set_axis_off()
+        if row:
+            ax.text(0.5, 0.5, f"\"{reading}\": {row['status'][:70]}...", ha="center", wrap=True, fontsize=8,
+                    transform=ax.transAxes)
+        return None
+    phi, Lx, Ly, t = _last_fields(path)
+    draw_tissue(ax, phi, Lx, Ly, colours=tissue_colours(len(phi), **highlight))
+    return t
 
 
 def _save(fig, path: Path) -> None:

@@ -18,17 +18,14 @@
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import make_cfg, new_sim, pairs_set
+from conftest import make_cfg, new_sim, pairs_set, run_with_threads
 from reference import RefModel, disc, min_image, smooth
 
 from mpfield import Simulation, SimulationError
@@ -571,12 +568,7 @@ def test_thread_count_does_not_change_bits_across_resizes(tmp_path):
     out = {}
     for n in (1, 2):
         path = str(tmp_path / f"out{n}.npz")
-        script = _THREAD_SCRIPT.format(tests=str(here.parent), here=str(here), out=path)
-        env = dict(os.environ, NUMBA_NUM_THREADS=str(n))
-        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                           cwd=str(here.parents[1]), timeout=600)
-        assert r.returncode == 0, r.stderr
-        assert r.stdout.strip().splitlines()[-1] == str(n)
+        run_with_threads(_THREAD_SCRIPT.format(tests=str(here.parent), here=str(here), out=path), n)
         out[n] = dict(np.load(path))
     dsh = np.diff(out[1]["shapes"], axis=0)
     assert np.any(dsh > 0) and np.any(dsh < 0), "the stretch must contain a grow and a shrink"

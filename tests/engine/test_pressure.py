@@ -9,15 +9,13 @@ Resume across a run with this reading is in tests/test_runner.py.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import make_cfg, new_sim
+from conftest import make_cfg, new_sim, run_with_threads
 from reference import RefModel, disc
 
 Lx, Ly = 60, 52
@@ -120,7 +118,7 @@ _THREAD_SCRIPT = textwrap.dedent("""
     import sys, numpy as np
     sys.path.insert(0, {tests!r}); sys.path.insert(0, {here!r})
     from test_pressure import contact_fields
-    from conftest import make_cfg, new_sim
+    from conftest import make_cfg, new_sim, run_with_threads
     import numba
     cfg = make_cfg(cells={{"nx": 2, "ny": 2}}, box={{"size": "auto"}}, model={{"velocity": "pressure"}},
                    adhesion={{"sigma": 0.5, "tau": 20.0}})
@@ -140,12 +138,7 @@ def test_thread_count_does_not_change_bits():
     out = {}
     for n in (1, 2):
         path = str(here.parent / f".pressure-threads-{os.getpid()}-{n}.npz")
-        script = _THREAD_SCRIPT.format(tests=str(here.parent), here=str(here), out=path)
-        env = dict(os.environ, NUMBA_NUM_THREADS=str(n))
-        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                           cwd=str(here.parents[1]), timeout=600)
-        assert r.returncode == 0, r.stderr
-        assert r.stdout.strip().splitlines()[-1] == str(n)
+        run_with_threads(_THREAD_SCRIPT.format(tests=str(here.parent), here=str(here), out=path), n)
         out[n] = dict(np.load(path))
         os.unlink(path)
     assert np.abs(out[1]["v"]).max() > 0.01

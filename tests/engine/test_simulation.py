@@ -8,9 +8,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import textwrap
 import warnings
 from pathlib import Path
@@ -18,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import box_mask, box_of, make_cfg, new_sim, pairs_set
+from conftest import box_mask, box_of, make_cfg, new_sim, pairs_set, run_with_threads
 from reference import RefModel, disc, hex_centres, min_image
 from test_energy import cluster_state
 
@@ -167,12 +164,8 @@ def test_thread_count_does_not_change_bits(relaxed_4x4, tmp_path):
     out = {}
     for n in (1, 2):
         path = str(tmp_path / f"out{n}.npy")
-        script = _THREAD_SCRIPT.format(tests=str(Path(__file__).parents[1]), phi=str(tmp_path / "phi.npy"), out=path)
-        env = dict(os.environ, NUMBA_NUM_THREADS=str(n))
-        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                           cwd=str(Path(__file__).parents[2]), timeout=600)
-        assert r.returncode == 0, r.stderr
-        assert r.stdout.strip().splitlines()[-1] == str(n)
+        run_with_threads(_THREAD_SCRIPT.format(tests=str(Path(__file__).parents[1]), phi=str(tmp_path / "phi.npy"),
+                                               out=path), n)
         out[n] = (np.load(path), np.load(path.replace(".npy", "_omega.npy")))
     # bitwise: reductions in a fixed serial order, RNG independent of scheduling (issue item 6)
     assert out[1][0].tobytes() == out[2][0].tobytes()
