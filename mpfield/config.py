@@ -21,6 +21,7 @@ from .errors import ConfigError
 
 ADHESION_FORMS = ("regularised", "squared", "linear")
 VELOCITY_MODES = ("local", "cell")
+COLLAPSE_MODES = ("stop", "extrude")
 
 
 def _f(default, unit: str, doc: str, key: str | None = None):
@@ -55,6 +56,9 @@ class CellsParams:
     ny: int = _f(10, "cells", "rows of the hexagonal lattice (must be even)")
     R: float = _f(8.0, "sites", "target radius R; target area pi R^2")
     init_radius: float | None = _f(None, "sites", "radius r0 of the initial discs (default R/2)")
+    on_collapse: str = _f("stop", "-", "a cell whose area falls below extrude_area: 'stop' the run (health check) "
+                          "or 'extrude' (remove the cell, go on)")
+    extrude_area: float = _f(0.05, "pi R^2", "area below which a cell has collapsed (fraction of pi R^2)")
 
     def __post_init__(self):
         for k in ("nx", "ny"):
@@ -66,6 +70,10 @@ class CellsParams:
             _fail("cells", "R", self.R, "must be > 0")
         if self.init_radius is not None and not self.init_radius > 0:
             _fail("cells", "init_radius", self.init_radius, "must be > 0")
+        if self.on_collapse not in COLLAPSE_MODES:
+            _fail("cells", "on_collapse", self.on_collapse, f"allowed: {', '.join(map(repr, COLLAPSE_MODES))}")
+        if not 0 < self.extrude_area < 1:
+            _fail("cells", "extrude_area", self.extrude_area, "must lie in (0, 1) (a fraction of pi R^2)")
 
     @property
     def n_cells(self) -> int:
@@ -418,6 +426,11 @@ class Config:
             if edge > bx.leak:
                 _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
                       f"phi = {edge:.2g} > box.leak on the box border")
+        if self.init.from_ is None:
+            a0 = disc_area(r0, lam) / (math.pi * R * R)
+            if self.cells.extrude_area >= a0:
+                _fail("cells", "extrude_area", self.cells.extrude_area, f"must be below the area of the initial discs "
+                      f"({a0:.3g} pi R^2 for init_radius = {r0:g}): every cell would collapse at the first step")
         n = self.cells.n_cells
         for p in self.adhesion.pins:
             if max(p.cells) >= n:
@@ -532,6 +545,20 @@ class Config:
         need = 2 * math.ceil(r + 1)
         k = max(0, math.ceil((need - bx.min) / bx.step))
         return bx.min + k * bx.step
+
+
+def disc_area(r0: float, lam: float) -> float:
+    """Area sum phi^2 [sites^2] of the initial disc phi = 1/2 [1 - tanh((r - r0)/lam)] (MODEL §6), as
+    the integral of 2 pi r phi^2 (within 1e-5 of the lattice sum for r0 = R/2 = 4, lam = 2)."""
+    top = r0 + 20.0 * lam
+    n = 4000
+    h = top / n
+    s = 0.0
+    for k in range(n + 1):
+        r = k * h
+        p = 0.5 * (1.0 - math.tanh((r - r0) / lam))
+        s += (0.5 if k in (0, n) else 1.0) * r * p * p
+    return 2.0 * math.pi * h * s
 
 
 def parse_value(raw: str) -> Any:
