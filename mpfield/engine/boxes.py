@@ -34,9 +34,13 @@ def moments(phi: np.ndarray, shape: np.ndarray) -> np.ndarray:
 
 
 def box_centres(phi: np.ndarray, origin: np.ndarray, shape: np.ndarray) -> np.ndarray:
-    """Unwrapped centres of mass r_i = origin + sum_box x phi / sum_box phi (MODEL §7): (n_cells, 2)."""
+    """Unwrapped centres of mass r_i = origin + sum_box x phi / sum_box phi (MODEL §7): (n_cells, 2);
+    NaN for a cell with no mass (a removed cell's 0 x 0 box)."""
     m = moments(phi, shape)
-    return origin + np.stack([m[:, 1] / m[:, 0], m[:, 2] / m[:, 0]], axis=1)
+    c = np.full((len(m), 2), np.nan)
+    has = m[:, 0] != 0
+    c[has] = m[has, 1:3] / m[has, :1]
+    return origin + c
 
 
 def box_areas(phi: np.ndarray, shape: np.ndarray) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""One time step of the model (MODEL §5): neighbours, OU, pins, Heun, re-centring, health checks."""
+"""One time step of the model (MODEL §5): neighbours, OU, pins, Heun, re-centring, health checks,
+and (``cells.on_collapse = "extrude"``) the removal of collapsed cells at the end of the step."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from . import adhesion, energy, neighbours
 from ..errors import SimulationError
 from . import kernels as K
 from .kernels import fields
-from .state import TissueState
+from .state import Extrusion, TissueState
 
 logger = logging.getLogger(__name__)
 
@@ -34,6 +35,9 @@ class Stepper:
         self.pins = adhesion.PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate,
                                                      cfg.time.substeps)
         self.area0 = math.pi * cfg.cells.R ** 2
+        self.collapse_ratio = float(cfg.cells.extrude_area)
+        self.extrude = cfg.cells.on_collapse == "extrude"
+        self.extrusions: list[Extrusion] = []     # every removal this stepper made, in order
         b = cfg.box
         lx, ly = cfg.box_limits
         self.limits = np.array([b.min, lx, ly, b.step], np.int64)
@@ -70,9 +74,18 @@ class Stepper:
             self._edges_key = (origin.copy(), shape.copy())
         return self._edges
 
-    def partners(self, pairs, omega, step):
-        """omega as used (pins applied) and the adhesion partner set P for ``step``."""
+    def active_pins(self, step, alive=None):
+        """Pins active during ``step`` (pairs, values), without those naming a removed cell."""
         pin_pairs, pin_value = self.pins.active(step)
+        if alive is not None and len(pin_pairs) and not np.all(alive[pin_pairs]):
+            ok = np.all(alive[pin_pairs], axis=1)
+            pin_pairs, pin_value = pin_pairs[ok], pin_value[ok]
+        return pin_pairs, pin_value
+
+    def partners(self, pairs, omega, step, alive=None):
+        """omega as used (pins applied) and the adhesion partner set P for ``step`` (pins that name a
+        removed cell have ended)."""
+        pin_pairs, pin_value = self.active_pins(step, alive)
         return adhesion.overlay(pairs, omega, pin_pairs, pin_value, self.n_cells)
 
     # ---- the step ---------------------------------------------------------------------------
@@ -91,7 +104,7 @@ class Stepper:
         omega = adhesion.ou_step(omega, zeta, dt, a.mean, a.tau, a.sigma)
         st.pairs, st.omega = pairs, omega
         # 3. pins overlay; the partner set and omega are fixed for the whole step
-        _, all_pairs, all_omega = self.partners(pairs, omega, st.step)
+        _, all_pairs, all_omega = self.partners(pairs, omega, st.step, st.alive)
         if a.form == "squared" and not self._warned_squared and len(all_omega) \
                 and np.abs(all_omega).max() > 0.6:
             self._warned_squared = True
@@ -111,10 +124,39 @@ class Stepper:
         fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star)
         energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2)
         fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
-        # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks
+        # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks (which remove
+        # the collapsed cells when cells.on_collapse = "extrude")
         self.move_boxes(st)
         st.step += 1
         self.check_health(st, self.diag)
+
+    def remove(self, st: TissueState, cells) -> list[Extrusion]:
+        """Remove ``cells`` from the tissue (an extrusion, MODEL §5): each one's field is dropped (its
+        slice zeroed, its box 0 x 0; it keeps its index and origin), its neighbour pairs and their OU
+        values are forgotten, and pins that name it end. Returns (and records) the events."""
+        cells = sorted(int(i) for i in cells)
+        n_steps = st.step
+        pairs = st.pairs
+        area = boxes_area(st.phi, st.shape, cells)
+        p = self.pins
+        pending = (p.stop > n_steps) & np.all(st.alive[p.pairs], axis=1)   # active now or still to come
+        out = []
+        for i in cells:
+            nb = tuple(sorted(int(x) for x in np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])))
+            live = np.flatnonzero(np.any(p.pairs == i, axis=1) & pending)
+            ended = tuple((int(p.pairs[k, 0]), int(p.pairs[k, 1])) for k in live)
+            out.append(Extrusion(n_steps, self.time_of(n_steps), i, area[i], area[i] / self.area0, nb, ended))
+        for i in cells:
+            st.phi[i] = 0.0
+            st.shape[i] = 0
+        keep = ~np.isin(pairs, cells).any(axis=1)
+        st.pairs, st.omega = pairs[keep], st.omega[keep]
+        for e in out:
+            for pair in e.pins_ended:
+                logger.warning("step %d (t = %.6g): the pin on cells %s ends: cell %d was extruded",
+                               e.step, e.t, list(pair), e.cell)
+        self.extrusions.extend(out)
+        return out
 
     def move_boxes(self, st: TissueState) -> None:
         """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
@@ -129,10 +171,15 @@ class Stepper:
 
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside
-        [0.05, 3] pi R^2, or phi above box.leak on a box border (MODEL §5)."""
+        [extrude_area, 3] pi R^2, or phi above box.leak on a box border (MODEL §5). With
+        ``cells.on_collapse = "extrude"`` a cell below extrude_area is removed instead (once NaN and
+        range have passed), and the remaining checks judge the cells left. Removed cells are skipped."""
         lo, hi = diag[:, K.D_MIN].min(), diag[:, K.D_MAX].max()
-        ar_lo, ar_hi = diag[:, K.D_AREA].min(), diag[:, K.D_AREA].max()
-        if (diag[:, K.D_BAD].max() == 0 and lo >= -0.5 and hi <= 1.5 and ar_lo >= 0.05 * self.area0
+        area = diag[:, K.D_AREA]
+        if st.shape[:, 0].min() == 0:                 # removed cells (0 x 0 boxes): nothing to judge
+            area = np.where(st.alive, area, self.area0)
+        ar_lo, ar_hi = area.min(), area.max()
+        if (diag[:, K.D_BAD].max() == 0 and lo >= -0.5 and hi <= 1.5 and ar_lo >= self.collapse_ratio * self.area0
                 and ar_hi <= 3.0 * self.area0 and diag[:, K.D_EDGE].max() <= self.cfg.box.leak):
             return                    # the common case: every check passes (NaN fails every comparison)
         step = st.step
@@ -153,16 +200,22 @@ class Stepper:
                 "(likely cause: an adhesion instability; the literal 'squared' form is ill-posed above "
                 "omega ~ 0.65, 'linear' above gamma; or a time step too large)",
                 step=step, t=t, cell=i, cause="range")
-        ratio = diag[:, K.D_AREA] / self.area0
-        out = np.flatnonzero((ratio < 0.05) | (ratio > 3.0))
+        thr = self.collapse_ratio
+        ratio = area / self.area0
+        low = np.flatnonzero(ratio < thr)
+        if len(low) and self.extrude:
+            self.remove(st, low)
+            ratio = np.where(st.alive, ratio, 1.0)
+        out = np.flatnonzero((ratio < thr) | (ratio > 3.0))
         if len(out):
             i = int(out[0])
-            why = "the cell vanished (squeezed out or dissolved)" if ratio[i] < 0.05 else \
+            why = ("the cell vanished (squeezed out or dissolved; cells.on_collapse = 'extrude' removes such a "
+                   "cell and goes on)") if ratio[i] < thr else \
                 "the cell spread (adhesion beyond the negative-tension point, omega > ~4)"
             raise SimulationError(
                 f"{where}: cell {i} has area A = {diag[i, K.D_AREA]:.4g} = {ratio[i]:.3g} pi R^2, outside "
-                f"[0.05, 3] pi R^2: {why}", step=step, t=t, cell=i, cause="area")
-        out = np.flatnonzero(diag[:, K.D_EDGE] > self.cfg.box.leak)
+                f"[{thr:g}, 3] pi R^2: {why}", step=step, t=t, cell=i, cause="area")
+        out = np.flatnonzero((diag[:, K.D_EDGE] > self.cfg.box.leak) & st.alive)
         if len(out):
             i = int(out[0])
             side = SIDES[int(diag[i, K.D_EDGE_SIDE])]
@@ -188,6 +241,13 @@ class Stepper:
 
 
 SIDES = ("-x", "+x", "-y", "+y")
+
+
+def boxes_area(phi: np.ndarray, shape: np.ndarray, cells) -> dict[int, float]:
+    """A_i = sum over the window of phi_i^2 for the given cells, in the kernels' serial order."""
+    m = np.empty((phi.shape[0], 4))
+    fields.box_moments(phi, shape, m)
+    return {int(i): float(m[i, 3]) for i in cells}
 
 
 def grow_buffer(phi: np.ndarray, Mx: int, My: int, cap_x: int, cap_y: int) -> np.ndarray:

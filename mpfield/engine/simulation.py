@@ -4,7 +4,11 @@
     sim.advance(nsteps)
     sim.fields(), sim.centres(), sim.areas(), sim.neighbour_pairs(), sim.omega(), sim.box_shapes()
     sim.free_energy(), sim.chemical_potential()
+    sim.alive(), sim.extrusions, sim.take_extrusions(), sim.extrude(cells)
     state = sim.state(); Simulation.from_state(cfg, state)
+
+A removed (extruded) cell keeps its index: its box is 0 x 0 and its field 0, it has no neighbours, no
+pin names it any more, it adds nothing to F, and its centre and area are NaN (``alive()`` is False).
 
 ``free_energy()``, ``chemical_potential()`` and ``omega()`` use the neighbour set, omega and pins of
 the most recent step (before the first step: the set from the initial fields, omega0 and the pins
@@ -42,6 +46,7 @@ class Simulation:
     def __init__(self, config, state: TissueState | None = None):
         self.config = config
         self._stepper = Stepper(config)
+        self._taken = 0                  # extrusions handed out by take_extrusions
         if state is None:
             phi, origin = initial.hexagonal_tissue(config)
             shape = boxes.uniform_shape(config.n_cells, phi.shape[1])
@@ -70,6 +75,7 @@ class Simulation:
         """Rebuild a Simulation from :meth:`state` output (and the same config).
 
         A state without ``shape`` (written before adaptive boxes) has every box the size of its slice.
+        A box of 0 x 0 is a removed cell (its slice must be all 0 and it must be in no pair).
         """
         missing = [k for k in STATE_KEYS if k not in state]
         if missing:
@@ -82,7 +88,9 @@ class Simulation:
             shape = np.array(state["shape"], dtype=np.int64).reshape(n, 2)
         else:
             shape = np.tile(np.array(phi.shape[1:], np.int64), (n, 1))
-        if np.any(shape < 1) or np.any(shape[:, 0] > phi.shape[1]) or np.any(shape[:, 1] > phi.shape[2]):
+        removed = np.all(shape == 0, axis=1)
+        if (np.any((shape < 1) & ~removed[:, None]) or np.any(shape[:, 0] > phi.shape[1])
+                or np.any(shape[:, 1] > phi.shape[2])):
             raise ConfigError(f"state box shapes do not fit its phi buffer {phi.shape[1:]}")
         if config.box.auto and np.any(shape > np.array(config.box_limits)):
             raise ConfigError(f"state boxes ({_describe(shape)}) are larger than the config allows "
@@ -90,7 +98,7 @@ class Simulation:
         for i, (sx, sy) in enumerate(shape):
             if np.any(phi[i, sx:, :]) or np.any(phi[i, :, sy:]):
                 raise ConfigError(f"state phi of cell {i} is not 0 outside its {sx} x {sy} box")
-        if not config.box.auto and np.any(shape != config.box.size):
+        if not config.box.auto and np.any(shape[~removed] != config.box.size):
             raise ConfigError(f"state boxes are {_describe(shape)}, box.size = {config.box.size} needs every "
                               f"box {config.box.size} x {config.box.size} (use [init] from to change box mode)")
         pairs = np.array(state["pairs"], dtype=np.int64).reshape(-1, 2)
@@ -100,6 +108,8 @@ class Simulation:
                 or np.any(pairs >= n) or np.any(np.diff(keys) <= 0)):
             raise ConfigError("state pairs/omega are inconsistent: pairs must be sorted, unique, i < j < "
                               f"n_cells = {n}, with one omega per pair")
+        if len(pairs) and np.any(removed[pairs]):
+            raise ConfigError("state pairs name a removed cell (a 0 x 0 box)")
         st = TissueState(phi, np.array(state["origin"], dtype=np.int64).reshape(n, 2), shape,
                          pairs, omega, int(state["step"]), rng_from_array(state["rng"]))
         return cls(config, st)
@@ -135,10 +145,43 @@ class Simulation:
 
     def _interaction(self):
         s = self._state
-        used, all_pairs, all_omega = self._stepper.partners(s.pairs, s.omega, self._last_step())
+        used, all_pairs, all_omega = self._stepper.partners(s.pairs, s.omega, self._last_step(), s.alive)
         edges = self._stepper.edges(s.origin, s.shape)
         eomega = neighbours.edge_omega(edges, all_pairs, all_omega, self.config.n_cells)
         return used, energy.partner_edges(edges, eomega)
+
+    # ---- extrusion ----------------------------------------------------------------------------
+    def alive(self) -> np.ndarray:
+        """(n_cells,) bool: True for a cell in the tissue, False for one removed (extruded)."""
+        return self._state.alive.copy()
+
+    @property
+    def extrusions(self) -> list:
+        """Every :class:`~mpfield.engine.state.Extrusion` of this Simulation's steps (and
+        :meth:`extrude` calls), in order; not part of :meth:`state` (the output file keeps them)."""
+        return list(self._stepper.extrusions)
+
+    def take_extrusions(self) -> list:
+        """The extrusions not taken before (each once, in order): what a run loop writes out."""
+        ev = self._stepper.extrusions
+        out, self._taken = ev[self._taken:], len(ev)
+        return out
+
+    def extrude(self, cells) -> list:
+        """Remove ``cells`` now, exactly as a collapsed cell is removed at the end of a step with
+        ``cells.on_collapse = "extrude"`` (MODEL §5): field dropped, pairs and their omega forgotten,
+        pins naming it ended. Returns the Extrusion events."""
+        cells = sorted({int(i) for i in np.atleast_1d(cells)})
+        alive = self._state.alive
+        bad = [i for i in cells if not 0 <= i < self.config.n_cells or not alive[i]]
+        if bad:
+            raise ValueError(f"extrude: cells {bad} are not cells of the tissue (removed already, or out of range)")
+        return self._stepper.remove(self._state, cells)
+
+    def active_pins(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pins of the last step: pairs (n_pins, 2) int64 sorted, values (n_pins,) (a pin naming a removed
+        cell has ended)."""
+        return self._stepper.active_pins(self._last_step(), self._state.alive)
 
     def origins(self) -> np.ndarray:
         """(n_cells, 2) int64 unwrapped box origins."""
@@ -165,8 +208,8 @@ class Simulation:
         the smallest on the size grid that hold every site with |phi| > box.shrink plus one
         (:func:`mpfield.engine.boxes.fit_boxes`). Each new origin is the periodic image nearest the
         old one, so centres stay continuous. The neighbour set is recomputed from the new fields
-        (pairs kept keep their omega, new pairs start at the mean). Raises ValueError if a box would
-        cut off phi above ``box.leak``.
+        (pairs kept keep their omega, new pairs start at the mean). Removed cells stay removed (their
+        fields must be 0). Raises ValueError if a box would cut off phi above ``box.leak``.
         """
         cfg = self.config
         d, bx, n = cfg.domain, cfg.box, cfg.n_cells
@@ -175,6 +218,9 @@ class Simulation:
             raise ValueError(f"set_fields: phi must have shape {(n, d.Lx, d.Ly)}, got {phi.shape}")
         if not np.all(np.isfinite(phi)):
             raise ValueError("set_fields: phi has NaN or Inf values")
+        gone = ~self._state.alive
+        if np.any(phi[gone]):
+            raise ValueError(f"set_fields: cells {np.flatnonzero(gone).tolist()} were removed; their fields must be 0")
         centres = boxes.circular_centres(phi)
         if bx.auto:
             origin, shape = boxes.fit_boxes(phi, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
@@ -183,6 +229,7 @@ class Simulation:
             origin = boxes.origin_for_centre(centres, bx.size)
         L = np.array([d.Lx, d.Ly])
         origin = origin + L * np.round((self._state.origin - origin) / L).astype(np.int64)
+        origin[gone], shape[gone] = self._state.origin[gone], 0          # removed cells stay removed
         cut = boxes.border_mass_outside(phi, origin, shape)
         if np.any(cut > bx.leak):
             i = int(np.argmax(cut))
@@ -217,12 +264,14 @@ class Simulation:
         s.omega[pos] = omega
 
     def centres(self) -> np.ndarray:
-        """(n_cells, 2) float64 unwrapped centres of mass [sites]."""
+        """(n_cells, 2) float64 unwrapped centres of mass [sites]; NaN for a removed cell."""
         return boxes.box_centres(self._state.phi, self._state.origin, self._state.shape)
 
     def areas(self) -> np.ndarray:
-        """(n_cells,) float64, A_i = sum_x phi_i^2 [sites^2]."""
-        return boxes.box_areas(self._state.phi, self._state.shape)
+        """(n_cells,) float64, A_i = sum_x phi_i^2 [sites^2]; NaN for a removed cell."""
+        a = boxes.box_areas(self._state.phi, self._state.shape)
+        a[~self._state.alive] = np.nan
+        return a
 
     def neighbour_pairs(self) -> np.ndarray:
         """(n_pairs, 2) int64, i < j, sorted: the geometric neighbours of the last step."""
@@ -230,7 +279,8 @@ class Simulation:
 
     def omega(self) -> np.ndarray:
         """(n_pairs,) float64: omega of :meth:`neighbour_pairs` as used by the last step (pins applied)."""
-        used, _, _ = self._stepper.partners(self._state.pairs, self._state.omega, self._last_step())
+        s = self._state
+        used, _, _ = self._stepper.partners(s.pairs, s.omega, self._last_step(), s.alive)
         return used.copy()
 
     def free_energy(self) -> dict[str, float]:

@@ -13,7 +13,8 @@ class TissueState:
 
     phi : (n_cells, Mx, My) float64, x-major zero-padded buffer of the boxes; cell i's box is the
     window ``phi[i, :shape[i, 0], :shape[i, 1]]`` (0 elsewhere); shape : (n_cells, 2) int64 box sizes
-    (sx, sy); origin : (n_cells, 2) int64 unwrapped origins;
+    (sx, sy), (0, 0) for a removed (extruded) cell, whose slice is all 0; origin : (n_cells, 2) int64
+    unwrapped origins (a removed cell keeps the one it had);
     pairs : (n_pairs, 2) int64, geometric neighbour pairs of the last step (i < j, sorted);
     omega : (n_pairs,) float64, their OU values (before pins); step : int;
     rng : numpy Generator (PCG64) drawing every random number of the run, in a fixed order.
@@ -25,6 +26,30 @@ class TissueState:
     omega: np.ndarray
     step: int
     rng: np.random.Generator
+
+    @property
+    def alive(self) -> np.ndarray:
+        """(n_cells,) bool: False for a removed cell (its box is 0 x 0)."""
+        return self.shape[:, 0] > 0
+
+
+@dataclass(frozen=True)
+class Extrusion:
+    """A cell removed at the end of a step because its area fell below ``cells.extrude_area``.
+
+    step : steps taken when it was removed (the state after ``step`` steps is the first without it);
+    t : the time of that state; cell : its index (kept: the cell stays in every array as removed);
+    area : its area A_i [sites^2] when removed, area_ratio = A_i / (pi R^2); neighbours : its
+    geometric neighbours in that step (sorted); pins_ended : the pin pairs naming it that were active
+    or still to come (they end).
+    """
+    step: int
+    t: float
+    cell: int
+    area: float
+    area_ratio: float
+    neighbours: tuple
+    pins_ended: tuple = ()
 
 
 def rng_to_array(rng: np.random.Generator) -> np.ndarray:

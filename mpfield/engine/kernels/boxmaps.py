@@ -60,7 +60,8 @@ def _bin_index(o, L, nb):
 def interaction_edges(origin, shape, h, Lx, Ly):
     """Directed pairs (i, j), i != j, whose boxes interact through the halo, in CSR order.
 
-    Two cells interact when i's box extended by ``h`` overlaps j's box (symmetric). Origins are
+    Two cells interact when i's box extended by ``h`` overlaps j's box (symmetric). A removed cell
+    (box 0 x 0) has no edges and is no cell's partner. Origins are
     binned on a grid of bins at least as wide as the largest extended box, so only neighbouring
     bins are examined and the cost is linear in the number of cells (all pairs are checked when
     the domain holds fewer than three bins along an axis).
@@ -115,6 +116,9 @@ def interaction_edges(origin, shape, h, Lx, Ly):
     cand = np.empty(n, np.int64)
     e = 0
     for i in range(n):
+        if shape[i, 0] == 0:      # a removed cell (a 0 x 0 box) interacts with nothing
+            start[i + 1] = e
+            continue
         bx = cb[i] // nby
         by = cb[i] % nby
         # gather candidate cells from neighbouring bins (each bin once)
@@ -132,7 +136,7 @@ def interaction_edges(origin, shape, h, Lx, Ly):
                 q = qx * nby + qy
                 for k in range(count[q], count[q + 1]):
                     j = members[k]
-                    if j != i and not flag[j]:
+                    if j != i and not flag[j] and shape[j, 0] > 0:
                         flag[j] = True
                         cand[nc] = j
                         nc += 1

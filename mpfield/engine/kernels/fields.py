@@ -324,8 +324,8 @@ def energy_terms(phi, origin, shape, pe, params, work, out):
 
     F_CH counts every lattice bond touching the box (forward differences with phi = 0 outside);
     F_rep_i = (kappa/lam) sum phi_i^2 P2_i (ordered pairs); F_adh_i = -lam sum u_i S^nLS^n Y_i,
-    which equals lam sum_j omega_ij sum_x D(S^n u_i).D(S^n u_j) by summation by parts.
-    Arguments as in :func:`rhs`.
+    which equals lam sum_j omega_ij sum_x D(S^n u_i).D(S^n u_j) by summation by parts. A removed
+    cell (box 0 x 0) contributes nothing. Arguments as in :func:`rhs`.
     """
     n = phi.shape[0]
     lam = params.lam
@@ -333,6 +333,10 @@ def energy_terms(phi, origin, shape, pe, params, work, out):
     h = params.halo
     for i in prange(n):
         sx, sy = shape[i, 0], shape[i, 1]
+        if sx == 0:                  # a removed cell: no field, no term (not even mu (1 - 0)^2)
+            for k in range(4):
+                out[i, k] = 0.0
+            continue
         need_y = _interactions(i, phi, origin, shape, pe, params, work)
         pad, P2, T, u, f = work.pad[i], work.P2[i], work.T[i], work.u[i], phi[i]
         bulk = 0.0
@@ -571,7 +575,7 @@ def recentre_plan(phi, shape, diag, plan):
         _box_stats(phi, shape, i, diag)
         sx = 0
         sy = 0
-        if diag[i, D_BAD] == 0 and diag[i, D_MASS] > 0.0:
+        if shape[i, 0] > 0 and diag[i, D_BAD] == 0 and diag[i, D_MASS] > 0.0:
             Bx, By = shape[i, 0], shape[i, 1]
             sx = int(math.floor(diag[i, D_CX] - Bx / 2 + 0.5))
             sy = int(math.floor(diag[i, D_CY] - By / 2 + 0.5))
@@ -595,7 +599,8 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     instead when the other side's step outermost rows hold at most grow (they are dropped). ``plan[i] = (d-x, d+x, d-y, d+y)``: sites added (> 0) or removed
     (< 0) on each side. ``diag[i]`` gets the statistics of the box before the move, with D_EDGE the
     largest border value over the sides that do not grow (what the leak check judges).
-    Returns the largest new (sx, sy) over the cells (to size the buffer).
+    A removed cell (box 0 x 0) keeps its 0 x 0 box. Returns the largest new (sx, sy) over the cells
+    (to size the buffer).
     """
     n = phi.shape[0]
     smin, step = limits[0], limits[3]
@@ -603,6 +608,10 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     need = np.zeros((n, 2), np.int64)
     for i in prange(n):
         _box_stats(phi, shape, i, diag)
+        if shape[i, 0] == 0:          # a removed cell: its box stays 0 x 0
+            for k in range(4):
+                plan[i, k] = 0
+            continue
         edge = -np.inf
         eside = 0
         for ax in range(2):
