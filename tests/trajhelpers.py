@@ -7,7 +7,11 @@ equilibration and 30 of measurement, a frame with fields every 3 time units (11 
 
 ``write_synthetic(path, ...)``: a hand-built trajectory written through the io writer in well
 under a second: 16 disc-shaped cells on a jittered hexagonal lattice in 60 x 52, any run status
-(``running`` without a lock reads as ``interrupted``), optional fields and pins.
+(``running`` without a lock reads as ``interrupted``), optional fields and pins, and optional removed
+cells (``removed={cell: frame}``: gone from that frame on, with an extrusion event).
+
+``extruded_trajectory(tmp_path_factory)``: one real run per session of configs/extrusion_demo.toml
+shortened to T = 300 (cell 5 extruded at t = 137.2; about 10 s on 2 cores).
 """
 
 from __future__ import annotations
@@ -35,6 +39,21 @@ def quick_trajectory(tmp_path_factory) -> Path:
         runner.run(cfg, out, handle_signals=False)
         _QUICK["path"] = out
     return _QUICK["path"]
+
+
+EXTRUDED_OVERRIDES = {"time.duration": 300.0, "output.checkpoint_seconds": 1e6}
+_EXTRUDED: dict[str, Path] = {}
+
+
+def extruded_trajectory(tmp_path_factory) -> Path:
+    """Path of the session's shortened extrusion demo (run once, then reused; read-only for tests)."""
+    if "path" not in _EXTRUDED:
+        from mpfield import runner
+        cfg = Config.from_toml(REPO / "configs" / "extrusion_demo.toml", EXTRUDED_OVERRIDES)
+        out = tmp_path_factory.mktemp("extruded") / "demo.h5"
+        runner.run(cfg, out, handle_signals=False)
+        _EXTRUDED["path"] = out
+    return _EXTRUDED["path"]
 
 
 def synthetic_config(*, pins=(), fields_every=1, duration=50.0) -> Config:
@@ -87,8 +106,13 @@ def neighbour_pairs(com, Lx, Ly, cutoff=16.0) -> np.ndarray:
 
 
 def write_synthetic(path, cfg=None, *, n_frames=6, with_fields=True, fields_every=1, status="complete",
-                    seed=1, step=0.4) -> Path:
-    """Write a hand-built trajectory (see the module docstring); returns ``path``."""
+                    seed=1, step=0.4, removed=None) -> Path:
+    """Write a hand-built trajectory (see the module docstring); returns ``path``.
+
+    removed : {cell: frame}, optional: the cell is gone from that frame on (NaN centre and area,
+    alive False, in no pair, a 0 x 0 box), with an extrusion event at that frame's step and time
+    naming its neighbours of the frame before."""
+    removed = dict(removed or {})
     cfg = cfg or synthetic_config()
     rng = np.random.default_rng(seed)
     Lx, Ly, B, n = cfg.domain.Lx, cfg.domain.Ly, cfg.box.size, cfg.n_cells
@@ -100,18 +124,30 @@ def write_synthetic(path, cfg=None, *, n_frames=6, with_fields=True, fields_ever
     com = hex_centres(Lx, Ly, cfg.cells.nx, cfg.cells.ny)
     w = TrajectoryWriter.create(path, n_cells=n, box=B, equilibration=False, attrs=attrs)
     try:
+        prev_pairs = None
         for k in range(n_frames):
             if k:
                 com = com + step * rng.standard_normal(com.shape)
+            alive = np.array([not (c in removed and k >= removed[c]) for c in range(n)])
             pairs = neighbour_pairs(com, Lx, Ly)
-            phi = origin = None
+            pairs = pairs[alive[pairs].all(axis=1)]
+            for c, f in sorted(removed.items(), key=lambda x: (x[1], x[0])):
+                if f == k:
+                    nb = sorted({int(b) for a, b in prev_pairs if a == c} | {int(a) for a, b in prev_pairs if b == c})
+                    w.write_extrusion(50 * k, 10.0 * k, c, 9.0, nb)
+            phi = origin = shape = None
             if with_fields and k % fields_every == 0:
                 phi, origin = disc_boxes(com, B, Lx=Lx, Ly=Ly)
-            pins = [p.pair for p in cfg.adhesion.pins if p.start <= 10.0 * k < p.end]
-            w.write_frame(Frame(time=10.0 * k, step=50 * k, com=com, area=np.full(n, 150.0),
+                shape = np.full((n, 2), B, np.int64)
+                phi[~alive], shape[~alive] = 0.0, 0
+            pins = [p.pair for p in cfg.adhesion.pins if p.start <= 10.0 * k < p.end and alive[list(p.pair)].all()]
+            w.write_frame(Frame(time=10.0 * k, step=50 * k, com=np.where(alive[:, None], com, np.nan),
+                                area=np.where(alive, 150.0, np.nan),
                                 energy={t: 0.0 for t in S.ENERGY_TERMS}, pairs=pairs,
                                 omega=np.zeros(len(pairs)), pin_pairs=np.array(pins, np.int64).reshape(-1, 2),
-                                pin_omega=np.zeros(len(pins)), phi=phi, origin=origin))
+                                pin_omega=np.zeros(len(pins)), phi=phi, origin=origin, shape=shape,
+                                alive=alive))
+            prev_pairs = pairs
         w.set_status(status)
     finally:
         w.close()

@@ -16,15 +16,22 @@ counters (:data:`COUNTERS`):
 Box fields of different sizes (adaptive boxes, ``box.size = "auto"``) share one zero-padded dataset
 ``fields/phi`` (K, N, X, Y) whose last two axes grow to the largest box side stored so far; each
 field frame stores every cell's sides in ``fields/shape`` (K, N, 2), and cell i's box of frame k is
-``phi[k, i, :sx, :sy]`` (zero outside). Version history: docs/output.md.
+``phi[k, i, :sx, :sy]`` (zero outside).
+
+A cell removed from the tissue (``cells.on_collapse = "extrude"``) keeps its index: from its removal
+on its ``com`` and ``area`` are NaN, ``alive`` (F, N) is 0 for it, its box is 0 x 0 and it is in no
+pair. The removals themselves are the root group ``events/extrusions`` (:data:`EVENT_DATASETS`,
+counters :data:`EVENT_COUNTERS`), one row per removal with the removed cell's neighbours as CSR.
+Version history: docs/output.md.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-SCHEMA_VERSION = 2
-READABLE_SCHEMAS = (1, 2)         # 1: square boxes of one size, no fields/shape (read as B x B)
+SCHEMA_VERSION = 3
+READABLE_SCHEMAS = (1, 2, 3)      # 1: square boxes of one size, no fields/shape (read as B x B);
+                                  # 1, 2: no alive, no events/extrusions (every cell alive, none removed)
 TRAJECTORY_FORMAT = "mpfield-trajectory"
 CHECKPOINT_FORMAT = "mpfield-checkpoint"
 
@@ -113,6 +120,8 @@ FRAME_DATASETS: tuple[DatasetSpec, ...] = (
     DatasetSpec("step", "frames", "int64", (), "steps", "frame; step index since t = -equilibrate"),
     DatasetSpec("com", "frames", "float64", ("N", 2), "sites", "frame, cell, (x, y); unwrapped centre of mass"),
     DatasetSpec("area", "frames", "float64", ("N",), "sites^2", "frame, cell; A_i = sum phi_i^2"),
+    DatasetSpec("alive", "frames", "uint8", ("N",), "1",
+                "frame, cell; 1 while the cell is in the tissue, 0 from its removal (extrusion) on"),
     *(_energy(t) for t in ENERGY_TERMS),
     DatasetSpec("neighbours/offsets", "frames", "int64", (), "rows",
                 "frame boundary; frame f's pairs are rows offsets[f]:offsets[f+1]", plus_one=True),
@@ -134,6 +143,24 @@ FRAME_DATASETS: tuple[DatasetSpec, ...] = (
                 "largest box side stored (0 outside each cell's fields/shape window)", compress=True),
 )
 SHAPE_DATASET = "fields/shape"    # absent in schema 1 (every box B x B, B = the box_size attribute)
+ALIVE_DATASET = "alive"           # absent in schemas 1 and 2 (every cell alive)
+
+# ---- events (root only, schema 3): one row per removed cell -----------------------------------
+EXTRUSIONS = "events/extrusions"
+EVENT_COUNTERS = ("extrusions", "extrusion_neighbours")   # count keys at the root: the names themselves
+EVENT_DATASETS: tuple[DatasetSpec, ...] = (
+    DatasetSpec(f"{EXTRUSIONS}/step", "extrusions", "int64", (), "steps",
+                "extrusion; steps taken when the cell was removed (the first state without it)"),
+    DatasetSpec(f"{EXTRUSIONS}/cell", "extrusions", "int32", (), "cell index", "extrusion; the removed cell"),
+    DatasetSpec(f"{EXTRUSIONS}/area", "extrusions", "float64", (), "sites^2",
+                "extrusion; its area A_i when removed (below cells.extrude_area pi R^2)"),
+    DatasetSpec(f"{EXTRUSIONS}/offsets", "extrusions", "int64", (), "rows",
+                "extrusion boundary; extrusion e's neighbours are rows offsets[e]:offsets[e+1]", plus_one=True),
+    DatasetSpec(f"{EXTRUSIONS}/neighbours", "extrusion_neighbours", "int32", (), "cell index",
+                "neighbour; the removed cell's geometric neighbours in the step it was removed, sorted"),
+    DatasetSpec(f"{EXTRUSIONS}/time", "extrusions", "float64", (), "time",
+                "extrusion; t of the first state without the cell (written last)"),
+)
 DEFAULT_CHUNK_SIDE = 32           # box axes' chunk side when the writer is given no side
 
 COMPRESSION = "gzip"

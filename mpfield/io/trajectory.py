@@ -43,7 +43,8 @@ class Frame:
     phi (n_cells, Mx, My) box fields (stored as float32), origin (n_cells, 2) int64 and shape
     (n_cells, 2) int64 box sides, or None when the frame stores no fields. Cell i's box is
     ``phi[i, :shape[i, 0], :shape[i, 1]]`` and phi must be 0 outside it (a zero-padded buffer, as
-    :meth:`mpfield.Simulation.boxes`); shape None: every box is the whole slice (Mx, My).
+    :meth:`mpfield.Simulation.boxes`); shape None: every box is the whole slice (Mx, My); a removed
+    cell's box is 0 x 0. alive (n_cells,) bool, False for a removed cell (None: every cell alive).
     """
     time: float
     step: int
@@ -57,10 +58,13 @@ class Frame:
     phi: np.ndarray | None = None
     origin: np.ndarray | None = None
     shape: np.ndarray | None = None
+    alive: np.ndarray | None = None
 
 
 def _empty_counts(groups) -> dict[str, int]:
-    return {S.count_key(g, c): 0 for g in groups for c in S.COUNTERS}
+    out = {S.count_key(g, c): 0 for g in groups for c in S.COUNTERS}
+    out.update({c: 0 for c in S.EVENT_COUNTERS})
+    return out
 
 
 def _chunk_side(box) -> int:
@@ -87,7 +91,9 @@ def _frame_boxes(frame: Frame, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
         shape = np.tile(np.array(phi.shape[1:], np.int64), (n_cells, 1))
     else:
         shape = np.asarray(frame.shape, dtype=np.int64).reshape(n_cells, 2)
-    if np.any(shape < 1) or np.any(shape[:, 0] > phi.shape[1]) or np.any(shape[:, 1] > phi.shape[2]):
+    removed = np.all(shape == 0, axis=1)                      # a removed cell: a 0 x 0 box
+    if (np.any((shape < 1) & ~removed[:, None]) or np.any(shape[:, 0] > phi.shape[1])
+            or np.any(shape[:, 1] > phi.shape[2])):
         raise ValueError(f"frame box shapes do not fit its phi buffer {phi.shape[1:]}")
     mx, my = int(shape[:, 0].max()), int(shape[:, 1].max())
     inside = phi[:, :mx, :my]
@@ -134,6 +140,13 @@ class TrajectoryWriter:
             if g:
                 f[g].attrs["units"] = "-"
                 f[g].attrs["axes"] = "frame group: frames at negative times (equilibration)"
+        for spec in S.EVENT_DATASETS:
+            ds = f.create_dataset(spec.name, shape=(1 if spec.plus_one else 0,), maxshape=(None,),
+                                  dtype=spec.dtype, chunks=(256,))
+            ds.attrs["units"] = spec.units
+            ds.attrs["axes"] = spec.axes
+        f[S.EXTRUSIONS].attrs["units"] = "-"
+        f[S.EXTRUSIONS].attrs["axes"] = "cells removed from the tissue (cells.on_collapse = 'extrude'), in order"
 
     @classmethod
     def create(cls, path, *, n_cells: int, box, equilibration: bool, attrs: dict) -> "TrajectoryWriter":
@@ -188,10 +201,14 @@ class TrajectoryWriter:
                         np.array(old[phi_name].shape[2:], np.int64), (old[phi_name].shape[0], n_cells, 2))
                     kept = np.asarray(old_shape[:counts[S.count_key(g, "fields")]], np.int64)
                     mx, my = (int(kept[..., 0].max()), int(kept[..., 1].max())) if len(kept) else (0, 0)
+                    alive_name = S.group_path(g, S.ALIVE_DATASET)
+                    old_alive = old[alive_name] if alive_name in old else np.ones(    # schemas 1, 2: all alive
+                        (counts[S.count_key(g, "frames")], n_cells), np.uint8)
                     for spec in S.FRAME_DATASETS:
                         n = counts[S.count_key(g, spec.counter)] + (1 if spec.plus_one else 0)
                         name = S.group_path(g, spec.name)
-                        src, dst = (old_shape if name == shape_name else old[name]), new[name]
+                        src = old_shape if name == shape_name else old_alive if name == alive_name else old[name]
+                        dst = new[name]
                         if src.shape[0] < n:
                             raise SchemaError(f"{path}: dataset {name} has {src.shape[0]} rows, the checkpoint "
                                               f"needs {n}; the output does not belong to this checkpoint")
@@ -203,6 +220,17 @@ class TrajectoryWriter:
                         for a in range(0, n, step):
                             b = min(n, a + step)
                             dst[a:b] = src[a:b, :, :mx, :my] if spec.grows else src[a:b]
+                counts = dict(counts)
+                for c in S.EVENT_COUNTERS:            # a checkpoint of schema 1 or 2: no extrusion yet
+                    counts.setdefault(c, 0)
+                for spec in S.EVENT_DATASETS:
+                    n = counts[spec.counter] + (1 if spec.plus_one else 0)
+                    src = old[spec.name] if spec.name in old else np.zeros(1, spec.dtype)
+                    if src.shape[0] < n:
+                        raise SchemaError(f"{path}: dataset {spec.name} has {src.shape[0]} rows, the checkpoint "
+                                          f"needs {n}; the output does not belong to this checkpoint")
+                    new[spec.name].resize(n, axis=0)
+                    new[spec.name][:n] = src[:n]
                 new[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
         os.replace(tmp, path)
         f = h5py.File(path, "a", libver="latest")
@@ -256,6 +284,9 @@ class TrajectoryWriter:
             c[S.count_key(g, counter)] = p + len(pairs)
         touched.append(self._append(g, "com", np.asarray(frame.com, np.float64)[None], k))
         touched.append(self._append(g, "area", np.asarray(frame.area, np.float64)[None], k))
+        n_cells = self.f[S.group_path(g, "com")].shape[1]
+        alive = np.ones(n_cells, np.uint8) if frame.alive is None else np.asarray(frame.alive, bool).astype(np.uint8)
+        touched.append(self._append(g, S.ALIVE_DATASET, alive.reshape(1, n_cells), k))
         for term in S.ENERGY_TERMS:
             touched.append(self._append(g, f"energy/{term}", [float(frame.energy[term])], k))
         touched.append(self._append(g, "step", [int(frame.step)], k))
@@ -265,6 +296,23 @@ class TrajectoryWriter:
             ds.flush()
         self.f.flush()
         return k
+
+    def write_extrusion(self, step: int, t: float, cell: int, area: float, neighbours) -> int:
+        """Append one removal to ``events/extrusions`` (``time`` last, flushed); returns its row."""
+        c = self._counts
+        e, m = c["extrusions"], c["extrusion_neighbours"]
+        nb = np.asarray(neighbours, np.int64).reshape(-1)
+        touched = [self._append(S.MAIN, f"{S.EXTRUSIONS}/neighbours", nb.astype(np.int32), m),
+                   self._append(S.MAIN, f"{S.EXTRUSIONS}/offsets", [m + len(nb)], e + 1),
+                   self._append(S.MAIN, f"{S.EXTRUSIONS}/cell", [int(cell)], e),
+                   self._append(S.MAIN, f"{S.EXTRUSIONS}/area", [float(area)], e),
+                   self._append(S.MAIN, f"{S.EXTRUSIONS}/step", [int(step)], e),
+                   self._append(S.MAIN, f"{S.EXTRUSIONS}/time", [float(t)], e)]
+        c["extrusions"], c["extrusion_neighbours"] = e + 1, m + len(nb)
+        for ds in touched:
+            ds.flush()
+        self.f.flush()
+        return e
 
     def set_status(self, status: str) -> None:
         """Rewrite the status dataset in place (``running``, ``complete``, ``failed: ...``)."""
@@ -298,6 +346,35 @@ class CSR:
     def __getitem__(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = int(self.offsets[frame]), int(self.offsets[frame + 1])
         return self.pairs[a:b], self.omega[a:b]
+
+
+@dataclass(frozen=True)
+class Extrusions:
+    """The cells removed from the tissue (``events/extrusions``), in order; empty for a file that
+    has none (or predates schema 3).
+
+    step (n,) int64 steps taken at the removal; time (n,) float64 [time]; cell (n,) int32; area (n,)
+    float64 [sites^2] at the removal; offsets (n + 1,) int64 and neighbours (m,) int32: extrusion e's
+    neighbours are ``neighbours[offsets[e]:offsets[e+1]]``.
+    """
+    step: np.ndarray
+    time: np.ndarray
+    cell: np.ndarray
+    area: np.ndarray
+    offsets: np.ndarray
+    neighbours: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.step)
+
+    def neighbours_of(self, e: int) -> np.ndarray:
+        """The neighbours of extrusion ``e`` when it was removed."""
+        return self.neighbours[int(self.offsets[e]):int(self.offsets[e + 1])]
+
+    @classmethod
+    def empty(cls) -> "Extrusions":
+        return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int32), np.zeros(0),
+                   np.zeros(1, np.int64), np.zeros(0, np.int32))
 
 
 class Trajectory:
@@ -395,6 +472,13 @@ class Trajectory:
         lines += [f"frames:      {n} ({rng}), {len(self.field_frames)} with fields",
                   f"cells:       {self.n_cells} in {self.Lx} x {self.Ly}, dt = {a.get(S.A_DT)}",
                   f"boxes:       {self.describe_boxes()}"]
+        ex = self.extrusions
+        if S.EXTRUSIONS not in self.f:
+            lines.append(f"extrusions:  none recorded (schema {a.get(S.A_SCHEMA)} file)")
+        else:
+            shown = ", ".join(f"t = {t:.6g} (cell {c})" for t, c in zip(ex.time[:10], ex.cell[:10]))
+            lines.append(f"extrusions:  {len(ex)}" + (f": {shown}" if len(ex) else "")
+                         + (" ..." if len(ex) > 10 else ""))
         eq = self.equilibration
         if eq is not None:
             te = eq.time
@@ -425,9 +509,14 @@ class Trajectory:
         if not len(ff):
             return "auto (no frame with fields yet)"
         shape = self.box_shapes(int(ff[-1]))
-        lo, hi = shape.min(axis=0), shape.max(axis=0)
+        gone = int(np.all(shape == 0, axis=1).sum())        # removed cells' 0 x 0 boxes
+        if gone == len(shape):
+            return f"auto, every cell removed at frame {int(ff[-1])} (the last with fields)"
+        live = shape[~np.all(shape == 0, axis=1)]
+        lo, hi = live.min(axis=0), live.max(axis=0)
         span = [f"{a}" if a == b else f"{a}..{b}" for a, b in zip(lo, hi)]
-        return f"auto, {span[0]} x {span[1]} sites at frame {int(ff[-1])} (the last with fields)"
+        return (f"auto, {span[0]} x {span[1]} sites at frame {int(ff[-1])} (the last with fields)"
+                + (f"; {gone} removed cell{'s' if gone > 1 else ''} 0 x 0" if gone else ""))
 
     @property
     def equilibration(self) -> "Trajectory | None":
@@ -460,6 +549,28 @@ class Trajectory:
     def area(self) -> np.ndarray:
         """(n_frames, n_cells) float64 [sites^2]."""
         return self._rows("area", self.n_frames)
+
+    @property
+    def alive(self) -> np.ndarray:
+        """(n_frames, n_cells) bool: False from a cell's removal (extrusion) on; all True in a file of
+        schema 1 or 2 (which had no removals)."""
+        n = self.n_frames
+        if S.group_path(self.group, S.ALIVE_DATASET) not in self.f:
+            return np.ones((n, self.n_cells), bool)
+        return self._rows(S.ALIVE_DATASET, n).astype(bool)
+
+    @property
+    def extrusions(self) -> Extrusions:
+        """Every removal of the run (also those during equilibration): see :class:`Extrusions`."""
+        if S.EXTRUSIONS not in self.f:
+            return Extrusions.empty()
+        ds = {spec.name.rsplit("/", 1)[1]: self.f[spec.name] for spec in S.EVENT_DATASETS}
+        for d in ds.values():
+            d.refresh()
+        n = int(ds["time"].shape[0])             # written last: every other row is complete
+        off = ds["offsets"][:n + 1]
+        return Extrusions(ds["step"][:n], ds["time"][:n], ds["cell"][:n], ds["area"][:n], off,
+                          ds["neighbours"][:int(off[-1])])
 
     @property
     def energy(self) -> dict[str, np.ndarray]:

@@ -109,7 +109,7 @@ def test_every_dataset_has_units_and_axes_and_grows_along_frames(tmp_path, rng):
         assert f["fields/phi"].maxshape == (None, N, None, None) and f["fields/phi"].fillvalue == 0
         assert f["fields/phi"].shape == (3, N, B, B) and f["fields/shape"].shape == (3, N, 2)
         expected = {S.group_path(g, d.name) for g in (S.MAIN, S.EQUILIBRATION) for d in S.FRAME_DATASETS}
-        assert set(names) == expected | {S.STATUS}
+        assert set(names) == expected | {S.STATUS} | {d.name for d in S.EVENT_DATASETS}   # events: root only
 
 
 def test_no_equilibration_group_unless_asked(tmp_path, rng):
