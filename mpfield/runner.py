@@ -7,6 +7,10 @@ Schedule (all integer step indices, MODEL §5): with ``n_eq = time.n_equilibrate
 ``[output] equilibration_frames`` also at ``n_eq - k n_out >= 0`` (k >= 1) into ``equilibration/``.
 Fields are stored for every ``fields_every``-th frame of each group (0 = never), frame 0 included.
 
+Extrusions (``cells.on_collapse = "extrude"``): the engine removes a collapsed cell at the end of a step;
+after every chunk of steps the loop writes each removal to ``events/extrusions`` and logs it, before any
+checkpoint, so a checkpoint's counts always cover the removals of the state it holds.
+
 Checkpoints (:mod:`mpfield.io.checkpoint`) hold ``Simulation.state()`` and the output's row counts,
 taken between steps after the frames of that step are written: every ``output.checkpoint_seconds``
 of wall time, on SIGTERM / SIGINT (then :class:`RunInterrupted`) and at the end. ``resume=True``
@@ -16,6 +20,7 @@ uninterrupted run's (same machine and software stack).
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import logging
 import platform
@@ -186,8 +191,9 @@ def check_resumable(old: Config, new: Config, out) -> None:
 def _keeps_boxes(cfg: Config, src_cfg: Config | None, shape: np.ndarray) -> bool:
     """Whether the source's boxes are used as they are: every box B x B for a fixed box.size = B;
     for adaptive boxes, a source run with adaptive boxes and the same [box] settings."""
+    live = ~np.all(shape == 0, axis=1)                # removed cells (0 x 0) stay as they are
     if not cfg.box.auto:
-        return bool(np.all(shape == cfg.box.size))
+        return bool(np.all(shape[live] == cfg.box.size))
     return src_cfg is not None and src_cfg.box == cfg.box and bool(np.all(shape <= np.array(cfg.box_limits)))
 
 
@@ -201,12 +207,15 @@ def _rebox(phi, origin, shape, cfg: Config, key: str):
     from .engine import boxes
     d, bx = cfg.domain, cfg.box
     full = boxes.to_lattice(phi, origin, d.Lx, d.Ly, shape)
+    gone = np.all(shape == 0, axis=1)                 # removed cells stay removed: 0 x 0 at their origin
     centres = boxes.box_centres(phi, origin, shape)
+    centres[gone] = origin[gone]
     if bx.auto:
         new_origin, new_shape = boxes.fit_boxes(full, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
     else:
         new_shape = boxes.uniform_shape(cfg.n_cells, bx.size)
         new_origin = boxes.origin_for_centre(centres, bx.size)
+    new_origin[gone], new_shape[gone] = origin[gone], 0
     cut = boxes.border_mass_outside(full, new_origin, new_shape)
     if np.any(cut > bx.leak):
         i = int(np.argmax(cut))
@@ -308,14 +317,23 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
 
 
 # ---- frames ------------------------------------------------------------------------------------
-def capture(sim: Simulation, pins: PinSchedule, with_fields: bool) -> Frame:
-    """The output frame of the current state (neighbours, omega and pins of the last step)."""
-    pin_pairs, pin_omega = pins.active(max(sim.step_index - 1, 0))
+def capture(sim: Simulation, pins: PinSchedule | None, with_fields: bool) -> Frame:
+    """The output frame of the current state (neighbours, omega and pins of the last step; a pin that
+    names a removed cell has ended). ``pins`` is unused (the engine's schedule is the config's)."""
+    pin_pairs, pin_omega = sim.active_pins()
     return Frame(time=sim.t, step=sim.step_index, com=sim.centres(), area=sim.areas(),
                  energy=sim.free_energy(), pairs=sim.neighbour_pairs(), omega=sim.omega(),
                  pin_pairs=pin_pairs, pin_omega=pin_omega,
                  phi=sim.boxes() if with_fields else None, origin=sim.origins() if with_fields else None,
-                 shape=sim.box_shapes() if with_fields else None)
+                 shape=sim.box_shapes() if with_fields else None, alive=sim.alive())
+
+
+def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> None:
+    """Write removals to the file and the log (one line each)."""
+    for e in events:
+        writer.write_extrusion(e.step, e.t, e.cell, e.area, e.neighbours)
+        logger.info("step %d (t = %.6g): cell %d extruded (area %.3g pi R^2; neighbours %s); %d cells left",
+                    e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive)
 
 
 def set_threads(n: int | None) -> None:
@@ -329,13 +347,26 @@ def set_threads(n: int | None) -> None:
     numba.set_num_threads(n)
 
 
+@contextlib.contextmanager
+def _engine_quiet():
+    """The engine's log (an extrusion's ended pins) off while a copy replays steps the run logs itself."""
+    from .engine import integrator
+    lg = integrator.logger
+    before, lg.disabled = lg.disabled, True
+    try:
+        yield
+    finally:
+        lg.disabled = before
+
+
 def _warm_up(cfg: Config, sim: Simulation) -> None:
     """Compile (or load) every kernel on a throw-away copy, so progress starts after JIT."""
     try:
-        w = Simulation.from_state(cfg, sim.state())
-        w.advance(1)
-        w.free_energy()
-        w.centres()
+        with _engine_quiet():
+            w = Simulation.from_state(cfg, sim.state())
+            w.advance(1)
+            w.free_energy()
+            w.centres()
     except SimulationError:
         pass
 
@@ -504,12 +535,15 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
                     stop = min(stop, events[ev].step)
                 before = sim.state()
                 sim.advance(stop - sim.step_index)
+                write_extrusions(writer, sim.take_extrusions(), int(sim.alive().sum()))
                 progress()
     except SimulationError as e:
         if before is not None:
             # the state of the last good step: replay (deterministic) from the chunk's snapshot
             good = Simulation.from_state(cfg, before)
-            good.advance(max(0, e.step - 1 - good.step_index))
+            with _engine_quiet():
+                good.advance(max(0, e.step - 1 - good.step_index))
+            write_extrusions(writer, good.take_extrusions(), int(good.alive().sum()))
             checkpoint(good.state())
         writer.set_status(f"{S.STATUS_FAILED}: {e}")
         writer.close()

@@ -500,3 +500,115 @@ def test_schema_1_file_and_checkpoint_resume_and_init(tiny_run, tmp_path):
     b, _ = runner.initial_state(cfg.replace({"init.from": str(ref)}), tmp_path)
     for k in a:
         assert np.asarray(a[k]).tobytes() == np.asarray(b[k]).tobytes(), k
+
+
+# ---- extrusion (cells.on_collapse = "extrude") ---------------------------------------------------
+def _extrude_cfg(**over):
+    from trajhelpers import EXTRUDED_OVERRIDES, REPO
+    return Config.from_toml(REPO / "configs" / "extrusion_demo.toml", {**EXTRUDED_OVERRIDES, **over})
+
+
+@pytest.fixture(scope="module")
+def extruded(tmp_path_factory):
+    from trajhelpers import extruded_trajectory
+    return _extrude_cfg(), extruded_trajectory(tmp_path_factory)
+
+
+def test_an_extrusion_is_in_the_file_and_the_run_goes_on(extruded):
+    """The shortened demo: cell 5 is removed at step 1686 (t = 137.2); the run completes; from the
+    first frame after the removal the cell is not alive, its centre and area are NaN, its box 0 x 0,
+    no pair names it; a frame after the removal is the engine's state (energy of the tissue without
+    the cell), replayed bitwise."""
+    from mpfield import Simulation
+    cfg, out = extruded
+    with open_trajectory(out) as tr:
+        assert tr.run_state == "complete" and tr.n_frames == 31
+        ex = tr.extrusions
+        assert len(ex) == 1 and ex.cell.tolist() == [5] and ex.step.tolist() == [1686]
+        assert ex.time.tolist() == [137.2] and ex.neighbours_of(0).tolist() == [1, 2, 4, 6, 9, 10]
+        assert ex.area[0] < 0.05 * np.pi * 64
+        gone = tr.step >= 1686
+        alive = tr.alive
+        assert alive[~gone].all() and not alive[gone, 5].any() and alive[gone][:, np.arange(16) != 5].all()
+        assert np.isnan(tr.com[gone, 5]).all() and np.isnan(tr.area[gone, 5]).all()
+        assert np.isfinite(tr.com[:, np.arange(16) != 5]).all()
+        k = int(np.flatnonzero(gone)[0])
+        for f in range(k, tr.n_frames):
+            assert 5 not in tr.neighbours(f)[0]
+        assert np.all(tr.box_shapes(k)[5] == 0) and "1 removed cell 0 x 0" in tr.describe_boxes()
+        assert "extrusions:  1: t = 137.2 (cell 5)" in tr.describe()
+        sim = Simulation(cfg)
+        sim.advance(int(tr.step[k]))
+        np.testing.assert_array_equal(tr.com[k], sim.centres())
+        np.testing.assert_array_equal(tr.area[k], sim.areas())
+        np.testing.assert_array_equal(tr.neighbours(k)[0], sim.neighbour_pairs())
+        for term in S.ENERGY_TERMS:
+            assert tr.energy[term][k] == sim.free_energy()[term]
+        assert [e.cell for e in sim.extrusions] == [5]
+
+
+def test_resume_across_an_extrusion_is_bitwise(extruded, tmp_path, caplog):
+    """Stopped (SIGINT, checkpoint) before the removal and again after it, resumed each time: the
+    file equals the uninterrupted run's, dataset by dataset; the removal is logged once."""
+    cfg, ref = extruded
+    out = tmp_path / "a.h5"
+    with caplog.at_level("INFO", logger="mpfield.runner"):
+        with pytest.raises(runner.RunInterrupted):
+            runner.run(cfg, out, on_progress=interrupt_at(1600))
+        ck = C.latest_checkpoint(out)
+        assert int(ck.state["step"]) < 1686 and ck.counts["extrusions"] == 0
+        with pytest.raises(runner.RunInterrupted):
+            runner.run(cfg, out, resume=True, on_progress=interrupt_at(1800))
+        ck = C.latest_checkpoint(out)
+        assert int(ck.state["step"]) > 1686 and ck.counts["extrusions"] == 1
+        assert np.all(ck.state["shape"][5] == 0)
+        runner.run(cfg, out, resume=True)
+    assert_same_datasets(out, ref)
+    logged = [r.getMessage() for r in caplog.records if "extruded" in r.getMessage()]
+    assert logged == ["step 1686 (t = 137.2): cell 5 extruded (area 0.0492 pi R^2; neighbours [1, 2, 4, 6, 9, 10]); "
+                      "15 cells left"]
+
+
+def test_kill9_after_an_extrusion_resumes_bitwise(extruded, tmp_path):
+    """mpfield run killed (SIGKILL) once the removal is in the file, with checkpoints every 0.3 s: the
+    resumed file drops what the checkpoint does not count (the event too, if it came after) and
+    equals the uninterrupted run's."""
+    cfg, ref = extruded
+    cfg_path = tmp_path / "x.toml"
+    cfg_path.write_text(cfg.replace({"output.checkpoint_seconds": 0.3}).to_toml())
+    out = tmp_path / "x.h5"
+
+    def extruded_in_file():
+        try:
+            with open_trajectory(out) as tr:
+                return len(tr.extrusions) > 0
+        except Exception:
+            return False
+    p = popen("run", cfg_path, "--quiet", env={"NUMBA_NUM_THREADS": "1"})
+    _wait(p, lambda: C.checkpoint_path(out).exists() and extruded_in_file())
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=120)
+    assert _frames(out) < 31
+    r = subprocess.run(mpfield_cmd("run", cfg_path, "--resume", "--quiet"), capture_output=True, text=True,
+                       env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr
+    assert_same_datasets(out, ref)
+
+
+def test_init_from_a_tissue_with_a_removed_cell(extruded, tmp_path):
+    """[init] from the last frame of a run that extruded cell 5: the cell stays removed (its box
+    0 x 0), both when the boxes are kept (same adaptive settings) and when they are re-boxed (fixed
+    50: the ring cells spread to 48 sites); the new run records no extrusion of its own."""
+    cfg0, src = extruded
+    for box in ("auto", 50):
+        cfg = Config.from_dict({**cfg0.to_dict(include_output_path=False),
+                                "init": {"from": str(src)}, "box": {"size": box},
+                                "time": {"equilibrate": 0.0, "duration": 10.0, "output_every": 10.0},
+                                "adhesion": {"sigma": 0.5, "tau": 100.0, "pins": []}})
+        state, _ = runner.initial_state(cfg, tmp_path)
+        assert np.all(state["shape"][5] == 0) and not np.any(state["phi"][5])
+        out = tmp_path / f"from_{box}.h5"
+        runner.run(cfg, out)
+        with open_trajectory(out) as tr:
+            assert not tr.alive[:, 5].any() and tr.alive[:, np.arange(16) != 5].all()
+            assert len(tr.extrusions) == 0 and np.isnan(tr.com[:, 5]).all()
