@@ -8,6 +8,10 @@ h5py or matplotlib. Every observable is a function and a compute object (STYLE H
     fit = power_law_fit(t, m)                      # alpha, beta, beta_stderr_lsq
     dN = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
     order, psi6 = hexatic(com, offsets, pairs, Lx, Ly)
+    # with removed (extruded) cells: the per-frame alive mask (False from a removal on)
+    dN = neighbour_changes(offsets, pairs, n_cells, alive)      # a lost removed neighbour is no change
+    lost = removal_changes(offsets, pairs, n_cells, alive)      # ... it is counted here, apart
+    order, psi6 = hexatic(com, offsets, pairs, Lx, Ly, alive)   # over the living cells
 
 A whole trajectory at once (what ``mpfield analyse`` prints; takes an open Trajectory)::
 
@@ -18,9 +22,10 @@ from ._util import check_array
 from .fit import PowerLawFit, PowerLawFitRuns, power_law_fit, power_law_fit_runs
 from .hexatic import Hexatic, HexaticResult, hexatic, minimum_image
 from .msd import MSD, d_diff, msd
-from .neighbours import NeighbourChanges, check_graph, neighbour_changes
+from .neighbours import NeighbourChanges, check_alive, check_graph, neighbour_changes, removal_changes
 from .report import Analysis, analyse, summarise
 
 __all__ = ["msd", "d_diff", "MSD", "power_law_fit", "power_law_fit_runs", "PowerLawFit",
-           "PowerLawFitRuns", "neighbour_changes", "check_graph", "NeighbourChanges", "hexatic",
+           "PowerLawFitRuns", "neighbour_changes", "removal_changes", "check_graph", "check_alive",
+           "NeighbourChanges", "hexatic",
            "minimum_image", "HexaticResult", "Hexatic", "check_array", "analyse", "summarise", "Analysis"]

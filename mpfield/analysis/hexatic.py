@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._util import check_array, check_compute_done
-from .neighbours import check_graph
+from .neighbours import check_alive, check_graph
 
 __all__ = ["hexatic", "minimum_image", "HexaticResult", "Hexatic"]
 
@@ -50,7 +50,7 @@ def minimum_image(d, Lx, Ly):
     return d
 
 
-def hexatic(com, offsets, pairs, Lx, Ly):
+def hexatic(com, offsets, pairs, Lx, Ly, alive=None):
     """Per-cell and global hexatic order of every frame.
 
     Parameters
@@ -65,12 +65,17 @@ def hexatic(com, offsets, pairs, Lx, Ly):
         Neighbouring cells ``(i, j)``, ``i < j``; each pair contributes a bond to both cells.
     Lx, Ly : float
         Periodic domain size [lattice units].
+    alive : (n_frames, n_cells) array_like of bool, optional
+        Cells in the tissue per frame (False from a cell's removal on; its ``com`` may then be NaN
+        and it must be in no pair). The mean is then over the living cells of each frame, and a
+        removed cell's ``ψ6_j`` is 0. Default: every cell alive (``com`` must be finite).
 
     Returns
     -------
     result : HexaticResult
-        ``order`` (n_frames,) float64, ``|ψ6|(t) = |(1/n_cells) Σ_j ψ6_j|``, and ``psi6``
-        (n_frames, n_cells) complex128, ``ψ6_j(t)`` [dimensionless].
+        ``order`` (n_frames,) float64, ``|ψ6|(t) = |(1/n_alive) Σ_{j alive} ψ6_j|`` (0 in a frame
+        without a living cell), and ``psi6`` (n_frames, n_cells) complex128, ``ψ6_j(t)``
+        [dimensionless].
 
     Notes
     -----
@@ -82,7 +87,7 @@ def hexatic(com, offsets, pairs, Lx, Ly):
     - Coincident neighbour centres (zero separation) give ``θ = atan2(0, 0) = 0``.
     - Vectorised over all pairs of all frames at once (``np.bincount``), no loop over frames.
     """
-    r = check_array(com, shape=(None, None, 2), dtype=np.float64, name="com", finite=True)
+    r = check_array(com, shape=(None, None, 2), dtype=np.float64, name="com", finite=alive is None)
     n_frames, n_cells, _ = r.shape
     Lx, Ly = float(Lx), float(Ly)
     if not (Lx > 0 and Ly > 0 and np.isfinite(Lx) and np.isfinite(Ly)):
@@ -90,6 +95,11 @@ def hexatic(com, offsets, pairs, Lx, Ly):
     offsets, pairs, frame = check_graph(offsets, pairs, n_cells)
     if offsets.shape[0] - 1 != n_frames:
         raise ValueError(f"offsets describes {offsets.shape[0] - 1} frames but com has {n_frames}")
+    live = check_alive(alive, n_frames, n_cells, pairs, frame)
+    if alive is not None:
+        if not np.all(np.isfinite(r[live])):
+            raise ValueError("com contains NaN or infinite values for living cells")
+        r = np.where(live[..., None], r, 0.0)
     i, j = pairs[:, 0], pairs[:, 1]
     d = minimum_image(r[frame, j] - r[frame, i], Lx, Ly)          # bond i -> j
     z = np.exp(6j * np.arctan2(d[:, 1], d[:, 0]))                  # = bond j -> i for k = 6
@@ -103,7 +113,10 @@ def hexatic(com, offsets, pairs, Lx, Ly):
     has = count > 0
     psi6[has] = total[has] / count[has]
     psi6 = psi6.reshape(n_frames, n_cells)
-    order = np.abs(psi6.mean(axis=1)) if n_cells else np.zeros(n_frames)
+    n_live = live.sum(axis=1)
+    order = np.zeros(n_frames)
+    ok = n_live > 0
+    order[ok] = np.abs(psi6[ok].sum(axis=1) / n_live[ok])   # the sum runs over living cells: others are 0
     return HexaticResult(order=order, psi6=psi6)
 
 
@@ -123,9 +136,10 @@ class Hexatic:
         self.Lx, self.Ly = Lx, Ly
         self._result = None
 
-    def compute(self, com, offsets, pairs):
-        """com: (n_frames, n_cells, 2) float [lattice units]; offsets, pairs: CSR graph. Returns self."""
-        self._result = hexatic(com, offsets, pairs, self.Lx, self.Ly)
+    def compute(self, com, offsets, pairs, alive=None):
+        """com: (n_frames, n_cells, 2) float [lattice units]; offsets, pairs: CSR graph; alive:
+        (n_frames, n_cells) bool, optional (see :func:`hexatic`). Returns self."""
+        self._result = hexatic(com, offsets, pairs, self.Lx, self.Ly, alive)
         return self
 
     @property

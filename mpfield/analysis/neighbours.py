@@ -3,6 +3,11 @@
 The neighbour graph is stored as CSR over frames (STYLE H9, ``/neighbours/offsets`` and
 ``/neighbours/pairs``): frame ``f``'s pairs are ``pairs[offsets[f]:offsets[f+1]]``, each row
 ``(i, j)`` with ``i < j``. The graph is geometric only (pins are not neighbours, MODEL §4).
+
+Removed (extruded) cells: given the per-frame ``alive`` mask, a neighbour lost because it was removed
+between two frames is not a neighbour change of the cell that kept its place; those losses are counted
+apart (:func:`removal_changes`). Contacts that the remaining cells make or break afterwards, closing the
+gap, are ordinary neighbour changes.
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ import numpy as np
 
 from ._util import check_array, check_compute_done
 
-__all__ = ["neighbour_changes", "check_graph", "NeighbourChanges"]
+__all__ = ["neighbour_changes", "removal_changes", "check_graph", "check_alive", "NeighbourChanges"]
 
 
 def check_graph(offsets, pairs, n_cells):
@@ -76,7 +81,25 @@ def _check_graph(offsets, pairs, n_cells):
     return offsets, pairs, frame, code, sorted_code
 
 
-def neighbour_changes(offsets, pairs, n_cells):
+def check_alive(alive, n_frames, n_cells, pairs=None, frame=None):
+    """Validate a per-frame alive mask: (n_frames, n_cells) bool (None: every cell alive, returned as such).
+
+    With ``pairs`` and their ``frame`` indices (from :func:`check_graph`), every pair must join two
+    living cells. Raises ValueError otherwise.
+    """
+    if alive is None:
+        return np.ones((n_frames, n_cells), bool)
+    a = check_array(alive, shape=(n_frames, n_cells), name="alive")
+    if a.dtype.kind not in "biu":
+        raise TypeError(f"alive must be a boolean (or 0/1) array, got dtype {a.dtype}")
+    a = a.astype(bool)
+    if pairs is not None and len(pairs) and not np.all(a[frame, pairs[:, 0]] & a[frame, pairs[:, 1]]):
+        k = int(np.argmin(a[frame, pairs[:, 0]] & a[frame, pairs[:, 1]]))
+        raise ValueError(f"pair {tuple(int(x) for x in pairs[k])} of frame {int(frame[k])} names a removed cell")
+    return a
+
+
+def neighbour_changes(offsets, pairs, n_cells, alive=None):
     """Cumulative neighbour-change count ``ΔN_i(t)`` of every cell (MODEL §7).
 
     For each frame after the first, ``ΔN_i += |N_i(t) △ N_i(t − dt_out)|``: the number of
@@ -92,12 +115,16 @@ def neighbour_changes(offsets, pairs, n_cells):
         (any order within a frame).
     n_cells : int
         Number of cells ``N``.
+    alive : (n_frames, n_cells) array_like of bool, optional
+        Which cells are in the tissue in each frame (a removed cell is False from its removal on).
+        A pair lost because one of its cells was removed is then not counted (see
+        :func:`removal_changes`). Default: every cell alive in every frame.
 
     Returns
     -------
     delta_n : (n_frames, n_cells) ndarray of int64
         ``ΔN_i`` after each frame [events]; row 0 is zero. ``delta_n.mean(axis=1)`` is the
-        paper's ``⟨ΔN_i⟩(t)``.
+        paper's ``⟨ΔN_i⟩(t)`` (with removals: average over the cells alive in each frame).
 
     Notes
     -----
@@ -106,12 +133,30 @@ def neighbour_changes(offsets, pairs, n_cells):
     frame ``f − 1`` is *lost* when it is absent from frame ``f`` (membership by binary search in
     the sorted codes). Cost O(n_pairs log n_pairs).
     """
+    return _changes(offsets, pairs, n_cells, alive)[0]
+
+
+def removal_changes(offsets, pairs, n_cells, alive):
+    """Cumulative count of the neighbours each cell lost to removals (extrusions), per frame.
+
+    A pair ``(i, j)`` of frame ``f - 1`` absent from frame ``f`` because ``i`` or ``j`` was removed
+    in between (alive in ``f - 1``, not in ``f``) adds 1 to both cells here, and nothing to
+    :func:`neighbour_changes` with the same ``alive``. Arguments as there; returns
+    (n_frames, n_cells) int64, row 0 zero (the removed cell's own count is meaningless afterwards).
+    """
+    return _changes(offsets, pairs, n_cells, alive)[1]
+
+
+def _changes(offsets, pairs, n_cells, alive):
+    """(ΔN_i without removal-caused losses, removal-caused losses), both cumulative (F, N) int64."""
     n_cells = int(n_cells)
     offsets, pairs, frame, code, sorted_code = _check_graph(offsets, pairs, n_cells)
     n_frames = offsets.shape[0] - 1
+    alive_m = check_alive(alive, n_frames, n_cells, pairs, frame) if alive is not None else None
     out = np.zeros((n_frames, n_cells), dtype=np.int64)
+    removed = np.zeros((n_frames, n_cells), dtype=np.int64)
     if n_frames < 2 or pairs.shape[0] == 0:
-        return out
+        return out, removed
     per_frame = np.int64(n_cells) * n_cells
 
     def present(c):
@@ -127,13 +172,21 @@ def neighbour_changes(offsets, pairs, n_cells):
     cand = frame <= n_frames - 2
     lost = cand.copy()
     lost[cand] = ~present(code[cand] + per_frame)
+    # lost because one of the two was removed before the next frame: counted apart
+    by_removal = np.zeros_like(lost)
+    if alive_m is not None:
+        nxt = np.minimum(frame + 1, n_frames - 1)
+        by_removal = lost & ~(alive_m[nxt, pairs[:, 0]] & alive_m[nxt, pairs[:, 1]])
+        lost &= ~by_removal
 
-    ev_frame = np.concatenate((frame[gained], frame[lost] + 1))
-    ev_pairs = np.concatenate((pairs[gained], pairs[lost]))
-    idx = np.concatenate((ev_frame * n_cells + ev_pairs[:, 0], ev_frame * n_cells + ev_pairs[:, 1]))
-    events = np.bincount(idx, minlength=n_frames * n_cells).reshape(n_frames, n_cells)
-    np.cumsum(events, axis=0, out=out)
-    return out
+    def cumulative(ev_frame, ev_pairs, into):
+        idx = np.concatenate((ev_frame * n_cells + ev_pairs[:, 0], ev_frame * n_cells + ev_pairs[:, 1]))
+        events = np.bincount(idx, minlength=n_frames * n_cells).reshape(n_frames, n_cells)
+        np.cumsum(events, axis=0, out=into)
+
+    cumulative(np.concatenate((frame[gained], frame[lost] + 1)), np.concatenate((pairs[gained], pairs[lost])), out)
+    cumulative(frame[by_removal] + 1, pairs[by_removal], removed)
+    return out, removed
 
 
 class NeighbourChanges:
@@ -152,9 +205,10 @@ class NeighbourChanges:
         self.n_cells = n_cells
         self._delta_n = None
 
-    def compute(self, offsets, pairs):
-        """offsets: (n_frames + 1,) int; pairs: (n_pairs, 2) int, i < j (CSR graph). Returns self."""
-        self._delta_n = neighbour_changes(offsets, pairs, self.n_cells)
+    def compute(self, offsets, pairs, alive=None):
+        """offsets: (n_frames + 1,) int; pairs: (n_pairs, 2) int, i < j (CSR graph); alive:
+        (n_frames, n_cells) bool, optional (see :func:`neighbour_changes`). Returns self."""
+        self._delta_n = neighbour_changes(offsets, pairs, self.n_cells, alive)
         return self
 
     @property

@@ -26,6 +26,10 @@ Choices (all recorded in the summary):
   error ``beta_stderr_boot`` (``N_BOOT`` resamples, seed 0) is reported beside it.
 - A run that is not complete (interrupted, failed, still running) is analysed over the frames
   present; ``complete`` is False and ``note`` says so.
+- Removed (extruded) cells (``traj.alive``, ``traj.extrusions``; a file without them has every cell
+  alive): the MSD, D_diff and the fits are over the cells alive at the last frame
+  (``n_cells_msd``); ⟨ΔN_i⟩ and |ψ6| average over the cells alive in each frame; a neighbour lost to a
+  removal is not a neighbour change but is counted apart (``final_mean_dN_removal``).
 """
 
 from __future__ import annotations
@@ -39,12 +43,12 @@ import numpy as np
 from .fit import PowerLawFit, power_law_fit
 from .hexatic import hexatic
 from .msd import d_diff, msd
-from .neighbours import neighbour_changes
+from .neighbours import _changes, check_alive
 
 __all__ = ["Analysis", "analyse", "summarise", "format_table", "CSV_COLUMNS", "N_BOOT"]
 
 N_BOOT = 1000          # bootstrap resamples for beta_stderr_boot (seeded: reproducible)
-CSV_COLUMNS = ("t", "msd", "msd_window", "mean_dN", "psi6")
+CSV_COLUMNS = ("t", "msd", "msd_window", "mean_dN", "psi6", "n_alive", "mean_dN_removal")
 COMPLETE = "complete"
 
 
@@ -73,16 +77,21 @@ class Analysis:
     msd_window : (n_frames,) float64
         Time-averaged MSD at lag ``t − t[0]`` [lattice units²] (drift removed if ``drift``).
     mean_dn : (n_frames,) float64
-        ``⟨ΔN_i⟩(t)`` [events].
+        ``⟨ΔN_i⟩(t)`` over the cells alive in each frame [events], removals' losses excluded.
     psi6 : (n_frames,) float64
-        ``|ψ6|(t)`` [dimensionless].
+        ``|ψ6|(t)`` over the cells alive in each frame [dimensionless].
     fit : PowerLawFit or None
         Fit of the MSD named by ``msd_origin``; None when it cannot be made (``fit_error`` says why).
     D_diff : float or None
         ``MSD(T) / (4 T)`` [lattice units² / time]; None with fewer than two frames.
     meta : dict
         n_cells, n_frames, T, run_state, complete, note, schema_version, config_sha256, Lx, Ly,
-        msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input.
+        msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input,
+        n_cells_msd, n_cells_alive, n_extruded, extrusions.
+    n_alive : (n_frames,) int64
+        Cells alive in each frame.
+    mean_dn_removal : (n_frames,) float64
+        Neighbours lost to removals, cumulative, averaged like ``mean_dn`` [events].
     """
 
     t: np.ndarray
@@ -93,6 +102,8 @@ class Analysis:
     fit: PowerLawFit | None
     D_diff: float | None
     meta: dict = field(default_factory=dict)
+    n_alive: np.ndarray | None = None
+    mean_dn_removal: np.ndarray | None = None
 
     @property
     def msd_fitted(self) -> np.ndarray:
@@ -121,6 +132,10 @@ class Analysis:
             "complete": m["complete"],
             "note": m["note"],
             "n_cells": m["n_cells"],
+            "n_cells_alive": m.get("n_cells_alive", m["n_cells"]),
+            "n_cells_msd": m.get("n_cells_msd", m["n_cells"]),
+            "n_extruded": m.get("n_extruded", 0),
+            "extrusions": list(m.get("extrusions", ())),
             "n_frames": m["n_frames"],
             "T": _num(m["T"]),
             "Lx": m["Lx"], "Ly": m["Ly"],
@@ -134,6 +149,7 @@ class Analysis:
             "final_msd": _num(self.msd[-1]),
             "fit": fit,
             "final_mean_dN": _num(self.mean_dn[-1]),
+            "final_mean_dN_removal": _num(self.mean_dn_removal[-1]) if self.mean_dn_removal is not None else 0.0,
             "final_psi6": _num(self.psi6[-1]),
         }
 
@@ -183,21 +199,36 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
     warnings = []       # returned in the summary, not logged: this package imports no logging
     if n > 2 and np.ptp(np.diff(t)) > 1e-6 * max(1.0, float(np.abs(t).max())):
         warnings.append("frames are not equally spaced in time; the window MSD assumes they are")
+    alive = getattr(traj, "alive", None)                       # None: an object without removals
+    alive = check_alive(None if alive is None else np.asarray(alive)[:n], n, n_cells)
+    extrusions = _extrusions(getattr(traj, "extrusions", None))
 
-    m_first = msd(com, origin="first", drift=drift)
-    m_window = msd(com, origin="window", drift=drift)
-    mean_dn = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
-    order = hexatic(com, offsets, pairs, traj.Lx, traj.Ly).order
-
-    D = d_diff(lag, m_first) if n >= 2 and lag[-1] > 0 else None
-    fitted = m_window if window else m_first
-    fit, fit_error = None, None
-    try:
-        lo, hi = fit_range if fit_range is not None else (None, None)
-        fit = power_law_fit(lag, fitted, lo, hi, n_boot=n_boot if n > 3 else 0, rng=0)
-    except ValueError as e:
-        fit_error = str(e)
-        warnings.append(f"no power-law fit: {e}")
+    # MSD, D_diff and the fits over the cells alive at the last frame (alive in every frame before it)
+    keep = alive[-1]
+    n_msd = int(keep.sum())
+    fit, fit_error, D = None, None, None
+    if n_msd:
+        com_m = com if n_msd == n_cells else com[:, keep]
+        m_first = msd(com_m, origin="first", drift=drift)
+        m_window = msd(com_m, origin="window", drift=drift)
+        D = d_diff(lag, m_first) if n >= 2 and lag[-1] > 0 else None
+        fitted = m_window if window else m_first
+        try:
+            lo, hi = fit_range if fit_range is not None else (None, None)
+            fit = power_law_fit(lag, fitted, lo, hi, n_boot=n_boot if n > 3 else 0, rng=0)
+        except ValueError as e:
+            fit_error = str(e)
+            warnings.append(f"no power-law fit: {e}")
+    else:
+        m_first = m_window = np.full(n, np.nan)
+        fit_error = "no cell is alive at the last frame"
+        warnings.append(f"no MSD and no power-law fit: {fit_error}")
+    n_alive = alive.sum(axis=1)
+    dn, dn_removal = _changes(offsets, pairs, n_cells, alive)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_dn = (dn * alive).sum(axis=1) / n_alive
+        mean_dn_removal = (dn_removal * alive).sum(axis=1) / n_alive
+    order = hexatic(com, offsets, pairs, traj.Lx, traj.Ly, alive=alive).order
 
     state = str(traj.run_state)
     complete = state == COMPLETE
@@ -217,9 +248,19 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT) -
         "msd_origin": "window" if window else "first", "drift_subtracted": bool(drift),
         "fit_range_requested": list(fit_range) if fit_range is not None else None,
         "fit_error": fit_error, "warnings": warnings,
+        "n_cells_msd": n_msd, "n_cells_alive": int(n_alive[-1]), "n_extruded": len(extrusions),
+        "extrusions": extrusions,
     }
     return Analysis(t=t, msd=m_first, msd_window=m_window, mean_dn=mean_dn, psi6=order, fit=fit,
-                    D_diff=D, meta=meta)
+                    D_diff=D, meta=meta, n_alive=n_alive, mean_dn_removal=mean_dn_removal)
+
+
+def _extrusions(ex) -> list[dict]:
+    """The removals as JSON-ready dicts (step, t, cell, neighbours); [] for none or an old file."""
+    if ex is None:
+        return []
+    return [{"step": int(ex.step[e]), "t": float(ex.time[e]), "cell": int(ex.cell[e]),
+             "neighbours": [int(x) for x in ex.neighbours_of(e)]} for e in range(len(ex))]
 
 
 def _planned_duration(traj):
@@ -242,7 +283,13 @@ def format_table(summary: dict) -> str:
     """The short table printed by ``mpfield analyse`` (one quantity per line)."""
     s, f = summary, summary["fit"]
     origin = "time-averaged (window) MSD" if s["msd_origin"] == "window" else "MSD from t = 0"
-    rows = [("N (cells)", str(s["n_cells"])),
+    n_ext = s.get("n_extruded", 0)
+    cells = str(s["n_cells"])
+    if n_ext or s.get("n_cells_msd", s["n_cells"]) != s["n_cells"]:
+        times = ", ".join(f"{e['t']:g}" for e in s.get("extrusions", ())[:6])
+        cells += (f"  ({n_ext} extruded{' at t = ' + times if times else ''}; {s['n_cells_alive']} alive at "
+                  f"the end, MSD and fit over {s['n_cells_msd']})")
+    rows = [("N (cells)", cells),
             ("T", f"{_fmt(s['T'])}  ({s['n_frames']} frames, {s['run_state']})"),
             ("D_diff = MSD(T)/4T", _fmt(s["D_diff"])),
             ]
@@ -254,7 +301,9 @@ def format_table(summary: dict) -> str:
                  ("beta", f"{_fmt(f['beta'])} ± {_fmt(f['beta_stderr_lsq'], '.2g')} "
                           f"(least-squares s.e.{boot})"),
                  ("fit", f"{origin}, t = {_fmt(f['t_min'])} .. {_fmt(f['t_max'])} ({f['n_points']} points)")]
-    rows += [("final <dN_i>", _fmt(s["final_mean_dN"])),
+    rows += [("final <dN_i>", _fmt(s["final_mean_dN"]) + (
+                 f"  (living cells; neighbours lost to removals apart: {_fmt(s.get('final_mean_dN_removal'))})"
+                 if n_ext else "")),
              ("final |psi6|", _fmt(s["final_psi6"], ".4f"))]
     if s["drift_subtracted"]:
         rows.append(("drift", "tissue centre-of-mass motion subtracted"))

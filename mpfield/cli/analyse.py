@@ -21,13 +21,14 @@ from ..analysis.report import CSV_COLUMNS, analyse as _analyse, format_table
 
 
 def write_csv(analysis, path) -> None:
-    """The time series ``t, msd, msd_window, mean_dN, psi6`` of an Analysis, one row per frame."""
+    """The time series ``t, msd, msd_window, mean_dN, psi6, n_alive, mean_dN_removal`` of an Analysis,
+    one row per frame (n_alive an integer)."""
     a = analysis
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
-        for row in zip(a.t, a.msd, a.msd_window, a.mean_dn, a.psi6):
-            w.writerow([repr(float(x)) for x in row])
+        for *row, alive, removal in zip(a.t, a.msd, a.msd_window, a.mean_dn, a.psi6, a.n_alive, a.mean_dn_removal):
+            w.writerow([repr(float(x)) for x in row] + [str(int(alive)), repr(float(removal))])
 
 
 def default_json_path(out: Path) -> Path:
@@ -40,7 +41,7 @@ def default_json_path(out: Path) -> Path:
 @click.option("--json", "json_path", type=click.Path(path_type=Path),
               help="JSON summary (default: <OUT>.analysis.json beside the input)")
 @click.option("--csv", "csv_path", type=click.Path(path_type=Path),
-              help="also write the time series t, msd, msd_window, mean_dN, psi6 as CSV")
+              help="also write the time series t, msd, msd_window, mean_dN, psi6, n_alive, mean_dN_removal as CSV")
 @click.option("--fit-range", nargs=2, type=float, metavar="T0 T1",
               help="times of the power-law fit (default: every frame but the first)")
 @click.option("--window", is_flag=True,

@@ -83,8 +83,11 @@ def test_csv_time_series(quick, tmp_path):
     r = invoke("analyse", quick, "--json", tmp_path / "s.json", "--csv", c)
     assert r.exit_code == 0, r.output
     rows = list(csv.reader(c.open()))
-    assert tuple(rows[0]) == CSV_COLUMNS == ("t", "msd", "msd_window", "mean_dN", "psi6")
+    assert tuple(rows[0]) == CSV_COLUMNS == ("t", "msd", "msd_window", "mean_dN", "psi6", "n_alive",
+                                             "mean_dN_removal")
     data = np.array(rows[1:], dtype=float)
+    np.testing.assert_array_equal(data[:, 5], 16)          # no removal: every cell alive, nothing lost to one
+    np.testing.assert_array_equal(data[:, 6], 0)
     with open_trajectory(quick) as tr:
         t, com, off, pairs = tr.time, tr.com, tr.offsets, tr.pairs
         np.testing.assert_array_equal(data[:, 0], t)
@@ -183,3 +186,26 @@ def test_analyse_object_series_shapes(tmp_path):
     with pytest.raises(ValueError, match="T0 < T1|fit range"):
         with open_trajectory(p) as tr:
             analyse(tr, fit_range=(5.0, 1.0))
+
+
+def test_analyse_a_run_with_an_extrusion(tmp_path_factory, tmp_path):
+    """JSON and CSV of the shortened demo: MSD and fits over the 15 cells left, the extrusion listed,
+    neighbours lost to it apart; every number finite."""
+    from trajhelpers import extruded_trajectory
+    path = extruded_trajectory(tmp_path_factory)
+    js, c = tmp_path / "s.json", tmp_path / "s.csv"
+    r = invoke("analyse", path, "--json", js, "--csv", c)
+    assert r.exit_code == 0, r.output
+    assert "16  (1 extruded at t = 137.2; 15 alive at the end, MSD and fit over 15)" in r.stdout
+    assert "neighbours lost to removals apart" in r.stdout
+    s = json.loads(js.read_text())
+    assert s["n_extruded"] == 1 and s["n_cells_msd"] == 15 and s["n_cells_alive"] == 15
+    assert s["extrusions"] == [{"step": 1686, "t": 137.2, "cell": 5, "neighbours": [1, 2, 4, 6, 9, 10]}]
+    for v in (s["D_diff"], s["fit"]["beta"], s["final_mean_dN"], s["final_psi6"], s["final_mean_dN_removal"]):
+        assert v is not None and np.isfinite(v)
+    assert s["final_mean_dN_removal"] == pytest.approx(6 / 15)     # the six ring cells lost cell 5
+    rows = list(csv.DictReader(c.open()))
+    with open_trajectory(path) as tr:
+        gone = tr.step >= 1686
+    assert [int(r["n_alive"]) for r in rows] == [15 if g else 16 for g in gone]
+    assert all(float(r["mean_dN_removal"]) == 0.0 for r, g in zip(rows, gone) if not g)
