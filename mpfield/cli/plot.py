@@ -101,6 +101,23 @@ def first_neighbours(tr, cell):
     return [], 0
 
 
+def removed_cells(com, alive, k):
+    """Cells removed by frame ``k`` and where each was last (its last finite centre): ``(cells, (m, 2))``."""
+    alive = np.asarray(alive, bool)
+    gone = np.flatnonzero(~alive[k])
+    last = np.empty((len(gone), 2))
+    for n, i in enumerate(gone):
+        seen = np.flatnonzero(alive[:k + 1, i])
+        last[n] = com[seen[-1], i] if len(seen) else np.nan
+    return gone, last
+
+
+def cell_count(alive_k) -> str:
+    """``16 cells`` or, with removals, ``15 of 16 cells (1 extruded)``."""
+    n, live = len(alive_k), int(np.sum(alive_k))
+    return f"{n} cells" if live == n else f"{live} of {n} cells ({n - live} extruded)"
+
+
 def pick_frame(tr, frame, field_frames) -> int:
     """Frame index to draw: ``frame`` (negative counts from the end) or the last with fields."""
     if frame is None:
@@ -140,14 +157,17 @@ def snapshot_of(path, frame=None, track=None, labels=False):
         colours, track, caption = highlights(tr, track)
         t = tr.time
         com = tr.com
+        alive = tr.alive
         try:
             a = analyse(tr, n_boot=0)
         except ValueError:
             a = None
         state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
+        _, gone_at = removed_cells(com, alive, k)
         return snapshot_figure(tr.fields(k), tr.Lx, tr.Ly, a, time=float(t[k]), colours=colours,
                                path=com[:k + 1, track] if track is not None else None, labels=labels,
-                               com=com[k], title=f"{Path(path).name}{state}: frame {k}" +
+                               com=com[k], removed=gone_at,
+                               title=f"{Path(path).name}{state}: frame {k}, {cell_count(alive[k])}" +
                                (f" — {caption}" if caption else ""))
 
 
@@ -187,12 +207,15 @@ def plot(path, kind, frame, track, at, labels, out):
 def movie_frames(tr, frames, colours, track, caption, width=640):
     """Generator of RGB frames, one per index in ``frames`` (see :func:`tissue_frame`)."""
     from ..plotting.movie import tissue_frame
-    t, com = tr.time, tr.com
+    t, com, alive = tr.time, tr.com, tr.alive
+    removals = not np.all(alive)
     for k in frames:
         k = int(k)
+        _, gone_at = removed_cells(com, alive, k)
+        title = "; ".join(x for x in (cell_count(alive[k]) if removals else "", caption) if x)
         yield tissue_frame(tr.fields(k), tr.Lx, tr.Ly, time=float(t[k]), colours=colours,
-                           path=com[:k + 1, track] if track is not None else None, title=caption or None,
-                           width=width)
+                           path=com[:k + 1, track] if track is not None else None, title=title or None,
+                           width=width, removed=gone_at)
 
 
 @click.command()

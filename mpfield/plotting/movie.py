@@ -28,7 +28,8 @@ def frame_size(Lx, Ly, width=640):
     return w, h
 
 
-def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=None, width=640, dpi=100):
+def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=None, width=640, dpi=100,
+                 removed=None):
     """One movie frame: the tissue (as :func:`~mpfield.plotting.snapshot.draw_tissue`) with its time.
 
     Parameters
@@ -39,7 +40,7 @@ def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=No
         Domain size [sites].
     time : float, optional
         Time stamp drawn in the top-left corner.
-    colours, path
+    colours, path, removed
         As in :func:`~mpfield.plotting.snapshot.draw_tissue`.
     title : str, optional
         Small caption at the bottom.
@@ -55,7 +56,7 @@ def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=No
     fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
-    draw_tissue(ax, fields, Lx, Ly, colours=colours, time=time, path=path)
+    draw_tissue(ax, fields, Lx, Ly, colours=colours, time=time, path=path, removed=removed)
     ax.set_axis_off()
     if title:
         ax.text(0.5, 0.01, title, transform=ax.transAxes, ha="center", va="bottom", fontsize=8, zorder=6,

@@ -21,6 +21,7 @@ PALETTE = {
     "red": "#d62728",         # T1 demo: the first pinned pair (Movie S1)
     "blue": "#1f77b4",        # T1 demo: the second pinned pair
     "path": "#7f2704",        # trajectory of the tracked cell
+    "removed": "#7f7f7f",     # where a removed (extruded) cell was last
 }
 
 
@@ -79,7 +80,7 @@ def wrapped_path(xy, Lx, Ly):
 
 
 def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=None, labels=False,
-                com=None, linewidth=0.9):
+                com=None, linewidth=0.9, removed=None):
     """Draw every cell's φ = ``level`` contour on the periodic domain into ``ax``.
 
     Parameters
@@ -103,6 +104,9 @@ def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=
         Centres of mass [sites] for ``labels``.
     linewidth : float
         Width of the contour lines [points].
+    removed : (m, 2) array_like, optional
+        Last centres [sites] of cells removed from the tissue (extruded), marked with a grey ×; a
+        removed cell's field is 0, so it is not drawn otherwise (it is gone).
 
     Returns
     -------
@@ -124,9 +128,13 @@ def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=
     if path is not None:
         p = wrapped_path(path, Lx, Ly)
         ax.plot(p[:, 0], p[:, 1], color=PALETTE["path"], lw=1.2, zorder=4)
+    if removed is not None and len(removed):
+        r = np.mod(np.asarray(removed, dtype=float).reshape(-1, 2), [Lx, Ly])
+        ax.plot(r[:, 0], r[:, 1], "x", color=PALETTE["removed"], ms=7, mew=1.5, zorder=4)
     if labels and com is not None:
         for i, (cx, cy) in enumerate(np.mod(np.asarray(com, dtype=float), [Lx, Ly])):
-            ax.text(cx, cy, str(i), ha="center", va="center", fontsize=6, zorder=5)
+            if np.isfinite(cx) and np.isfinite(cy):          # a removed cell has no centre
+                ax.text(cx, cy, str(i), ha="center", va="center", fontsize=6, zorder=5)
     if time is not None:
         ax.text(0.02, 0.98, f"t = {time:g}", transform=ax.transAxes, ha="left", va="top", fontsize=10,
                 zorder=6, bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="none", alpha=0.85))
@@ -139,7 +147,7 @@ def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=
 
 
 def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, path=None, labels=False,
-                    com=None, title=None):
+                    com=None, title=None, removed=None):
     """The paper's Fig. 2 layout: tissue snapshot, MSD(t) with its power-law fit, ⟨ΔN_i⟩(t).
 
     Parameters
@@ -153,7 +161,7 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
         snapshot is drawn.
     time : float, optional
         Time of the frame shown (marked on the panels and in the snapshot's corner).
-    colours, path, labels, com
+    colours, path, labels, com, removed
         As in :func:`draw_tissue`.
     title : str, optional
         Figure title.
@@ -166,12 +174,12 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
     if analysis is None:
         fig = Figure(figsize=(6.0, 6.0 * aspect + 0.6), layout="constrained")
         draw_tissue(fig.add_subplot(), fields, Lx, Ly, colours=colours, time=time, path=path,
-                    labels=labels, com=com)
+                    labels=labels, com=com, removed=removed)
     else:
         fig = Figure(figsize=(11.0, max(4.8, 6.0 * aspect + 0.6)), layout="constrained")
         gs = fig.add_gridspec(2, 2, width_ratios=[1.35, 1.0])
         draw_tissue(fig.add_subplot(gs[:, 0]), fields, Lx, Ly, colours=colours, time=time, path=path,
-                    labels=labels, com=com)
+                    labels=labels, com=com, removed=removed)
         msd_panel(fig.add_subplot(gs[0, 1]), analysis, time=time)
         dn_panel(fig.add_subplot(gs[1, 1]), analysis, time=time)
     if title:
@@ -184,7 +192,9 @@ def msd_panel(ax, analysis, time=None):
     a = analysis
     lag = a.t - a.t[0]
     ok = (lag > 0) & (a.msd > 0)
-    ax.loglog(lag[ok], a.msd[ok], "o-", ms=3, lw=1, color="k", label="MSD from t = 0")
+    n_msd, n_all = a.meta.get("n_cells_msd"), a.meta.get("n_cells")
+    over = f" ({n_msd} cells alive at the end)" if n_msd is not None and n_msd != n_all else ""
+    ax.loglog(lag[ok], a.msd[ok], "o-", ms=3, lw=1, color="k", label="MSD from t = 0" + over)
     if a.meta.get("msd_origin") == "window":
         okw = (lag > 0) & (a.msd_window > 0)
         ax.loglog(lag[okw], a.msd_window[okw], "s--", ms=2.5, lw=1, color="0.45", label="window MSD")
@@ -209,9 +219,14 @@ def msd_panel(ax, analysis, time=None):
 
 
 def dn_panel(ax, analysis, time=None):
-    """⟨ΔN_i⟩(t): the mean cumulative number of neighbour changes per cell."""
+    """⟨ΔN_i⟩(t): the mean cumulative number of neighbour changes per living cell (with removals: the
+    neighbours lost to them, counted apart, dashed)."""
     a = analysis
-    ax.plot(a.t, a.mean_dn, "o-", ms=3, color="k", lw=1.2)
+    ax.plot(a.t, a.mean_dn, "o-", ms=3, color="k", lw=1.2, label="neighbour changes")
+    removal = a.mean_dn_removal
+    if removal is not None and np.any(removal > 0):   # counted apart: not neighbour changes
+        ax.plot(a.t, removal, "--", color=PALETTE["removed"], lw=1.2, label="neighbours lost to removals")
+        ax.legend(fontsize=7, loc="upper left")
     if time is not None:
         ax.axvline(time, color="0.6", lw=0.8, ls=":")
     ax.set_xlabel("t")

@@ -79,3 +79,18 @@ def test_tissue_frame_and_write_movie_api(tmp_path):
         write_movie(tmp_path / "a.webm", [im])
     with pytest.raises(ValueError, match="no frames"):
         write_movie(tmp_path / "b.gif", [])
+
+
+def test_movie_of_a_run_with_a_removal(tmp_path):
+    """Every frame renders, the removed cell gone from the frame of its removal on; the caption with
+    the count differs from before to after."""
+    from mpfield.cli.plot import highlights, movie_frames
+    p = write_synthetic(tmp_path / "r.h5", n_frames=5, removed={5: 2})
+    out = tmp_path / "m.gif"
+    r = invoke("movie", p, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert iio.imread(out, index=None).shape[0] == 5
+    with open_trajectory(p) as tr:
+        colours, track, caption = highlights(tr, 0)
+        frames = list(movie_frames(tr, [1, 2], colours, track, caption, width=320))
+    assert frames[0].shape == frames[1].shape and np.any(frames[0] != frames[1])

@@ -196,3 +196,32 @@ def test_sweep_kinds_dispatch_to_plotting_sweep(tmp_path, monkeypatch):
                      ("msd_curves", (d, {"adhesion.sigma": 1.1, "adhesion.tau": 100}))]
     r = invoke("plot", d)
     assert r.exit_code == 2 and "is a directory" in r.stderr
+
+
+def test_removed_cells_are_drawn_as_gone_with_the_count_in_the_title(tmp_path):
+    """A frame after a removal: the removed cell is not drawn (its field is 0) but marked by a grey
+    x where it was last; the title gives the frame's count; the neighbour-change panel shows the
+    neighbours lost to the removal apart."""
+    from mpfield.cli.plot import cell_count, removed_cells, snapshot_of
+    p = write_synthetic(tmp_path / "r.h5", n_frames=6, removed={5: 3})
+    fig = snapshot_of(p, frame=4, track=0)
+    assert "frame 4, 15 of 16 cells (1 extruded)" in fig._suptitle.get_text()
+    assert "frame 2, 16 cells" in snapshot_of(p, frame=2, track=0)._suptitle.get_text()
+    with open_trajectory(p) as tr:
+        gone, where = removed_cells(tr.com, tr.alive, 4)
+        assert gone.tolist() == [5] and np.array_equal(where[0], tr.com[2, 5])     # its last centre
+        assert cell_count(tr.alive[4]) == "15 of 16 cells (1 extruded)"
+        a = analyse(tr, n_boot=0)
+        fields, com = tr.fields(4), tr.com[4]
+    assert not fields[5].any()
+    out = tmp_path / "r.png"
+    FigureCanvasAgg(fig).print_png(str(out))
+    assert has_colour(rgb(out), PALETTE["removed"], tol=20, min_pixels=5)
+    dn_lines = [ln.get_label() for ln in fig.axes[2].get_lines()]
+    assert "neighbours lost to removals" in dn_lines and "(15 cells alive at the end)" in \
+        fig.axes[1].get_lines()[0].get_label()
+    # labels skip the removed cell (no centre), the drawing does not fail on its NaN centre
+    draw_tissue(Figure().add_subplot(), fields, 60, 52, labels=True, com=com, removed=where)
+    assert a.meta["n_cells_msd"] == 15
+    r = invoke("plot", p, "-o", tmp_path / "cli.png", "--frame", 5)
+    assert r.exit_code == 0, r.output
