@@ -7,6 +7,7 @@ warm); the end-to-end sweeps are module fixtures shared by the tests that compar
 
 from __future__ import annotations
 
+import csv
 import os
 import shutil
 import signal
@@ -191,7 +192,8 @@ def test_local_end_to_end(local_sweep):
     keys, rows = sweep.read_manifest(local_sweep)
     assert [r.status for r in rows] == ["complete"] * 4
     s = (local_sweep / "summary.csv").read_text().splitlines()
-    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,overrides,source"
+    assert s[0] == "id,adhesion.tau,adhesion.sigma,seed,D_diff,beta,dN_final,psi6_final,n_extruded,overrides,source"
+    assert all(line.split(",")[8] == "0.0" for line in s[1:])     # no run removed a cell
     assert len(s) == 5
     for r in rows:
         with open_trajectory(local_sweep / "runs" / r.id / "out.h5") as tr:
@@ -216,6 +218,34 @@ def test_dask_gives_the_same_summary(local_sweep, tmp_path):
     sweep.analyse(d)
     # runs are deterministic: the same numbers, bitwise (the CSV holds repr() of every float)
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
+
+
+def test_summaries_written_before_n_extruded_are_read(local_sweep, tmp_path):
+    """A summary.csv without the n_extruded column (written before extrusions existed) is a valid --keep
+    source, its rows carried with n_extruded = 0 (those runs removed no cell); a summary_mean.csv without
+    it draws the three heat maps it has."""
+    pytest.importorskip("matplotlib")
+    from mpfield.plotting.sweep import heatmaps
+    d = tmp_path / "small"
+    shutil.copytree(local_sweep, d)
+
+    def drop(path, col="n_extruded"):
+        rows = list(csv.reader(path.open()))
+        keep = [k for k, h in enumerate(rows[0]) if not h.startswith(col)]
+        path.write_text("".join(",".join(r[k] for k in keep) + "\n" for r in rows))
+
+    old = tmp_path / "old_summary.csv"
+    shutil.copy(d / "summary.csv", old)
+    drop(old)
+    assert "n_extruded" not in old.read_text()
+    _, rows = sweep.read_manifest(d)
+    shutil.rmtree(d / "runs" / rows[1].id)
+    r = invoke("sweep", "analyse", d, "--keep", old)
+    assert r.exit_code == 0, r.stderr
+    carried = next(x for x in csv.DictReader((d / "summary.csv").open()) if x["id"] == rows[1].id)
+    assert carried["n_extruded"] == "0.0" and carried["source"] == f"kept:{old}"
+    drop(d / "summary_mean.csv")
+    assert len(heatmaps(d).axes) == 6
 
 
 def test_keep_carries_rows_of_lost_runs_and_checks_them(local_sweep, tmp_path, caplog):
@@ -601,7 +631,7 @@ def test_figures_from_the_summary(local_sweep, tmp_path):
         png = tmp_path / f"{name}.png"
         fig.savefig(png, dpi=60)
         _not_blank(png, ink)
-    assert len(heatmaps(local_sweep).axes) == 6               # three maps and their colour bars
+    assert len(heatmaps(local_sweep).axes) == 8               # four maps (n_extruded too) and their colour bars
     legend = [t.get_text() for t in msd_curves(local_sweep, {"adhesion.tau": 1000.0}).axes[0].get_legend().texts]
     assert len(legend) == 2 and all("beta" in t for t in legend)
     with pytest.raises(ValueError, match="no run"):

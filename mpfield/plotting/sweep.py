@@ -21,7 +21,8 @@ TAU, SIGMA = "adhesion.tau", "adhesion.sigma"
 SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values match the planned ones
 HEATMAPS = (("D_diff", r"$D_\mathrm{diff}$ [sites$^2$/time]"),
             ("dN_final", r"final $\langle \Delta N_i \rangle$"),
-            ("psi6_final", r"final $|\psi_6|$"))
+            ("psi6_final", r"final $|\psi_6|$"),
+            ("n_extruded", "cells extruded"))
 
 
 def _round(x):
@@ -45,7 +46,7 @@ def _means(sweep_dir) -> list[dict]:
             raise ValueError(f"{sweep_dir} does not sweep {k}; the τ–σ figures need both adhesion.tau and "
                              "adhesion.sigma")
     others = [k for k in rows[0] if k not in (TAU, SIGMA, "n_seeds") and not k.startswith(
-        ("D_diff", "beta", "dN_final", "psi6_final"))]
+        ("D_diff", "beta", "dN_final", "psi6_final", "n_extruded"))]
     for k in others:
         if len({repr(r[k]) for r in rows}) > 1:
             raise ValueError(f"{sweep_dir} also sweeps {k}; the τ–σ figures need one value of every other key")
@@ -74,11 +75,13 @@ def _edges(c: np.ndarray, log: bool) -> np.ndarray:
 
 
 def heatmaps(sweep_dir) -> Figure:
-    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ."""
+    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ, and the
+    mean number of cells extruded per run (not drawn for a summary written before it was recorded)."""
     rows = _means(sweep_dir)
-    fig = Figure(figsize=(13, 4), layout="constrained")
-    axes = fig.subplots(1, 3)
-    for ax, (q, label) in zip(axes, HEATMAPS):
+    panels = [(q, label) for q, label in HEATMAPS if q in rows[0]]
+    fig = Figure(figsize=(4.4 * len(panels), 4), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, (q, label) in zip(axes, panels):
         taus, sigmas, Z, _ = _grid(rows, q)
         Zm = np.ma.masked_invalid(Z)
         norm = None

@@ -23,7 +23,7 @@ from ..config import Config
 from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
 from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
-from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, MANIFEST, METRICS, OUT, PEAK, PENDING,
+from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, LEGACY_METRICS, MANIFEST, METRICS, OUT, PEAK, PENDING,
                    RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
                    _parse_value, failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
                    run_overrides, run_status, write_manifest, write_overrides)
@@ -490,15 +490,17 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
 
 # ---- analysis ----------------------------------------------------------------------------------
 def summarise_run(out) -> dict:
-    """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i> and final
-    |psi6| of one trajectory, from :func:`mpfield.analysis.summarise` (what ``mpfield analyse`` prints)."""
+    """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i>, final
+    |psi6| and the number of cells extruded of one trajectory, from :func:`mpfield.analysis.summarise`
+    (what ``mpfield analyse`` prints; with extrusions the first four are over the cells left)."""
     from ..analysis import summarise
     from ..io.trajectory import open_trajectory
     with open_trajectory(out) as tr:
         s = summarise(tr)
     nan = lambda x: math.nan if x is None else float(x)  # noqa: E731
     return {"D_diff": nan(s["D_diff"]), "beta": nan((s["fit"] or {}).get("beta")),
-            "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"])}
+            "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"]),
+            "n_extruded": float(s["n_extruded"])}
 
 
 @dataclass(frozen=True)
@@ -530,7 +532,8 @@ def read_kept_rows(directory, path) -> dict:
             table = [(reader.line_num, t) for t in reader]
     except FileNotFoundError:
         raise ConfigError(f"--keep {path}: no such file") from None
-    if [h for h in header if h != "source"] != need:
+    legacy = [h for h in need if h not in LEGACY_METRICS]          # a summary written before those metrics
+    if [h for h in header if h != "source"] not in (need, legacy):
         raise ConfigError(f"--keep {path}: not a summary.csv of this sweep (columns {', '.join(header) or 'none'}; "
                           f"expected {', '.join(need)})")
     kept = {}
@@ -548,7 +551,7 @@ def read_kept_rows(directory, path) -> dict:
         if t["id"] in kept:
             raise ConfigError(f"--keep {path}, line {n}: run {t['id']} appears twice")
         try:
-            metrics = {q: float(t[q]) for q in METRICS}
+            metrics = {q: float(t[q]) if q in t else LEGACY_METRICS[q] for q in METRICS}
         except ValueError:
             raise ConfigError(f"--keep {path}, line {n}: a metric of run {t['id']} is not a number") from None
         earlier = t.get("source") or ""

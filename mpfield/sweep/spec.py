@@ -30,7 +30,10 @@ OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
-METRICS = ("D_diff", "beta", "dN_final", "psi6_final")
+METRICS = ("D_diff", "beta", "dN_final", "psi6_final", "n_extruded")
+# metrics that summaries written before them lack, with the value every such run has (a run that
+# completed before extrusions existed removed no cell)
+LEGACY_METRICS = {"n_extruded": 0.0}
 
 
 
