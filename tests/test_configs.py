@@ -1,5 +1,6 @@
-"""Every shipped config loads and validates; quickstart runs; the reduced T1 protocol completes;
-the README's config reference matches mpfield.config.reference_table()."""
+"""Every shipped config loads and validates; quickstart runs; the reduced T1 protocol completes; the
+extrusion demonstration extrudes a cell and analyses; the README's config reference matches
+mpfield.config.reference_table()."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ CONFIGS = [p for p in ALL_TOML if p not in SWEEPS]
 
 def test_configs_are_shipped():
     names = {p.name for p in CONFIGS}
-    assert {"quickstart.toml", "paper_solid.toml", "paper_fluid.toml", "paper_t1.toml", "t1_small.toml"} <= names
+    assert {"quickstart.toml", "paper_solid.toml", "paper_fluid.toml", "paper_t1.toml", "t1_small.toml",
+            "extrusion_demo.toml"} <= names
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(ROOT / "configs")) for p in CONFIGS])
@@ -82,6 +84,45 @@ def test_t1_small_protocol_completes(tmp_path):
         assert not has(tr.n_frames - 1, red) and has(tr.n_frames - 1, blue)
         # the protocol is visible in the data
         assert any(tuple(map(int, p)) == blue for k in range(tr.n_frames) for p in tr.pins_at(k)[0])
+
+
+def _check_demo(out, cfg, tmp_path):
+    import json
+    from click.testing import CliRunner
+    from mpfield.cli import cli
+    with open_trajectory(out) as tr:
+        assert tr.run_state == "complete" and tr.time[-1] == cfg.time.duration
+        ex = tr.extrusions
+        assert ex.cell.tolist() == [5] and 0 < ex.time[0] < 200.0      # while the ring is pinned
+        assert ex.neighbours_of(0).tolist() == [1, 2, 4, 6, 9, 10]
+        assert ex.area[0] < cfg.cells.extrude_area * np.pi * cfg.cells.R ** 2
+        assert tr.alive[-1].sum() == 15
+    r = CliRunner().invoke(cli, ["analyse", str(out), "--json", str(tmp_path / "a.json")])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "a.json").read_text())
+    assert s["n_extruded"] == 1 and s["n_cells_msd"] == 15
+    for v in (s["D_diff"], s["fit"]["beta"], s["final_mean_dN"]):
+        assert v is not None and np.isfinite(v) and v > 0
+
+
+def test_extrusion_demo_extrudes_and_analyses(tmp_path_factory, tmp_path):
+    """configs/extrusion_demo.toml (shortened to T = 300, the session's run shared with the run-layer
+    tests): the pinned ring squeezes cell 5 out (its area below extrude_area) at t = 137.2, the run
+    completes without it, and ``mpfield analyse`` gives finite D_diff, beta and <dN_i> over the 15
+    cells left."""
+    from trajhelpers import EXTRUDED_OVERRIDES, extruded_trajectory
+    cfg = Config.from_toml(ROOT / "configs/extrusion_demo.toml", EXTRUDED_OVERRIDES)
+    assert cfg.cells.on_collapse == "extrude" and cfg.n_cells == 16
+    _check_demo(extruded_trajectory(tmp_path_factory), cfg, tmp_path)
+
+
+@pytest.mark.slow
+def test_extrusion_demo_full_length(tmp_path):
+    """The demo as shipped (T = 1000, 6000 steps; 10 s on 2 cores beside one other run)."""
+    cfg = Config.from_toml(ROOT / "configs/extrusion_demo.toml")
+    res = runner.run(cfg, tmp_path / "demo.h5")
+    assert res.status == "complete" and res.n_frames == 101
+    _check_demo(tmp_path / "demo.h5", cfg, tmp_path)
 
 
 def test_readme_config_reference_matches_the_dataclasses():

@@ -56,6 +56,11 @@ BAD = [
     ("malformed", "[domain]\nLx = = 3\n", [], "line 2"),
     ("init-from-missing", _tables(init={"from": "nope.h5"}), [], "[init] from"),
     ("threads", _tables(), ["--threads", "0"], "--threads"),
+    ("on-collapse", _tables(cells={"on_collapse": "remove"}), [], "[cells] on_collapse = 'remove' is invalid: allowed"),
+    ("extrude-area", _tables(), ["--set", "cells.extrude_area=0"], "[cells] extrude_area = 0.0 is invalid: must lie in (0, 1)"),
+    ("extrude-area-type", _tables(cells={"extrude_area": "small"}), [], "[cells] extrude_area"),
+    ("extrude-area-initial", _tables(cells={"on_collapse": "extrude", "extrude_area": 0.2}), [],
+     "[cells] extrude_area = 0.2 is invalid: must be below the area of the initial discs (0.175 pi R^2"),
 ]
 
 
@@ -175,3 +180,10 @@ def test_running_output_is_locked(tmp_path):
     r = invoke("run", cfg)
     assert r.exit_code == 2 and "being written by process" in r.stderr
     assert not (tmp_path / "a.h5").exists()
+
+
+def test_info_lists_the_extrusions(tmp_path_factory):
+    from trajhelpers import extruded_trajectory
+    r = invoke("info", extruded_trajectory(tmp_path_factory))
+    assert r.exit_code == 0 and "extrusions:  1: t = 137.2 (cell 5)" in r.stdout
+    assert "on_collapse = \"extrude\"" in r.stdout          # the resolved config says why
