@@ -101,12 +101,28 @@ def assert_same_datasets(a, b) -> None:
 SCHEMA1_PHI_AXES = "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1)"
 
 
-def to_schema1(src, dst) -> Path:
-    """Copy trajectory ``src`` (schema 2, fixed boxes B x B) to ``dst`` in the layout of schema 1:
-    no ``fields/shape``; ``fields/phi`` (K, N, B, B) with maxshape (None, N, B, B), chunks
-    (1, N, B, B), gzip 4 + shuffle and schema 1's axes text; ``schema_version = 1``."""
+def to_schema2(src, dst) -> Path:
+    """Copy trajectory ``src`` (schema 3, no removed cell) to ``dst`` in the layout of schema 2: no
+    ``alive``, no ``events``; ``schema_version = 2``."""
     import shutil
     shutil.copy(src, dst)
+    with h5py.File(dst, "r+") as f:
+        assert len(f["events/extrusions/cell"]) == 0, "schema 2 had no removals"
+        for g in ("", "equilibration/"):
+            if g + "alive" in f:
+                assert np.all(f[g + "alive"][()] == 1)
+                del f[g + "alive"]
+        del f["events"]
+        f.attrs["schema_version"] = 2
+    return Path(dst)
+
+
+def to_schema1(src, dst) -> Path:
+    """Copy trajectory ``src`` (schema 3, fixed boxes B x B, no removed cell) to ``dst`` in the layout
+    of schema 1: no ``fields/shape``, no ``alive``, no ``events``; ``fields/phi`` (K, N, B, B) with
+    maxshape (None, N, B, B), chunks (1, N, B, B), gzip 4 + shuffle and schema 1's axes text;
+    ``schema_version = 1``."""
+    to_schema2(src, dst)
     with h5py.File(dst, "r+") as f:
         B = int(f.attrs["box_size"])
         for g in ("", "equilibration/"):

@@ -51,10 +51,12 @@ def pinned_pairs(cfg) -> list[tuple[int, int]]:
 
 
 def central_cell(com0, Lx, Ly) -> int:
-    """Index of the cell whose centre (com0: (n_cells, 2)) is nearest the domain centre."""
+    """Index of the cell whose centre (com0: (n_cells, 2)) is nearest the domain centre (a removed
+    cell, NaN centre, is never chosen)."""
     L = np.array([Lx, Ly], dtype=float)
     d = np.mod(np.asarray(com0, dtype=float), L) - L / 2
-    return int(np.argmin((d ** 2).sum(axis=1)))
+    r2 = (d ** 2).sum(axis=1)
+    return int(np.argmin(np.where(np.isfinite(r2), r2, np.inf)))
 
 
 def highlights(tr, track=None):

@@ -56,7 +56,8 @@ def test_info_shows_the_box_mode(both, auto_file):
     assert "boxes:       fixed 32 x 32" in a and "boxes:       fixed 32 x 32" in b
     assert f"schema:      {S.SCHEMA_VERSION}" in a and "schema:      1" in b
     # the rest is the same, line by line, but for the file's path
-    same = [(x, y) for x, y in zip(a, b) if not x.startswith(("file:", "schema:"))]
+    same = [(x, y) for x, y in zip(a, b) if not x.startswith(("file:", "schema:", "extrusions:"))]
+    assert "extrusions:  0" in a and "extrusions:  none recorded (schema 1 file)" in b
     assert len(a) == len(b) and all(x == y for x, y in same)
 
 

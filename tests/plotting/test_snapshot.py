@@ -225,3 +225,10 @@ def test_removed_cells_are_drawn_as_gone_with_the_count_in_the_title(tmp_path):
     assert a.meta["n_cells_msd"] == 15
     r = invoke("plot", p, "-o", tmp_path / "cli.png", "--frame", 5)
     assert r.exit_code == 0, r.output
+
+
+def test_the_default_tracked_cell_is_a_living_one():
+    com = np.array([[30.0, 26.0], [10.0, 10.0], [31.0, 27.0]])
+    assert central_cell(com, 60, 52) == 0
+    com[0] = np.nan                                          # removed before the first frame
+    assert central_cell(com, 60, 52) == 2
