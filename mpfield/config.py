@@ -21,7 +21,6 @@ from .errors import ConfigError
 
 ADHESION_FORMS = ("regularised", "squared", "linear")
 VELOCITY_MODES = ("local", "cell")
-COLLAPSE_MODES = ("stop", "extrude")
 
 
 def _f(default, unit: str, doc: str, key: str | None = None):
@@ -47,6 +46,9 @@ class DomainParams:
         for k in ("Lx", "Ly"):
             if getattr(self, k) <= 0:
                 _fail("domain", k, getattr(self, k), "must be a positive integer")
+
+
+COLLAPSE_MODES = ("stop", "extrude")     # cells.on_collapse
 
 
 @dataclass(frozen=True)

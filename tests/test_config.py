@@ -3,6 +3,9 @@ message names the key and the value; an unknown key suggests the closest valid o
 
 from __future__ import annotations
 
+import math
+import re
+
 import pytest
 
 from conftest import cfg_dict, make_cfg
@@ -121,3 +124,25 @@ def test_box_thresholds_follow_the_leak_and_matter_only_for_auto_boxes():
     assert Config.from_dict({"box": {"max": 50}}).box_limits == (48, 48)              # rounded down to the grid
     with pytest.raises(ConfigError, match=r"\[box\] max = 24 .*initial disc"):
         Config.from_dict({"box": {"max": 24}})
+
+
+def test_collapse_keys_defaults_threshold_and_old_config_texts():
+    """cells.on_collapse = 'stop' and extrude_area = 0.05 by default (the behaviour before them); the
+    threshold must lie in (0, 1) and below the area of the initial discs (0.175 pi R^2 for r0 = R/2,
+    lam = 2; checked only for the hexagonal start, not for [init] from); a resolved config written
+    before the keys existed loads with the defaults."""
+    from mpfield.config import disc_area
+    c = Config.from_dict({})
+    assert (c.cells.on_collapse, c.cells.extrude_area) == ("stop", 0.05)
+    assert disc_area(4.0, 2.0) / (math.pi * 64) == pytest.approx(0.17527, abs=1e-5)
+    ok = Config.from_dict({"cells": {"on_collapse": "extrude", "extrude_area": 0.17}})
+    assert Config.from_toml_text(ok.to_toml()) == ok
+    for bad, msg in (({"on_collapse": "Extrude"}, "allowed: 'stop', 'extrude'"), ({"extrude_area": 1.0}, "(0, 1)"),
+                     ({"extrude_area": -0.1}, "(0, 1)"), ({"extrude_area": 0.18}, "initial discs (0.175")):
+        with pytest.raises(ConfigError, match=re.escape(msg)):
+            Config.from_dict({"cells": bad})
+    with pytest.raises(ConfigError, match="initial discs"):            # discs of r0 = 2 start below 0.05
+        Config.from_dict({"cells": {"init_radius": 2.0}})               # (0.043 pi R^2): they would fail at once
+    assert Config.from_dict({"cells": {"extrude_area": 0.5}, "init": {"from": "x.h5"}}).cells.extrude_area == 0.5
+    old = c.to_toml().replace('on_collapse = "stop"\n', "").replace("extrude_area = 0.05\n", "")
+    assert "on_collapse" not in old and Config.from_toml_text(old) == c
