@@ -118,7 +118,7 @@ def test_extrusion_demo_extrudes_and_analyses(tmp_path_factory, tmp_path):
 
 @pytest.mark.slow
 def test_extrusion_demo_full_length(tmp_path):
-    """The demo as shipped (T = 1000, 6000 steps; 10 s on 2 cores beside one other run)."""
+    """The demo as shipped (T = 1000, 6000 steps; 7 s on 2 idle cores, 10 s beside one other run)."""
     cfg = Config.from_toml(ROOT / "configs/extrusion_demo.toml")
     res = runner.run(cfg, tmp_path / "demo.h5")
     assert res.status == "complete" and res.n_frames == 101
