@@ -11,6 +11,10 @@ compute object (STYLE H7)::
     fit = power_law_fit(t, m)                      # alpha, beta, beta_stderr_lsq
     dN = neighbour_changes(offsets, pairs, n_cells).mean(axis=1)
     order, psi6 = hexatic(com, offsets, pairs, Lx, Ly)
+    # with removed (extruded) cells: the per-frame alive mask (False from a removal on)
+    dN = neighbour_changes(offsets, pairs, n_cells, alive)      # a lost removed neighbour is no change
+    lost = removal_changes(offsets, pairs, n_cells, alive)      # ... it is counted here, apart
+    order, psi6 = hexatic(com, offsets, pairs, Lx, Ly, alive)   # over the living cells
     P, A = contour_perimeter_area(field)           # one cell's phi = 1/2 contour
     q = shape_index_frames(traj).q                 # (n_field_frames, n_cells)
 
@@ -23,13 +27,14 @@ from ._util import check_array
 from .fit import PowerLawFit, PowerLawFitRuns, power_law_fit, power_law_fit_runs
 from .hexatic import Hexatic, HexaticResult, hexatic, minimum_image
 from .msd import MSD, d_diff, msd
-from .neighbours import NeighbourChanges, check_graph, neighbour_changes
+from .neighbours import NeighbourChanges, check_alive, check_graph, neighbour_changes, removal_changes
 from .report import Analysis, analyse, summarise
 from .shape import (ShapeIndex, ShapeIndexResult, box_perimeter_area, box_shape_index, contour_perimeter_area, shape_index,
                     shape_index_frames, shape_statistics)
 
 __all__ = ["msd", "d_diff", "MSD", "power_law_fit", "power_law_fit_runs", "PowerLawFit",
-           "PowerLawFitRuns", "neighbour_changes", "check_graph", "NeighbourChanges", "hexatic",
+           "PowerLawFitRuns", "neighbour_changes", "removal_changes", "check_graph", "check_alive",
+           "NeighbourChanges", "hexatic",
            "minimum_image", "HexaticResult", "Hexatic", "check_array", "analyse", "summarise", "Analysis",
            "contour_perimeter_area", "shape_index", "box_perimeter_area", "box_shape_index", "shape_index_frames",
            "shape_statistics", "ShapeIndexResult", "ShapeIndex"]

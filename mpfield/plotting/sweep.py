@@ -22,8 +22,9 @@ SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values mat
 HEATMAPS = (("D_diff", r"$D_\mathrm{diff}$ [sites$^2$/time]"),
             ("dN_final", r"final $\langle \Delta N_i \rangle$"),
             ("psi6_final", r"final $|\psi_6|$"),
+            ("n_extruded", "cells extruded"),
             ("shape_index", r"mean shape index $q = P/\sqrt{A}$"))
-METRIC_COLUMNS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above")
+METRIC_COLUMNS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above", "n_extruded")
 
 
 def _round(x):
@@ -80,12 +81,14 @@ def _has_values(rows, q) -> bool:
 
 
 def heatmaps(sweep_dir) -> Figure:
-    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ, and
-    the mean shape index q when the summary has it (runs with stored fields; a sweep without
-    fields, or a summary_mean.csv written before the shape index, draws the three of the paper)."""
+    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ, the mean
+    number of cells extruded per run (not drawn for a summary written before it was recorded) and the
+    mean shape index q when the summary has it (runs with stored fields; a sweep without fields, or a
+    summary_mean.csv written before the shape index, leaves it out)."""
     rows = _means(sweep_dir)
-    panels = [h for h in HEATMAPS if h[0] != "shape_index" or _has_values(rows, "shape_index")]
-    fig = Figure(figsize=(13 * len(panels) / 3, 4), layout="constrained")
+    panels = [(q, label) for q, label in HEATMAPS if q in rows[0]
+              and (q != "shape_index" or _has_values(rows, "shape_index"))]
+    fig = Figure(figsize=(4.4 * len(panels), 4), layout="constrained")
     axes = fig.subplots(1, len(panels))
     for ax, (q, label) in zip(axes, panels):
         taus, sigmas, Z, _ = _grid(rows, q)

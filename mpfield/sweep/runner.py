@@ -492,9 +492,10 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
 # ---- analysis ----------------------------------------------------------------------------------
 def summarise_run(out) -> dict:
     """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i>, final
-    |psi6|, the mean shape index q over every cell of every field frame (``shape_index``) and the
+    |psi6|, the mean shape index q over every cell of every field frame (``shape_index``), the
     fraction of those with q > 4.5 (``shape_frac_above``; both NaN for a run without stored fields)
-    of one trajectory, from :func:`mpfield.analysis.summarise` (what ``mpfield analyse`` prints)."""
+    and the number of cells extruded of one trajectory, from :func:`mpfield.analysis.summarise` (what
+    ``mpfield analyse`` prints; with extrusions the others are over the cells left)."""
     from ..analysis import summarise
     from ..io.trajectory import open_trajectory
     with open_trajectory(out) as tr:
@@ -503,7 +504,8 @@ def summarise_run(out) -> dict:
     q = s["shape_index"] or {}
     return {"D_diff": nan(s["D_diff"]), "beta": nan((s["fit"] or {}).get("beta")),
             "dN_final": nan(s["final_mean_dN"]), "psi6_final": nan(s["final_psi6"]),
-            "shape_index": nan(q.get("mean")), "shape_frac_above": nan(q.get("fraction_above"))}
+            "shape_index": nan(q.get("mean")), "shape_frac_above": nan(q.get("fraction_above")),
+            "n_extruded": float(s["n_extruded"])}
 
 
 @dataclass(frozen=True)
@@ -524,14 +526,14 @@ def read_kept_rows(directory, path) -> dict:
     checked against DIR's manifest: same columns, every id a planned run with the same swept values
     and seed. The id names the grid point and seed, not the base config: the file must come from the
     same spec (a copy of this sweep's own summary, e.g. kept when its trajectories were deleted).
-    A summary written before the shape index was added (columns without ``shape_index`` and
-    ``shape_frac_above``) is read too: its rows carry NaN there (a warning says so), and those
-    metrics are left out when a row is compared with its rerun."""
+    A summary written before the shape index or extrusions were added (columns without
+    ``shape_index`` and ``shape_frac_above``, or without ``n_extruded``) is read too: its rows carry
+    NaN, or 0 extrusions, there (a warning says so), and those metrics are left out when a row is
+    compared with its rerun."""
     keys, rows = read_manifest(directory)
     by_id = {r.id: r for r in rows}
     path = Path(path)
     need = ["id", *keys, "seed", *METRICS, "overrides"]
-    legacy = ["id", *keys, "seed", *LEGACY_METRICS, "overrides"]
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
@@ -540,13 +542,16 @@ def read_kept_rows(directory, path) -> dict:
     except FileNotFoundError:
         raise ConfigError(f"--keep {path}: no such file") from None
     columns = [h for h in header if h != "source"]
-    if columns not in (need, legacy):
+    missing = [q for q in METRICS if q not in columns]
+    if set(missing) - set(LEGACY_METRICS) or columns != [h for h in need if h not in missing]:
         raise ConfigError(f"--keep {path}: not a summary.csv of this sweep (columns {', '.join(header) or 'none'}; "
                           f"expected {', '.join(need)})")
-    present = METRICS if columns == need else LEGACY_METRICS
-    if columns == legacy:
-        logger.warning("--keep %s was written before the shape index: its rows carry nan in %s", path,
-                       ", ".join(q for q in METRICS if q not in present))
+    present = tuple(q for q in METRICS if q not in missing)
+    if missing:
+        what = [w for w, qs in (("the shape index", ("shape_index", "shape_frac_above")), ("extrusions", ("n_extruded",)))
+                if any(q in missing for q in qs)]
+        logger.warning("--keep %s was written before %s: its rows carry %s there", path, " and ".join(what),
+                       ", ".join(f"{q} = {LEGACY_METRICS[q]}" for q in missing))
     kept = {}
     for n, t in table:
         if None in t or any(v is None for v in t.values()):
@@ -562,7 +567,7 @@ def read_kept_rows(directory, path) -> dict:
         if t["id"] in kept:
             raise ConfigError(f"--keep {path}, line {n}: run {t['id']} appears twice")
         try:
-            metrics = {q: float(t[q]) if q in present else math.nan for q in METRICS}
+            metrics = {q: float(t[q]) if q in present else LEGACY_METRICS[q] for q in METRICS}
         except ValueError:
             raise ConfigError(f"--keep {path}, line {n}: a metric of run {t['id']} is not a number") from None
         earlier = t.get("source") or ""

@@ -30,9 +30,10 @@ OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
-METRICS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above")
-# the metrics of summary.csv files written before the shape index was added (still accepted by --keep)
-LEGACY_METRICS = METRICS[:4]
+METRICS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above", "n_extruded")
+# metrics that summaries written before them lack, with the value a kept row of such a file takes: the
+# shape index was not computed (nan), and a run that completed before extrusions existed removed no cell
+LEGACY_METRICS = {"shape_index": math.nan, "shape_frac_above": math.nan, "n_extruded": 0.0}
 
 
 
