@@ -129,7 +129,8 @@ python -m benchmarks.paper.s15_collapse -o docs/figures/fluid_s15_6x6_collapse.p
 python -u -m benchmarks.paper.s15_mechanism -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
 # the same with extrusion (a squeezed-out cell is removed and the run goes on; section 5)
 run configs/reproduce/fluid_s15_6x6.toml --set cells.on_collapse=extrude -o runs/fluid_s15_6x6_extrude.h5
-mpfield analyse runs/fluid_s15_6x6_extrude.h5 --json runs/fluid_s15_6x6_extrude.analysis.json
+mpfield analyse runs/fluid_s15_6x6_extrude.h5 --json docs/figures/fluid_s15_6x6_extrude.analysis.json
+mpfield plot runs/fluid_s15_6x6_extrude.h5 -o docs/figures/fluid_s15_6x6_extrude.png
 # and on the paper's 10 x 10 tissue (wall time not yet measured; the config extrudes)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
