@@ -399,6 +399,9 @@ def test_resume_with_the_pressure_reading_is_bitwise(tmp_path):
     d = auto(model={"J0": 0.05, "velocity": "local"}, init={"from": str(ref)})
     res = runner.run(Config.from_dict(d), tmp_path / "b.h5")
     assert res.status == "complete"
+    with open_trajectory(ref) as a, open_trajectory(tmp_path / "b.h5") as b:
+        # the new run starts from the pressure run's last fields (stored as float32)
+        np.testing.assert_allclose(b.com[0], a.com[-1], atol=1e-4)
 
 
 def _check_fitted(cfg, state, source_lattice):

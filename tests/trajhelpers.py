@@ -16,6 +16,7 @@ shortened to T = 300 (cell 5 extruded at t = 137.2; about 10 s on 2 cores).
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -27,33 +28,41 @@ from mpfield.io.trajectory import Frame, TrajectoryWriter, sha256
 REPO = Path(__file__).resolve().parents[1]
 QUICK_OVERRIDES = {"box.size": 32, "time.equilibrate": 40.0, "time.duration": 30.0,
                    "time.output_every": 3.0}
-_QUICK: dict[str, Path] = {}
+EXTRUDED_OVERRIDES = {"time.duration": 300.0, "output.checkpoint_seconds": 1e6}
+_SESSION_RUNS: dict[str, Path] = {}
+
+
+def _session_run(tmp_path_factory, config: str, overrides: dict, name: str) -> Path:
+    """Path of one real run of ``configs/<config>`` with ``overrides``, made once per test session
+    (memoised by config name) and reused; read-only for tests."""
+    if config not in _SESSION_RUNS:
+        from mpfield import runner
+        cfg = Config.from_toml(REPO / "configs" / config, overrides)
+        out = tmp_path_factory.mktemp(Path(name).stem) / name
+        runner.run(cfg, out, handle_signals=False)
+        _SESSION_RUNS[config] = out
+    return _SESSION_RUNS[config]
 
 
 def quick_trajectory(tmp_path_factory) -> Path:
     """Path of the session's quickstart trajectory (run once, then reused; read-only for tests)."""
-    if "path" not in _QUICK:
-        from mpfield import runner
-        cfg = Config.from_toml(REPO / "configs" / "quickstart.toml", QUICK_OVERRIDES)
-        out = tmp_path_factory.mktemp("quick") / "quick.h5"
-        runner.run(cfg, out, handle_signals=False)
-        _QUICK["path"] = out
-    return _QUICK["path"]
-
-
-EXTRUDED_OVERRIDES = {"time.duration": 300.0, "output.checkpoint_seconds": 1e6}
-_EXTRUDED: dict[str, Path] = {}
+    return _session_run(tmp_path_factory, "quickstart.toml", QUICK_OVERRIDES, "quick.h5")
 
 
 def extruded_trajectory(tmp_path_factory) -> Path:
     """Path of the session's shortened extrusion demo (run once, then reused; read-only for tests)."""
-    if "path" not in _EXTRUDED:
-        from mpfield import runner
-        cfg = Config.from_toml(REPO / "configs" / "extrusion_demo.toml", EXTRUDED_OVERRIDES)
-        out = tmp_path_factory.mktemp("extruded") / "demo.h5"
-        runner.run(cfg, out, handle_signals=False)
-        _EXTRUDED["path"] = out
-    return _EXTRUDED["path"]
+    return _session_run(tmp_path_factory, "extrusion_demo.toml", EXTRUDED_OVERRIDES, "demo.h5")
+
+
+def schema_pair(src: Path, tmp_path_factory, convert, new: str, old: str) -> tuple[Path, Path]:
+    """(copy of ``src``, ``convert(copy, older file)``): the same run in the current and an older
+    schema, with the same file name in two directories ``new`` and ``old``."""
+    d = tmp_path_factory.mktemp("schemas")
+    (d / new).mkdir()
+    (d / old).mkdir()
+    current = d / new / "run.h5"
+    shutil.copy(src, current)
+    return current, convert(current, d / old / "run.h5")
 
 
 def synthetic_config(*, pins=(), fields_every=1, duration=50.0) -> Config:

@@ -9,7 +9,6 @@ as the schema 2 file it came from; a run with adaptive boxes that resize shows i
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -18,18 +17,13 @@ from mpfield import Config, open_trajectory, runner
 from mpfield.io import schema as S
 
 from runhelpers import auto, to_schema1
-from trajhelpers import invoke
+from trajhelpers import invoke, schema_pair
 
 
 @pytest.fixture(scope="module")
 def both(quick, tmp_path_factory):
     """(schema 2 file, schema 1 file) of the same run, with the same file name in two directories."""
-    d = tmp_path_factory.mktemp("schemas")
-    (d / "v2").mkdir()
-    (d / "v1").mkdir()
-    new = d / "v2" / "run.h5"
-    shutil.copy(quick, new)
-    return new, to_schema1(new, d / "v1" / "run.h5")
+    return schema_pair(quick, tmp_path_factory, to_schema1, "v2", "v1")
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,6 @@ shortened extrusion demo.
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -19,18 +18,13 @@ from mpfield import open_trajectory
 from mpfield.sweep.runner import summarise_run
 
 from runhelpers import to_schema2
-from trajhelpers import extruded_trajectory, invoke
+from trajhelpers import extruded_trajectory, invoke, schema_pair
 
 
 @pytest.fixture(scope="module")
 def v2(quick, tmp_path_factory):
     """(schema 3 file, schema 2 file) of the same run, with the same file name in two directories."""
-    d = tmp_path_factory.mktemp("schema2")
-    (d / "v3").mkdir()
-    (d / "v2").mkdir()
-    new = d / "v3" / "run.h5"
-    shutil.copy(quick, new)
-    return new, to_schema2(new, d / "v2" / "run.h5")
+    return schema_pair(quick, tmp_path_factory, to_schema2, "v3", "v2")
 
 
 @pytest.fixture(scope="module")
