@@ -168,3 +168,20 @@ def invoke(*args):
     from click.testing import CliRunner
     from mpfield.cli import cli
     return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def same_plot_and_movie(files, tmp_path):
+    """``mpfield plot`` (frame 3) and ``mpfield movie`` (every 5th field frame) of each file: asserts the
+    pictures of all files are identical and returns the movies' frames (one array per file)."""
+    import imageio.v3 as iio
+    images, movies = [], []
+    for p in files:
+        png, gif = tmp_path / f"{p.parent.name}.png", tmp_path / f"{p.parent.name}.gif"
+        assert invoke("plot", p, "-o", png, "--frame", 3).exit_code == 0
+        assert invoke("movie", p, "-o", gif, "--every", 5).exit_code == 0
+        images.append(iio.imread(png))
+        movies.append(iio.imread(gif, index=None))
+    for im, mv in zip(images[1:], movies[1:]):
+        np.testing.assert_array_equal(images[0], im)
+        np.testing.assert_array_equal(movies[0], mv)
+    return movies

@@ -17,7 +17,7 @@ from mpfield import Config, open_trajectory, runner
 from mpfield.io import schema as S
 
 from runhelpers import auto, to_schema1
-from trajhelpers import invoke, schema_pair
+from trajhelpers import invoke, same_plot_and_movie, schema_pair
 
 
 @pytest.fixture(scope="module")
@@ -84,18 +84,8 @@ def test_analyse_of_a_schema_1_file(both, tmp_path):
 
 def test_plot_and_movie_of_a_schema_1_file(both, tmp_path):
     pytest.importorskip("matplotlib")
-    import imageio.v3 as iio
-    new, old = both
-    images, movies = [], []
-    for p in (new, old):
-        png, gif = tmp_path / f"{p.parent.name}.png", tmp_path / f"{p.parent.name}.gif"
-        assert invoke("plot", p, "-o", png, "--frame", 3).exit_code == 0
-        assert invoke("movie", p, "-o", gif, "--every", 5).exit_code == 0
-        images.append(iio.imread(png))
-        movies.append(iio.imread(gif, index=None))
-    np.testing.assert_array_equal(images[0], images[1])
+    movies = same_plot_and_movie(both, tmp_path)
     assert movies[0].shape[0] == 3                     # field frames 0, 5 and the last, 10
-    np.testing.assert_array_equal(movies[0], movies[1])
 
 
 def test_plot_and_movie_of_resizing_boxes(auto_file, tmp_path):

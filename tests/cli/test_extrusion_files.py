@@ -18,7 +18,7 @@ from mpfield import open_trajectory
 from mpfield.sweep.runner import summarise_run
 
 from runhelpers import to_schema2
-from trajhelpers import extruded_trajectory, invoke, schema_pair
+from trajhelpers import extruded_trajectory, invoke, same_plot_and_movie, schema_pair
 
 
 @pytest.fixture(scope="module")
@@ -54,16 +54,7 @@ def test_schema_2_file_reads_and_analyses_like_schema_3(v2, tmp_path):
 
 def test_plot_and_movie_of_a_schema_2_file(v2, tmp_path):
     pytest.importorskip("matplotlib")
-    import imageio.v3 as iio
-    images, movies = [], []
-    for p in v2:
-        png, gif = tmp_path / f"{p.parent.name}.png", tmp_path / f"{p.parent.name}.gif"
-        assert invoke("plot", p, "-o", png, "--frame", 3).exit_code == 0
-        assert invoke("movie", p, "-o", gif, "--every", 5).exit_code == 0
-        images.append(iio.imread(png))
-        movies.append(iio.imread(gif, index=None))
-    np.testing.assert_array_equal(images[0], images[1])
-    np.testing.assert_array_equal(movies[0], movies[1])
+    same_plot_and_movie(v2, tmp_path)
 
 
 def test_every_reader_takes_a_file_with_a_removal(extruded, tmp_path):
