@@ -16,6 +16,7 @@ run() { mpfield run "$@" --resume --quiet; }
 run configs/paper_t1.toml -o runs/paper_t1.h5
 run configs/reproduce/t1_paper_protocol_4x4.toml -o runs/t1_paper_protocol_4x4.h5 || [ $? -eq 1 ]   # the paper's protocol: stopped by a health check (§1; its fixed 40-site box is kept)
 for fr in 0 7 20; do mpfield plot runs/paper_t1.h5 --frame $fr -o docs/figures/fig1_t1_frame$fr.png; done
+python -m benchmarks.paper.compact_png docs/figures/fig1_t1_frame*.png   # palette PNGs: docs/figures stays under 10 MB
 mpfield movie runs/paper_t1.h5 -o docs/figures/movie_s1.gif --fps 4 --width 480
 
 # Fig. 2 / Movies S2, S3: solid and fluid at full paper length (3e4 + 1.8e5 time units)
@@ -125,12 +126,14 @@ python -m benchmarks.paper.adhesion_forms --json docs/figures/adhesion_forms.jso
 run configs/reproduce/fluid_s15_6x6.toml -o runs/fluid_s15_6x6.h5 || [ $? -eq 1 ]   # 1: failed (a health check: here a cell vanished): analysed and judged below
 mpfield analyse runs/fluid_s15_6x6.h5 --json docs/figures/fluid_s15_6x6.analysis.json
 mpfield plot runs/fluid_s15_6x6.h5 -o docs/figures/fluid_s15_6x6.png
+python -m benchmarks.paper.compact_png docs/figures/fluid_s15_6x6.png
 python -m benchmarks.paper.s15_collapse -o docs/figures/fluid_s15_6x6_collapse.png > docs/figures/fluid_s15_6x6_collapse.txt || true   # how it stopped (t = 118469 here: a strip cell dissolves); 1 if it did not fail
 python -u -m benchmarks.paper.s15_mechanism -o docs/figures/fluid_s15_6x6_mechanism.png > docs/figures/fluid_s15_6x6_mechanism.txt || true   # what drives it: replays with omega frozen, dt/2, pins (about 30 min)
 # the same with extrusion (a squeezed-out cell is removed and the run goes on; section 5)
 run configs/reproduce/fluid_s15_6x6.toml --set cells.on_collapse=extrude -o runs/fluid_s15_6x6_extrude.h5
 mpfield analyse runs/fluid_s15_6x6_extrude.h5 --json docs/figures/fluid_s15_6x6_extrude.analysis.json
 mpfield plot runs/fluid_s15_6x6_extrude.h5 -o docs/figures/fluid_s15_6x6_extrude.png
+python -m benchmarks.paper.compact_png docs/figures/fluid_s15_6x6_extrude.png
 # and on the paper's 10 x 10 tissue (wall time not yet measured; the config extrudes)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
