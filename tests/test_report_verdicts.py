@@ -87,6 +87,17 @@ def test_stability_and_four_r_rules():
     assert rv.four_r_extension_verdict("complete", 30.0, 1.8e5) == "differs"
 
 
+def test_stability_rows_report_the_extrusions():
+    """A run with on_collapse = "extrude" is judged complete or not like any other; its removals are shown."""
+    rows = {v.source: v for v in rv.stability()}
+    ex = rows["fluid_s15_6x6_extrude.analysis.json"]
+    s = json.loads((ROOT / "docs/figures/fluid_s15_6x6_extrude.analysis.json").read_text())
+    assert s["n_extruded"] > 0
+    assert f"{s['n_extruded']} of {s['n_cells']} cells extruded" in ex.ours
+    assert ex.verdict == rv.stability_verdict(s["run_state"], s["complete"], s["T"])
+    assert "extruded" not in rows["fluid_s15_6x6.analysis.json"].ours      # a schema-2 file: no removals
+
+
 def test_render_escapes_pipes_in_cells():
     text = rv.render([rv.Verdict("2", "|ψ6| near 1", "|ψ6| = 0.99", "agrees", "x.json")])
     row = text.strip().splitlines()[-1]

@@ -24,7 +24,9 @@ and T = 2 tau runs had finished but before the long runs that landed in 2263927 
   if above the lower one by more than that, else "undecided" (fixed on 2026-12-17 in commit 8d8e79e,
   before the sigma = 1.3 run finished).
 - production stability (SI): a run at sigma = 1.5 (tau = 1e3; and the tau = 1e4 run continued for the 4R
-  statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter).
+  statement) complete at the paper's T = 1.8e5 ("differs" if it failed or was configured shorter). A run
+  with cells.on_collapse = "extrude" may remove squeezed-out cells and still count as complete; the
+  removals are reported beside the verdict (added on 2026-12-18, before the 10 x 10 run finished).
 - sqrt(MSD(T)) > 4R at tau = 1e4, sigma = 1.5: at T < 1.8e5 only "agrees" can be decided (MSD grows);
   a run that failed is judged on the frames it wrote.
 Only complete runs count; a run that is still going is "partial".
@@ -325,7 +327,8 @@ def stability_verdict(run_state, complete, T):
 def stability():
     out = []
     for name, tau, tissue in (("fluid_s15_6x6.analysis.json", "1e3", "6 × 6, box 75"),
-                              ("paper_fluid_s15.analysis.json", "1e3", "10 × 10, box 75"),
+                              ("fluid_s15_6x6_extrude.analysis.json", "1e3", "6 × 6, adaptive boxes, with extrusion"),
+                              ("paper_fluid_s15.analysis.json", "1e3", "10 × 10, adaptive boxes, with extrusion"),
                               (FOUR_R_EXTENSION, "1e4", "6 × 6, box 75, the §4 run continued")):
         s = _json(name)
         st = f"production stability: a full-length run at σ = 1.5, τ = {tau} ({tissue}) stays healthy"
@@ -335,6 +338,9 @@ def stability():
         ours = f"{s['run_state']} at T = {s['T']:.0f}"
         if s["fit"]:
             ours += f" (D_diff = {s['D_diff']:.3g}, β = {s['fit']['beta']:.2f}, √MSD(T) = {math.sqrt(s['final_msd']) / R:.1f} R)"
+        if s.get("n_extruded"):                  # files of schema 3 (issue 16); older ones have no removals
+            times = ", ".join(f"{e['t']:.0f}" for e in s["extrusions"])
+            ours += f"; {s['n_extruded']} of {s['n_cells']} cells extruded (t = {times})"
         out.append(Verdict("5", st, ours, stability_verdict(s["run_state"], s["complete"], s["T"]), name))
     return out
 
