@@ -307,6 +307,12 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
         phi, origin, shape = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), shape, cfg, key)
     elif not cfg.box.auto:
         phi = np.asarray(phi)[:, :cfg.box.size, :cfg.box.size]     # an adaptive buffer's headroom (zeros)
+    removed = set(np.flatnonzero(np.all(shape == 0, axis=1)).tolist())
+    for pin in cfg.adhesion.pins:          # pins of this config on a cell the source had already extruded
+        gone = [i for i in pin.cells if i in removed]
+        if gone:
+            logger.warning("%s: the pin on cells %s has no effect: cell %d was extruded in %s",
+                           key, list(pin.cells), gone[0], src.name)
     state = {"phi": np.asarray(phi, np.float64), "shape": shape, "origin": np.asarray(origin, np.int64),
              "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
              "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
@@ -329,11 +335,13 @@ def capture(sim: Simulation, pins: PinSchedule | None, with_fields: bool) -> Fra
 
 
 def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> None:
-    """Write removals to the file and the log (one line each)."""
-    for e in events:
+    """Write removals to the file and the log (one line each). ``n_cells_alive`` counts the cells left
+    after all of ``events`` (in the order they happened); each line gives the count right after its own."""
+    events = list(events)
+    for k, e in enumerate(events):
         writer.write_extrusion(e.step, e.t, e.cell, e.area, e.neighbours)
         logger.info("step %d (t = %.6g): cell %d extruded (area %.3g pi R^2; neighbours %s); %d cells left",
-                    e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive)
+                    e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
 
 
 def set_threads(n: int | None) -> None:

@@ -591,6 +591,28 @@ def test_resume_across_an_extrusion_is_bitwise(extruded, tmp_path, caplog):
                       "15 cells left"]
 
 
+def test_each_removal_logs_the_cells_left_after_it(caplog):
+    """Two removals in one chunk of steps: the log lines count 15, then 14 (the engine's count after the
+    chunk is 14), and both go to the file in order."""
+    from mpfield.engine.state import Extrusion
+
+    class Writer:
+        def __init__(self):
+            self.cells = []
+
+        def write_extrusion(self, step, t, cell, area, neighbours):
+            self.cells.append(cell)
+
+    events = [Extrusion(step=10, t=0.5, cell=3, area=2.0, area_ratio=0.01, neighbours=(1, 2)),
+              Extrusion(step=10, t=0.5, cell=7, area=3.0, area_ratio=0.015, neighbours=(6,))]
+    w = Writer()
+    with caplog.at_level("INFO", logger="mpfield.runner"):
+        runner.write_extrusions(w, events, 14)
+    assert w.cells == [3, 7]
+    logged = [r.getMessage() for r in caplog.records if "extruded" in r.getMessage()]
+    assert [m.rsplit("; ", 1)[1] for m in logged] == ["15 cells left", "14 cells left"]
+
+
 def test_kill9_after_an_extrusion_resumes_bitwise(extruded, tmp_path):
     """mpfield run killed (SIGKILL) once the removal is in the file, with checkpoints every 0.3 s: the
     resumed file drops what the checkpoint does not count (the event too, if it came after) and
@@ -634,3 +656,17 @@ def test_init_from_a_tissue_with_a_removed_cell(extruded, tmp_path):
         with open_trajectory(out) as tr:
             assert not tr.alive[:, 5].any() and tr.alive[:, np.arange(16) != 5].all()
             assert len(tr.extrusions) == 0 and np.isnan(tr.com[:, 5]).all()
+
+
+def test_init_from_warns_of_pins_on_a_removed_cell(extruded, tmp_path, caplog):
+    """A pin of the new config that names a cell the source had extruded has no effect: said once, by
+    name; a pin on two living cells is not mentioned."""
+    cfg0, src = extruded
+    pins = [{"cells": [5, 6], "omega": 1.0, "start": 0.0, "end": 5.0},
+            {"cells": [1, 2], "omega": 1.0, "start": 0.0, "end": 5.0}]
+    cfg = Config.from_dict({**cfg0.to_dict(include_output_path=False), "init": {"from": str(src)},
+                            "adhesion": {"sigma": 0.5, "tau": 100.0, "pins": pins}})
+    with caplog.at_level("WARNING", logger="mpfield.runner"):
+        runner.initial_state(cfg, tmp_path)
+    said = [r.getMessage() for r in caplog.records if "has no effect" in r.getMessage()]
+    assert len(said) == 1 and "the pin on cells [5, 6] has no effect: cell 5 was extruded" in said[0]

@@ -243,7 +243,7 @@ def shape_statistics(q, threshold=Q_THRESHOLD, bin_edges=Q_BIN_EDGES) -> dict:
     """Mean, median, standard deviation, fraction above ``threshold`` and a fixed-bin histogram of
     the finite values of ``q`` (any shape; pooled over cells and frames), as a JSON-ready dict.
 
-    Keys: ``n`` (finite values used), ``n_empty`` (NaN values left out: cells without a contour),
+    Keys: ``n`` (finite values used), ``n_empty`` (NaN values left out: cells without a contour, removed cells included),
     ``mean``, ``median``, ``std``, ``min``, ``max``, ``threshold``, ``fraction_above`` (share of the
     values with ``q > threshold``), ``histogram`` = ``{"edges", "counts", "below", "above"}`` with
     counts per bin ``[e_k, e_k+1)`` (the last bin closed) and the values below the first edge /

@@ -178,9 +178,8 @@ def test_a_removed_cell_stays_out(squeezed):
     edges = neighbours.interaction_edges(sim.origins(), sim.box_shapes(), cfg.halo, d.Lx, d.Ly)
     assert CELL not in edges.src and CELL not in edges.nbr and len(edges.nbr)
     assert sim.take_extrusions() == []                   # nothing else removed
-    # the others closed the gap: the ring cells are neighbours of more cells than before
-    pairs = {tuple(p) for p in sim.neighbour_pairs().tolist()}
-    assert len(pairs) >= 42
+    # (no claim about new contacts: over these 200 steps the ring pairs formed before the removal
+    # part again, 44 -> 42 pairs, once the pins that squeezed them are off)
 
 
 def test_fixed_boxes_and_extrude_through_the_api(relaxed_4x4, caplog):
