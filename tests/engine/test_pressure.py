@@ -81,6 +81,40 @@ def test_pressure_rhs_equals_numpy_evaluation_on_the_boxes():
         assert np.abs(out[i, :s[i, 0], :s[i, 1]] - want).max() <= 1e-12 * np.abs(r).max()
 
 
+@pytest.mark.parametrize("box", [40, "auto"])
+def test_pressure_after_a_removal_is_the_tissue_without_the_cell(box):
+    """Extrusion under the "pressure" reading: right after cell 1 (a disc touching the other two) is
+    removed, P, the velocities of the cells left, F and mu equal the reference's for the tissue without
+    it; the removed cell has no velocity and no RHS. Then the tissue steps on with finite fields."""
+    cfg, sim = _sim("regularised", box)
+    v_before = sim.cell_velocities()
+    sim.extrude([1])
+    keep = np.array([0, 2, 3])
+    phi = sim.fields()[keep]
+    assert np.abs(phi).max() > 0.9 and not np.any(sim.fields()[1])
+    W = _weights(sim, cfg.n_cells)[np.ix_(keep, keep)]
+    assert W[0, 1] != 0                                   # cells 0 and 2 still touch (and adhere)
+    ref = RefModel(cfg)                                   # (it takes any number of fields)
+    v, v_ref = sim.cell_velocities(), ref.cell_velocities(phi, W)
+    scale = np.abs(v_ref).max()
+    assert scale > 0.1 and np.abs(v[keep] - v_ref).max() <= 1e-12 * scale
+    assert np.abs(v[keep] - v_before[keep]).max() > 1e-3 * scale    # cell 1's push is gone
+    assert not np.any(v[1])
+    P, P_ref = sim.interaction_pressure(), ref.pressure(phi, W)
+    assert np.abs(P - P_ref).max() <= 1e-12 * np.abs(P_ref).max()
+    F, F_ref = sim.free_energy(), ref.free_energy(phi, W)
+    assert abs(F["total"] - F_ref["total"]) <= 1e-12 * abs(F_ref["total"])
+    mu, mu_ref = sim.chemical_potential(), ref.chemical_potential(phi, W)
+    assert not np.any(mu[1])
+    o, s = sim.origins(), sim.box_shapes()
+    for k, i in enumerate(keep):
+        ix, iy = (o[i, 0] + np.arange(s[i, 0])) % Lx, (o[i, 1] + np.arange(s[i, 1])) % Ly
+        assert np.abs(mu[i][np.ix_(ix, iy)] - mu_ref[k][np.ix_(ix, iy)]).max() <= 1e-12 * np.abs(mu_ref).max()
+    assert not np.any(sim._rhs()[1])
+    sim.advance(5)
+    assert not sim.alive()[1] and np.isfinite(sim.boxes()).all() and np.isfinite(sim.cell_velocities()).all()
+
+
 def test_isolated_cell_feels_no_pressure():
     """Cells that touch no other (only their tanh tails, ~1e-11, share sites) have mu^int ~ 0 where
     they live: they do not move (measured |v| ~ 1e-21, against ~1 for touching discs)."""
