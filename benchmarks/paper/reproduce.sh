@@ -134,9 +134,11 @@ run configs/reproduce/fluid_s15_6x6.toml --set cells.on_collapse=extrude -o runs
 mpfield analyse runs/fluid_s15_6x6_extrude.h5 --json docs/figures/fluid_s15_6x6_extrude.analysis.json
 mpfield plot runs/fluid_s15_6x6_extrude.h5 -o docs/figures/fluid_s15_6x6_extrude.png
 python -m benchmarks.paper.compact_png docs/figures/fluid_s15_6x6_extrude.png
-# and on the paper's 10 x 10 tissue (wall time not yet measured; the config extrudes)
+# and on the paper's 10 x 10 tissue (the config extrudes; 2 h 3 min on two threads, AMD EPYC, 2026-12-18)
 run configs/paper_fluid_s15.toml -o runs/paper_fluid_s15.h5
 mpfield analyse runs/paper_fluid_s15.h5 --json docs/figures/paper_fluid_s15.analysis.json
+mpfield plot runs/paper_fluid_s15.h5 -o docs/figures/paper_fluid_s15.png
+python -m benchmarks.paper.compact_png docs/figures/paper_fluid_s15.png
 
 # Sensitivity to the open choices (reduced runs)
 F=$(ls -d runs/scan_6x6/runs/sigma1.1_tau1000.0_s0-*)/config.toml
