@@ -158,44 +158,46 @@ def _snapshot(ax, path: Path, row: dict, reading: str, length_key: str, highligh
 def _save(fig, path: Path) -> None:
     """PNG with a 64-colour palette (the report's figures must stay under 10 MB in all)."""
     import matplotlib.pyplot as plt
-    from PIL import Image
+    from benchmarks.paper.compact_png import compact_png
     fig.savefig(path, dpi=72)
     plt.close(fig)
-    Image.open(path).convert("RGB").quantize(64).save(path, optimize=True)
+    compact_png(str(path), colors=64)
 
 
 def _f(x, spec=".3g"):
     return "—" if x is None else format(x, spec)
 
 
+def _runs(section: dict, experiments):
+    """(label, reading, result) of every experiment of ``experiments`` (TISSUE or T1) that ``section`` holds,
+    "local" before "pressure"."""
+    for key, label, *_ in experiments:
+        for reading in ("local", "pressure"):
+            r = section.get(key, {}).get(reading)
+            if r:
+                yield label, reading, r
+
+
 def table(res: dict) -> str:
     lines = ["| experiment | reading | state, T | D_diff | β | ⟨ΔN_i⟩ | \\|ψ6\\| | D_diff, β without the mean drift | mean drift | q mean | q > 4.5 |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for key, label, *_ in TISSUE:
-        for reading in ("local", "pressure"):
-            r = res["tissue"].get(key, {}).get(reading)
-            if not r:
-                continue
-            if r["T"] is None:
-                lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) |" + " — |" * 8)
-                continue
-            lines.append(f"| {label} | {reading} | {r['state']}, {r['T']:g} | {_f(r['D_diff'])} | {_f(r['beta'])} | "
-                         f"{_f(r['final_mean_dN'])} | {_f(r['final_psi6'])} | {_f(r['D_diff_drift_removed'])}, "
-                         f"{_f(r['beta_drift_removed'])} | {_f(r['mean_displacement'])} | {_f(r['q_mean'], '.3f')} | "
-                         f"{_f(r['q_fraction_above'], '.2f')} |")
+    for label, reading, r in _runs(res["tissue"], TISSUE):
+        if r["T"] is None:
+            lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) |" + " — |" * 8)
+            continue
+        lines.append(f"| {label} | {reading} | {r['state']}, {r['T']:g} | {_f(r['D_diff'])} | {_f(r['beta'])} | "
+                     f"{_f(r['final_mean_dN'])} | {_f(r['final_psi6'])} | {_f(r['D_diff_drift_removed'])}, "
+                     f"{_f(r['beta_drift_removed'])} | {_f(r['mean_displacement'])} | {_f(r['q_mean'], '.3f')} | "
+                     f"{_f(r['q_fraction_above'], '.2f')} |")
     lines += ["", "| T1 | reading | state, last t | red pair: contact first → last | blue pair: first → last | T1 |",
               "|---|---|---|---|---|---|"]
-    for key, label, *_ in T1:
-        for reading in ("local", "pressure"):
-            r = res["t1"].get(key, {}).get(reading)
-            if not r:
-                continue
-            if r["t_last"] is None:
-                lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) | — | — | no |")
-                continue
-            lines.append(f"| {label} | {reading} | {r['state']}, {r['t_last']:g} | {r['red_contact_first']} → "
-                         f"{r['red_contact_last']} | {r['blue_contact_first']} → {r['blue_contact_last']} | "
-                         f"{'yes' if r['t1'] else 'no'} |")
+    for label, reading, r in _runs(res["t1"], T1):
+        if r["t_last"] is None:
+            lines.append(f"| {label} | {reading} | {r['status']} (no measurement frame) | — | — | no |")
+            continue
+        lines.append(f"| {label} | {reading} | {r['state']}, {r['t_last']:g} | {r['red_contact_first']} → "
+                     f"{r['red_contact_last']} | {r['blue_contact_first']} → {r['blue_contact_last']} | "
+                     f"{'yes' if r['t1'] else 'no'} |")
     return "\n".join(lines)
 
 
