@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels import pairs as pair_kernels
 from .neighbours import pair_keys
 
 
@@ -33,14 +34,10 @@ def ou_step(omega: np.ndarray, zeta: np.ndarray | None, dt: float, mean: float, 
 def carry_over(old_pairs: np.ndarray, old_omega: np.ndarray, new_pairs: np.ndarray, n_cells: int,
                mean: float) -> np.ndarray:
     """omega for ``new_pairs``: kept from ``old_pairs`` where present, ``mean`` for new pairs."""
-    out = np.full(len(new_pairs), float(mean))
-    if len(old_pairs) == 0 or len(new_pairs) == 0:
-        return out
-    ko, kn = pair_keys(old_pairs, n_cells), pair_keys(new_pairs, n_cells)
-    pos = np.minimum(np.searchsorted(ko, kn), len(ko) - 1)
-    hit = ko[pos] == kn
-    out[hit] = old_omega[pos[hit]]
-    return out
+    return pair_kernels.carry_omega(np.ascontiguousarray(old_pairs, dtype=np.int64).reshape(-1, 2),
+                                    np.ascontiguousarray(old_omega, dtype=np.float64),
+                                    np.ascontiguousarray(new_pairs, dtype=np.int64).reshape(-1, 2),
+                                    int(n_cells), float(mean))
 
 
 @dataclass(frozen=True)
@@ -68,6 +65,8 @@ class PinSchedule:
 
     def active(self, step: int) -> tuple[np.ndarray, np.ndarray]:
         """Pins active during ``step``: pairs (n_active, 2) sorted and their values."""
+        if len(self.pairs) == 0:
+            return self.pairs, self.value
         on = (self.first <= step) & (step < self.stop)
         pairs, value = self.pairs[on], self.value[on]
         order = np.lexsort((pairs[:, 1], pairs[:, 0])) if len(pairs) else np.arange(0)

@@ -8,10 +8,11 @@ candidate search bins box origins, so its cost is linear in the number of cells.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .kernels import boxmaps, fields
+from .kernels import boxmaps, fields, pairs as pair_kernels
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,7 @@ class Edges:
     yp: np.ndarray
     nyp: np.ndarray
 
-    @property
+    @cached_property
     def src(self) -> np.ndarray:
         """(n_edges,) int64: cell i of each edge."""
         return np.repeat(np.arange(len(self.start) - 1), np.diff(self.start))
@@ -76,8 +77,14 @@ def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, t
 def neighbour_pairs(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float,
                     tables: np.ndarray | None = None) -> np.ndarray:
     """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
-    pairs, ov = pair_overlaps(phi, shape, edges, halo, threshold, tables)
-    return pairs[ov >= threshold]
+    n, Mx, My = phi.shape
+    if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
+        tables = np.empty((n, Mx + 1, My + 1))
+    fields.square_tables(phi, shape, tables)
+    out = np.empty(len(edges.nbr))
+    fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
+                                              edges.nyp), halo, threshold, out)
+    return pair_kernels.overlap_pairs(edges.start, edges.nbr, out, float(threshold))
 
 
 def pair_keys(pairs: np.ndarray, n_cells: int) -> np.ndarray:
@@ -91,16 +98,5 @@ def edge_omega(edges: Edges, pairs: np.ndarray, omega: np.ndarray, n_cells: int)
 
     pairs : (M, 2) int64 sorted, i < j; omega : (M,) float64 -> (n_edges,) float64.
     """
-    out = np.zeros(len(edges.nbr))
-    if len(pairs) == 0 or len(out) == 0:
-        return out
-    src = edges.src
-    lo = np.minimum(src, edges.nbr)
-    hi = np.maximum(src, edges.nbr)
-    ek = lo * n_cells + hi
-    keys = pair_keys(pairs, n_cells)
-    pos = np.searchsorted(keys, ek)
-    pos_c = np.minimum(pos, len(keys) - 1)
-    hit = keys[pos_c] == ek
-    out[hit] = omega[pos_c[hit]]
-    return out
+    return pair_kernels.edge_values(edges.start, edges.nbr, np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
+                                    np.ascontiguousarray(omega, dtype=np.float64), int(n_cells))

@@ -1,0 +1,140 @@
+"""Compiling the kernels before a run: is the cache cold, and the compile split over two processes.
+
+numba compiles each kernel the first time it is called and keeps the machine code in its cache
+(``cache=True``), so only the first run on a machine (or after an upgrade) pays for it. That first
+compile is serial in one process; :func:`compile_kernels` splits it in two: a child process compiles
+the Heun stages and the energy terms — the two largest kernels — from arrays of the right types
+(:func:`compile_stage_kernels`), while this process compiles the neighbour search, the box moves and
+the rest by building a small tissue of the same kind; each then loads what the other wrote from the
+cache. The kernels' types depend only on the config's switches (velocity reading, field noise, box
+mode), never on sizes or values, so a tiny tissue compiles exactly what the real one will run.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: Seconds of compiling a cold cache takes, measured on an AMD EPYC (2 cores): the README's figure.
+COLD_SECONDS = 60
+
+
+def kernels_cached() -> bool:
+    """True when numba's cache holds the two largest kernels (their index files exist): a run then
+    loads its kernels in about a second instead of compiling them."""
+    from .kernels import fields, heun
+    for disp in (heun.heun_stage, fields.energy_terms):
+        try:
+            cache = disp._cache
+            index = cache._cache_file._index_path
+        except AttributeError:              # numba internals moved: assume cached, print nothing
+            return True
+        if not os.path.exists(index):
+            return False
+    return True
+
+
+def tiny_config(cfg):
+    """A 2 x 2 hexagonal tissue with cfg's switches and no pins (the same kernels as cfg's run)."""
+    d = cfg.to_dict(include_output_path=False)
+    d.pop("init", None)
+    d["cells"] = {**d.get("cells", {}), "nx": 2, "ny": 2}
+    d["adhesion"] = {**d.get("adhesion", {}), "pins": []}
+    return type(cfg).from_dict(d)
+
+
+def _stage_args(cfg):
+    """Arrays of the types the step passes to the Heun stages, for a 2-cell, 16 x 16 box."""
+    from . import energy
+    from . import kernels as K
+    n, m = 2, 16
+    params = energy.kernel_params(cfg)
+    work = energy.Workspace(n, m, m, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
+    phi = np.zeros((n, m, m))
+    phi[:, 4:12, 4:12] = 1.0
+    origin = np.array([[0, 0], [8, 0]], np.int64)
+    shape = np.full((n, 2), m, np.int64)
+    pieces = np.zeros((2, K.MAX_PIECES, 3), np.int64)
+    pe = K.Partners(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.zeros(2), pieces,
+                    np.zeros(2, np.int64), pieces.copy(), np.zeros(2, np.int64))
+    w = np.zeros((n, m, m)) if cfg.model.D_phi > 0 else np.zeros((0, m, m))
+    return params, work, phi, origin, shape, pe, w
+
+
+def compile_stage_kernels(cfg) -> None:
+    """Compile (or load) the two Heun stages of cfg's reading and the energy terms."""
+    from . import kernels as K
+    from .kernels import fields, heun
+    params, work, phi, origin, shape, pe, w = _stage_args(cfg)
+    n = phi.shape[0]
+    if params.velocity != K.VELOCITY_CODES["pressure"]:
+        cell, noise = params.velocity == K.VELOCITY_CODES["cell"], w.shape[0] == n
+        u, area, diag = np.zeros_like(phi), np.zeros(n), np.zeros((n, K.N_DIAG))
+        for corrector in (False, True):
+            heun.heun_stage(phi, phi.copy(), u, area, origin, shape, pe, params, work.arrays, np.zeros_like(phi), w,
+                            0.1, phi.copy(), u.copy(), area.copy(), diag, corrector, cell, noise)
+    fields.energy_terms(phi, origin, shape, pe, params, work.arrays, np.zeros((n, 4)))
+
+
+def compile_rest(cfg) -> None:
+    """Compile (or load) everything else a run calls, on a tiny tissue of cfg's kind (its steps
+    load the stage kernels from the cache when the child has written them, else compile them)."""
+    from ..errors import SimulationError
+    from .simulation import Simulation
+    sim = Simulation(tiny_config(cfg))
+    try:
+        sim.advance(1)
+    except SimulationError:
+        pass
+    sim.free_energy()
+    sim.centres()
+
+
+def compile_kernels(cfg, log=None) -> float:
+    """Compile every kernel cfg's runs call, in two processes; returns the seconds it took.
+
+    ``log(message)`` is called first when the cache is cold (nothing is compiled, and nothing said,
+    when it is warm). The child is ``python -m mpfield.engine.warmup`` on cfg's TOML text; if it
+    cannot start or fails, this process compiles everything itself."""
+    t0 = time.perf_counter()
+    if kernels_cached():
+        return 0.0
+    if log is not None:
+        log(f"compiling kernels for this machine (first run only, about {COLD_SECONDS} s)")
+    child = None
+    try:
+        child = subprocess.Popen([sys.executable, "-m", "mpfield.engine.warmup"], stdin=subprocess.PIPE,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 cwd=str(Path(__file__).resolve().parents[2]))
+        child.stdin.write(tiny_config(cfg).to_toml().encode())
+        child.stdin.close()
+    except OSError:
+        child = None
+    try:
+        from .simulation import Simulation
+        Simulation(tiny_config(cfg))             # neighbour search: compiled here while the child works
+        if child is not None:
+            child.wait(timeout=900)
+    except subprocess.TimeoutExpired:
+        child.kill()
+    except BaseException:
+        if child is not None:
+            child.kill()
+        raise
+    compile_rest(cfg)
+    return time.perf_counter() - t0
+
+
+def _main() -> None:
+    import tomllib
+    from ..config import Config
+    compile_stage_kernels(Config.from_dict(tomllib.loads(sys.stdin.read())))
+
+
+if __name__ == "__main__":
+    _main()
