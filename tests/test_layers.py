@@ -24,8 +24,8 @@ SUBLAYERS = {
     ("engine",): {"kernels": 0, "boxes": 1, "state": 1, "neighbours": 2, "energy": 3, "adhesion": 3,
                   "initial": 3, "integrator": 4, "simulation": 5, "__init__": 6},
     ("engine", "kernels"): {"__init__": 0, "boxmaps": 1, "fields": 1},
-    ("cli",): {"_common": 0, "run": 1, "analyse": 1, "plot": 1, "sweep": 1, "__init__": 2, "__main__": 3},
-    ("io",): {"schema": 0, "lock": 0, "trajectory": 1, "checkpoint": 1, "__init__": 2},
+    ("cli",): {"_common": 0, "run": 1, "analyse": 1, "export": 1, "plot": 1, "sweep": 1, "__init__": 2, "__main__": 3},
+    ("io",): {"schema": 0, "lock": 0, "compose": 0, "trajectory": 1, "checkpoint": 1, "export": 2, "__init__": 3},
 }
 ENGINE_ONLY_FROM = {"errors", "config", "engine"}   # the engine reads no files and parses no arguments
 HEAVY = {"h5py", "click", "tqdm", "matplotlib"}

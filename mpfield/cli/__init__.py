@@ -2,6 +2,7 @@
 
     run.py      mpfield run, mpfield info
     analyse.py  mpfield analyse
+    export.py   mpfield export (XDMF for ParaView, the cell table)
     plot.py     mpfield plot, mpfield movie (matplotlib imported only when they run)
     sweep.py    mpfield sweep plan | run | run-one | status | analyse
     _common.py  the one-line error format and exit codes (``cli_errors``), --set, logging, progress
@@ -18,6 +19,7 @@ import click
 from .. import __version__
 from ._common import cli_errors, fail, load_config, output_path  # noqa: F401  (the shared helpers)
 from .analyse import analyse
+from .export import export
 from .plot import movie, plot
 from .run import info, run
 from .sweep import sweep_cli
@@ -29,7 +31,7 @@ def cli():
     """mpfield: multi-phase-field simulations of epithelial monolayers."""
 
 
-for _cmd in (run, info, analyse, plot, movie, sweep_cli):
+for _cmd in (run, info, analyse, export, plot, movie, sweep_cli):
     cli.add_command(_cmd)
 
 

@@ -161,6 +161,17 @@ EVENT_DATASETS: tuple[DatasetSpec, ...] = (
     DatasetSpec(f"{EXTRUSIONS}/time", "extrusions", "float64", (), "time",
                 "extrusion; t of the first state without the cell (written last)"),
 )
+# ---- export (mpfield export --xdmf): the HDF5 file beside the XDMF file (docs/output.md) -------
+EXPORT_FORMAT = "mpfield-xdmf-export"   # its format attribute (the trajectory's attributes are copied too)
+X_SUFFIX = ".h5"                  # run.xdmf -> run.xdmf.h5
+X_GEOMETRY = "mesh/geometry"      # ((Lx+1)(Ly+1), 2) float64: node (i, j) = row i (Ly+1) + j at (i - 1/2, j - 1/2)
+X_TOPOLOGY = "mesh/topology"      # (Lx Ly, 4) int64: the quadrilateral of site (a, b) = row a Ly + b
+X_TIME, X_STEP, X_FRAME = "time", "step", "frame"   # (n_steps,): t, step and trajectory frame of each step
+X_STEP_GROUP = "steps"            # steps/<frame, 6 digits>/<name>: one group per exported frame
+X_FIELDS = ("sum_phi", "sum_phi2", "cell_id")       # (Lx Ly,) per site: float64, float64, int32
+X_CENTRES = "centres"             # steps/<frame>/centres/<name>, one row per cell:
+X_CENTRE_DATA = ("xy", "cell", "area", "alive", "n_neighbours", "omega_sum")
+
 DEFAULT_CHUNK_SIDE = 32           # box axes' chunk side when the writer is given no side
 
 COMPRESSION = "gzip"

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import SchemaError
 from . import schema as S
+from .compose import CellTable, cell_rows, neighbour_counts
 from .lock import holder as lock_holder
 
 logger = logging.getLogger(__name__)
@@ -622,6 +623,27 @@ class Trajectory:
         off = self._ds("pins/offsets")[frame:frame + 2]
         a, b = int(off[0]), int(off[1])
         return self._ds("pins/pairs")[a:b], self._ds("pins/omega")[a:b]
+
+    def cell_table(self, frames=None, shape_index=None) -> CellTable:
+        """One row per cell per frame: t, step, cell, x, y (unwrapped), area, alive, n_neighbours,
+        shape_index (:data:`~mpfield.io.compose.CELL_COLUMNS`; what ``mpfield export --cells`` writes).
+
+        frames: frame indices (default every frame counted now: a live file gives the frames already
+        written). shape_index: a function ``(phi, shape) -> (n_cells,) q`` of one frame's boxes, e.g.
+        :func:`mpfield.analysis.box_shape_index` (analysis lies above this layer, so it is passed in);
+        None, or a frame without fields: NaN. Removed cells have alive 0 and NaN x, y, area.
+        Returns a :class:`~mpfield.io.compose.CellTable` (a dict of arrays; ``.to_pandas()``).
+        """
+        n = self.n_frames
+        frames = np.arange(n) if frames is None else np.array([self._frame_index(f) for f in frames], np.int64)
+        g, ff = self.neighbour_graph, self.field_frames
+        count, _ = neighbour_counts(g.offsets, g.pairs, g.omega, self.n_cells, frames)
+        q = np.full((len(frames), self.n_cells), np.nan)
+        if shape_index is not None:
+            for r in np.flatnonzero(np.isin(frames, ff)):
+                phi, _, shape = self.box_fields(int(frames[r]))
+                q[r] = shape_index(phi, shape)
+        return cell_rows(frames, self.time, self.step, self.com, self.area, self.alive, count, q)
 
     def _frame_index(self, frame: int) -> int:
         n = self.n_frames
