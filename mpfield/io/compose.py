@@ -92,9 +92,8 @@ def neighbour_counts(offsets, pairs, omega, n_cells: int, frames=None):
     total = np.zeros((len(frames), n_cells))
     for r, f in enumerate(frames):
         p, w = pairs[offsets[f]:offsets[f + 1]], omega[offsets[f]:offsets[f + 1]]
-        for side in (0, 1):
-            np.add.at(count[r], p[:, side], 1)
-            np.add.at(total[r], p[:, side], w)
+        np.add.at(count[r], p.reshape(-1), 1)            # (i, j) of each row in turn: row order
+        np.add.at(total[r], p.reshape(-1), np.repeat(w, 2))
     return count, total
 
 
