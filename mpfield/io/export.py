@@ -92,7 +92,7 @@ def _field_frames(tr, frames, n_frames: int) -> np.ndarray:
     if isinstance(frames, str):
         chosen, named = parse_frames(frames, n_frames)
     else:
-        chosen = np.unique(np.array([int(k) % max(n_frames, 1) for k in frames], np.int64))
+        chosen = _indices(frames, n_frames)
         named = np.ones(len(chosen), bool)
     has = np.isin(chosen, ff)
     if np.any(named & ~has):
@@ -113,7 +113,17 @@ def _cell_frames(frames, n_frames: int) -> np.ndarray:
         return np.arange(n_frames)
     if isinstance(frames, str):
         return parse_frames(frames, n_frames)[0]
-    return np.unique(np.array([int(k) % n_frames for k in frames], np.int64))
+    return _indices(frames, n_frames)
+
+
+def _indices(frames, n_frames: int) -> np.ndarray:
+    """Sorted distinct frame indices from a sequence (negative counts from the end); ConfigError
+    when one is out of range or none is given."""
+    ks = [int(k) for k in frames]
+    bad = [k for k in ks if not -n_frames <= k < n_frames]
+    if bad or not ks:
+        raise ConfigError(f"frames {bad or ks}: the trajectory has frames 0 .. {n_frames - 1}")
+    return np.unique(np.array([k % n_frames for k in ks], np.int64))
 
 
 def _short(a) -> str:

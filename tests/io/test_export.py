@@ -336,6 +336,16 @@ def test_a_failure_while_writing_leaves_no_file(demo, tmp_path, monkeypatch):
     assert _listing(tmp_path) == []
 
 
+def test_frame_indices_out_of_range_are_refused(demo, tmp_path):
+    for call in (lambda: ex.export_xdmf(demo, tmp_path / "a.xdmf", [0, 31]),
+                 lambda: ex.export_cells(demo, tmp_path / "a.csv", [-32]),
+                 lambda: ex.export_cells(demo, tmp_path / "a.csv", [])):
+        with pytest.raises(ConfigError, match="frames 0 .. 30"):
+            call()
+    assert _listing(tmp_path) == []
+    np.testing.assert_array_equal(ex.export_cells(demo, tmp_path / "a.csv", [-1, 0]).frames, [0, 30])
+
+
 def test_parse_frames():
     frames, named = ex.parse_frames("0, 10,-1,::10", 31)
     np.testing.assert_array_equal(frames, [0, 10, 20, 30])
