@@ -11,6 +11,8 @@ A sweep directory ``DIR`` holds::
     DIR/runs/<id>/error.txt    why the run could not start (a config error at run time), if so
     DIR/runs/<id>/overrides.toml  numerical settings changed on this run before it started or before
                                a retry (``run --set``, ``run --retry-failed --set``), kept on re-plan
+    DIR/runs/<id>/timing.jsonl one JSON line per attempt at the run (start and end step, wall time of
+                               the step loop, numba threads, CPU, host, UTC start and end)
     DIR/summary.csv            one row per complete run (``analyse``)
     DIR/summary_mean.csv       averages over seeds with standard errors (``analyse``)
     DIR/sweep.sbatch           the SLURM job array (``run --executor slurm``)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import csv
 import ctypes
+import datetime
+import json
 import logging
 import math
 import os
@@ -25,7 +27,7 @@ from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, LEGACY_METRICS, MANIFEST, METRICS, OUT,
                    PEAK, PENDING,
-                   RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, Row, _atomic_write, _canon, _csv_text,
+                   RUNNING, SBATCH, STATUSES, SUMMARY, SUMMARY_MEAN, TIMING, Row, _atomic_write, _canon, _csv_text,
                    _parse_value, failure_reason, format_overrides, read_manifest, refresh_manifest, round_sig, run_dir,
                    run_overrides, run_status, write_manifest, write_overrides)
 
@@ -86,8 +88,12 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
         fresh = st == FAILED and out.exists()
         (rdir / ERROR).unlink(missing_ok=True)
         command = f"mpfield sweep run-one {directory} {row.index}"
-        runner.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
-                     handle_signals=handle_signals, on_progress=on_progress)
+        segment = _Segment(on_progress)
+        try:
+            runner.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
+                       handle_signals=handle_signals, on_progress=segment)
+        finally:
+            segment.append_to(rdir / TIMING)
     except runner.RunInterrupted as e:
         return Outcome(row.id, INTERRUPTED, str(e))
     except SimulationError as e:
@@ -98,6 +104,40 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     finally:
         release(out)
     return Outcome(row.id, COMPLETE, "")
+
+
+class _Segment:
+    """on_progress wrapper of one attempt at a run: remembers the steps done and the wall time of
+    the loop (after the JIT warm-up), which :meth:`append_to` adds as one JSON line to the run's
+    timing.jsonl (steps/s of each segment, also of one stopped by a signal or a failure)."""
+
+    def __init__(self, on_progress=None):
+        self.on_progress, self.first, self.last = on_progress, None, None
+        self.started = _utc_now()
+
+    def __call__(self, p) -> None:
+        if self.first is None:
+            self.first = p
+        self.last = p
+        if self.on_progress is not None:
+            self.on_progress(p)
+
+    def append_to(self, path: Path) -> None:
+        if self.last is None:           # the run loop never started (complete already, or a config error)
+            return
+        import numba
+
+        from ..runner import cpu_model
+        p = self.last
+        line = {"started": self.started, "ended": _utc_now(), "start_step": int(p.start_step),
+                "end_step": int(p.step), "wall_seconds": round(float(p.wall), 3), "threads": numba.get_num_threads(),
+                "cpu_model": cpu_model(), "host": os.uname().nodename}
+        with open(path, "a") as fh:
+            fh.write(json.dumps(line) + "\n")
+
+
+def _utc_now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
 # ---- executors ---------------------------------------------------------------------------------

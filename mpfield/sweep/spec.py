@@ -27,6 +27,7 @@ MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.c
 PEAK = "peak.csv"                  # mpfield.sweep.peak.peaks
 SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
 OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set), kept on re-plan
+TIMING = "timing.jsonl"            # one JSON line per attempt at a run (run_one): steps, wall time, threads, CPU
 PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
 STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
