@@ -327,8 +327,8 @@ def stability_verdict(run_state, complete, T):
 def stability():
     out = []
     for name, tau, tissue in (("fluid_s15_6x6.analysis.json", "1e3", "6 × 6, box 75"),
-                              ("fluid_s15_6x6_extrude.analysis.json", "1e3", "6 × 6, adaptive boxes, with extrusion"),
-                              ("paper_fluid_s15.analysis.json", "1e3", "10 × 10, adaptive boxes, with extrusion"),
+                              ("fluid_s15_6x6_extrude.analysis.json", "1e3", "6 × 6, adaptive boxes, with extrusion, a rule not in the paper's model"),
+                              ("paper_fluid_s15.analysis.json", "1e3", "10 × 10, adaptive boxes, with extrusion, a rule not in the paper's model"),
                               (FOUR_R_EXTENSION, "1e4", "6 × 6, box 75, the §4 run continued")):
         s = _json(name)
         st = f"production stability: a full-length run at σ = 1.5, τ = {tau} ({tissue}) stays healthy"
