@@ -1,0 +1,193 @@
+"""status / run / record: the campaign's points, planned and run through ``mpfield sweep``, and their
+records (see :mod:`benchmarks.paper.campaign`)."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import Campaign, ROOT
+from . import records as rec
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PointState:
+    part: str
+    tier: str
+    id: str
+    sigma: float
+    tau: float
+    seed: int
+    status: str          # the sweep's run status in this checkout (pending when not planned here)
+    recorded: bool
+
+    @property
+    def state(self) -> str:
+        """done (recorded) / complete, not recorded / running / interrupted / failed / missing."""
+        if self.recorded:
+            return "done"
+        if self.status == "complete":
+            return "complete, not recorded"
+        return {"pending": "missing"}.get(self.status, self.status)
+
+
+def points(c: Campaign, tiers=None):
+    """(part, Point) of every planned run of the campaign's parts in ``tiers`` (all: None), from the specs
+    alone (nothing written)."""
+    from mpfield.sweep.spec import expand, parse_spec
+    out = []
+    for part in c.parts:
+        if tiers is None or part.tier in tiers:
+            out += [(part, p) for p in expand(parse_spec(part.spec))]
+    return out
+
+
+def _values(point) -> tuple[float, float]:
+    v = dict(point.values)
+    return float(v["adhesion.sigma"]), float(v["adhesion.tau"])
+
+
+def status(c: Campaign, tiers=None) -> list[PointState]:
+    from mpfield.sweep.spec import run_dir, run_status
+    out = []
+    for part, p in points(c, tiers):
+        sigma, tau = _values(p)
+        st = run_status(run_dir(c.sweep_dir(part), p.id))
+        out.append(PointState(part.name, part.tier, p.id, sigma, tau, p.seed, st, (c.records / f"{p.id}.json").exists()))
+    return out
+
+
+def format_status(states: list[PointState]) -> str:
+    lines = []
+    for tier in dict.fromkeys(s.tier for s in states):
+        ts = [s for s in states if s.tier == tier]
+        counts = {}
+        for s in ts:
+            counts[s.state] = counts.get(s.state, 0) + 1
+        lines.append(f"{tier} tier: {sum(s.recorded for s in ts)} of {len(ts)} runs recorded ("
+                     + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())) + ")")
+        for s in ts:
+            if not s.recorded:
+                lines.append(f"  {s.part:<14} sigma = {s.sigma:<4g} tau = {s.tau:<7g} seed {s.seed}: {s.state}  ({s.id})")
+    return "\n".join(lines)
+
+
+def _log_start(c: Campaign, jobs: int, threads: int, tiers) -> None:
+    c.runs.mkdir(parents=True, exist_ok=True)
+    entry = {"started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+             **rec.git_state(ROOT), "jobs": jobs, "threads": threads, "tiers": sorted(tiers)}
+    with open(c.log, "a") as fh:
+        fh.write(json.dumps(entry) + "\n")
+
+
+def selections(states: list[PointState]) -> list[dict | None]:
+    """``only`` selections of ``mpfield sweep run`` for one part that start every run not complete and not
+    recorded, but none that is recorded (its trajectory may be gone: it is not run again). None = the
+    whole part; else one selection per seed, or per (seed, sigma), or per point, whichever excludes the
+    recorded runs."""
+    todo = [s for s in states if not s.recorded and s.status != "complete"]
+    skip = [s for s in states if s.recorded and s.status != "complete"]
+    if not todo:
+        return []
+    if not skip:
+        return [None]
+    out = []
+    for seed in sorted({s.seed for s in todo}):
+        if not any(s.seed == seed for s in skip):
+            out.append({"seed": seed})
+            continue
+        for sigma in sorted({s.sigma for s in todo if s.seed == seed}):
+            if not any(s.seed == seed and s.sigma == sigma for s in skip):
+                out.append({"seed": seed, "adhesion.sigma": sigma})
+                continue
+            out += [{"seed": seed, "adhesion.sigma": sigma, "adhesion.tau": s.tau}
+                    for s in todo if s.seed == seed and s.sigma == sigma]
+    return out
+
+
+def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: bool = True, dry_run: bool = False):
+    """Plan each part of ``tiers`` (in the campaign's order) into its sweep directory (existing runs kept)
+    and start or resume its missing runs through :func:`mpfield.sweep.run` (local executor, ``jobs`` runs
+    of ``threads`` numba threads each); each run that completes is recorded at once (``record_done``).
+    Returns the sweep reports."""
+    from mpfield import sweep
+    from mpfield.sweep.runner import local_threads
+    local_threads(jobs, threads)              # a bad --jobs / --threads exits 2 before anything is written
+    if not dry_run:
+        _log_start(c, jobs, threads, tiers)
+    reports = []
+    for part in c.parts:
+        if part.tier not in tiers:
+            continue
+        d = c.sweep_dir(part)
+        states = [s for s in status(c, [part.tier]) if s.part == part.name]
+        sels = selections(states)
+        if dry_run:
+            for sel in sels:
+                logger.warning("would run %s%s", d, "" if sel is None else " --only " + " --only ".join(
+                    f"{k}={v}" for k, v in sel.items()))
+            continue
+        if not sels:
+            continue
+        d.mkdir(parents=True, exist_ok=True)
+        sweep.plan(part.spec, d)
+
+        def finished(o, part=part):
+            if o.status == "complete" and record_done:
+                for outcome in record(c, only_ids={o.id}):
+                    logger.warning("%s: %s", outcome[0], outcome[1])
+        for sel in sels:
+            reports.append(sweep.run(d, executor="local", jobs=jobs, threads=threads, only=sel, on_finished=finished))
+    return reports
+
+
+def record(c: Campaign, *, force: bool = False, only_ids=None) -> list[tuple[str, str]]:
+    """Write the record of every complete run of the campaign that has none (or, ``force``, replace one
+    whose digest differs). Returns (id, outcome) for every complete run looked at: "written",
+    "unchanged" (same last-frame digest and config as the record), "differs: ..." (kept, not
+    overwritten without ``force``); runs not complete are left alone."""
+    from mpfield.sweep.spec import COMPLETE, read_manifest, run_dir, run_status
+    log = rec.read_jsonl(c.log)
+    out = []
+    for part in c.parts:
+        d = c.sweep_dir(part)
+        if not (d / "manifest.csv").exists():
+            continue
+        _, rows = read_manifest(d)
+        for row in rows:
+            if only_ids is not None and row.id not in only_ids:
+                continue
+            rdir = run_dir(d, row.id)
+            if run_status(rdir) != COMPLETE:
+                continue
+            path = c.records / f"{row.id}.json"
+            new = rec.build(part.name, part.tier, row, rdir, log)
+            if path.exists():
+                old = json.loads(path.read_text())
+                same = (old["last_frame"]["sha256"] == new["last_frame"]["sha256"]
+                        and old["config_sha256"] == new["config_sha256"])
+                if same:
+                    out.append((row.id, "unchanged"))
+                    continue
+                why = (f"differs: last-frame digest {new['last_frame']['sha256'][:12]} against the record's "
+                       f"{old['last_frame']['sha256'][:12]} (stack {new['stack']} against {old['stack']})")
+                if not force:
+                    out.append((row.id, why + "; record kept (--force replaces it)"))
+                    continue
+                out.append((row.id, why + "; record replaced (--force)"))
+            else:
+                out.append((row.id, "written"))
+            rec.write(path, new)
+    return out
+
+
+def relpath(p: Path) -> str:
+    try:
+        return str(Path(p).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(p)

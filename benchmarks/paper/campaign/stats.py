@@ -1,0 +1,149 @@
+"""The campaign's statistics and verdict rules: pure functions of numbers (no files).
+
+The rules, fixed on 2026-12-20 before any campaign run had finished:
+
+- **Seed statistics** (:func:`seed_stats`): per point (σ, τ) the mean over its recorded seeds and the
+  standard error s = std(ddof = 1) / √n (NaN with one seed).
+- **Non-monotonic in τ** (:func:`tau_shape`, for D_diff and the final ⟨ΔN_i⟩ at σ = 1.1): with means m_k and
+  standard errors s_k on the τ grid τ_0 < … < τ_K, and the combined error c(i, j) = √(s_i² + s_j²):
+  *non-monotonic* (agrees with the paper) if some interior τ_k has m_k − m_0 > 2 c(k, 0) and
+  m_k − m_K > 2 c(k, K); *monotonic* (differs) if one end e has m_e − m_k > 2 c(e, k) for every interior k
+  (the maximum is at that end); else *undecided*. It is decided only when every τ of the grid has at
+  least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
+  provisional while planned runs are missing.
+- **Solid or fluid** (:func:`phase`, per point from its seed means): with the neighbour-change rate
+  r = ⟨ΔN_i⟩(T) / T [changes per cell per unit time] and the final |ψ6|: *solid* if r < :data:`RATE`
+  (fewer than 18 changes per cell over T = 1.8e5, a tenth of the paper-scale fluid's 1.3e-3 at σ = 1.1,
+  τ = 1e3) and |ψ6| ≥ :data:`PSI6`; *fluid* if r ≥ RATE and |ψ6| < PSI6; else *mixed*.
+- **The boundary along σ** (:func:`boundary`, at τ = 1e3): the σ ordered; if every solid point lies below
+  every fluid one, the boundary lies between the largest solid σ and the smallest fluid σ (mixed points
+  between them are named); all solid: above the largest σ measured; all fluid: below the smallest; a
+  solid above a fluid: undecided. "located" needs a solid and a fluid point and every planned σ recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_SEEDS = 2          # seeds per tau before the tau rule decides (a standard error needs two)
+RATE = 1e-4            # neighbour changes per cell per unit time: solid below, fluid at or above
+PSI6 = 0.5             # final |psi6|: solid at or above, fluid below
+AGREES, DIFFERS, UNDECIDED, LOCATED = "agrees", "differs", "undecided", "located"
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean and standard error of one metric over the seeds of one point."""
+    mean: float
+    sem: float
+    n: int
+    values: tuple[float, ...]
+
+    def text(self, fmt: str = ".3g") -> str:
+        if self.n == 0:
+            return "—"
+        if self.n == 1 or math.isnan(self.sem):
+            return f"{self.mean:{fmt}} (1 seed)"
+        return f"{self.mean:{fmt}} ± {self.sem:{fmt}} ({self.n} seeds)"
+
+
+def stat(values) -> Stat:
+    """Mean and standard error std(ddof=1)/sqrt(n) of the finite ``values`` (NaN s.e. for one value)."""
+    x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    if not len(x):
+        return Stat(math.nan, math.nan, 0, ())
+    sem = float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
+    return Stat(float(np.mean(x)), sem, len(x), tuple(float(v) for v in x))
+
+
+def seed_stats(rows, metrics) -> dict:
+    """``{(sigma, tau): {metric: Stat}}`` from rows (dicts with ``sigma``, ``tau`` and the metrics)."""
+    by = {}
+    for r in rows:
+        by.setdefault((r["sigma"], r["tau"]), []).append(r)
+    return {k: {m: stat([r.get(m) for r in g]) for m in metrics} for k, g in sorted(by.items())}
+
+
+def runs_recorded(n_recorded: int, n_planned: int) -> str:
+    return f"{n_recorded} of {n_planned} runs recorded"
+
+
+@dataclass(frozen=True)
+class Decision:
+    verdict: str        # agrees / differs / undecided
+    reading: str        # what the rule found, in words
+    provisional: bool = False
+
+    def text(self) -> str:
+        return f"**{self.verdict}**" + (" (provisional)" if self.provisional and self.verdict != UNDECIDED else "")
+
+
+def _c(a: Stat, b: Stat) -> float:
+    return math.sqrt(a.sem ** 2 + b.sem ** 2)
+
+
+def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decision:
+    """The non-monotonicity rule of the module docstring on the means along ``taus`` (ascending)."""
+    count = runs_recorded(n_recorded, n_planned)
+    short = [f"{t:g}" for t, s in zip(taus, stats) if s.n < MIN_SEEDS]
+    if len(taus) < 3:
+        return Decision(UNDECIDED, f"undecided: fewer than three τ ({count})")
+    if short:
+        return Decision(UNDECIDED, f"undecided: fewer than {MIN_SEEDS} seeds at τ = {', '.join(short)} ({count})")
+    provisional = n_recorded < n_planned
+    first, last = stats[0], stats[-1]
+    best = None
+    for k in range(1, len(taus) - 1):
+        s = stats[k]
+        z = min((s.mean - first.mean) / _c(s, first) if _c(s, first) > 0 else math.copysign(math.inf, s.mean - first.mean),
+                (s.mean - last.mean) / _c(s, last) if _c(s, last) > 0 else math.copysign(math.inf, s.mean - last.mean))
+        if best is None or z > best[1]:
+            best = (k, z)
+    k, z = best
+    if z > 2:
+        return Decision(AGREES, f"non-monotonic: the mean at τ = {taus[k]:g} exceeds both ends' by more than twice "
+                                f"the combined standard error ({z:.1f} of them at the nearer end; {count})", provisional)
+    for e, name in ((len(taus) - 1, "largest"), (0, "smallest")):
+        end = stats[e]
+        margins = [(end.mean - stats[k].mean) / _c(end, stats[k]) if _c(end, stats[k]) > 0
+                   else math.copysign(math.inf, end.mean - stats[k].mean) for k in range(1, len(taus) - 1)]
+        if min(margins) > 2:
+            return Decision(DIFFERS, f"monotonic: the {name} τ = {taus[e]:g} exceeds every interior τ by more than "
+                                     f"twice the combined standard error ({min(margins):.1f} of them; {count})",
+                            provisional)
+    return Decision(UNDECIDED, f"undecided: no interior τ exceeds both ends, and no end every interior τ, by more than "
+                               f"twice the combined standard error (best interior τ = {taus[k]:g}: {z:.1f}; {count})",
+                    provisional)
+
+
+def phase(rate: float, psi6: float) -> str:
+    """solid / fluid / mixed from a point's neighbour-change rate and final |psi6| (module docstring)."""
+    if math.isnan(rate) or math.isnan(psi6):
+        return "—"
+    if rate < RATE and psi6 >= PSI6:
+        return "solid"
+    if rate >= RATE and psi6 < PSI6:
+        return "fluid"
+    return "mixed"
+
+
+def boundary(sigmas, phases, n_recorded: int, n_planned: int) -> Decision:
+    """Where the tissue turns fluid along ``sigmas`` (ascending), from each σ's :func:`phase`."""
+    count = runs_recorded(n_recorded, n_planned)
+    if n_recorded < n_planned or "—" in phases:
+        return Decision(UNDECIDED, f"undecided: {count}")
+    solid = [g for g, p in zip(sigmas, phases) if p == "solid"]
+    fluid = [g for g, p in zip(sigmas, phases) if p == "fluid"]
+    if solid and fluid and max(solid) > min(fluid):
+        return Decision(UNDECIDED, f"undecided: a solid σ = {max(solid):g} above a fluid σ = {min(fluid):g} ({count})")
+    if not fluid:
+        return Decision(UNDECIDED, f"not located: no fluid point, the boundary lies above σ = {max(sigmas):g} ({count})")
+    if not solid:
+        return Decision(UNDECIDED, f"not located: no solid point, the boundary lies below σ = {min(sigmas):g} ({count})")
+    lo, hi = max(solid), min(fluid)
+    mixed = [f"{g:g}" for g, p in zip(sigmas, phases) if p == "mixed" and lo < g < hi]
+    return Decision(LOCATED, f"between σ = {lo:g} (solid) and σ = {hi:g} (fluid)"
+                             + (f", σ = {', '.join(mixed)} mixed" if mixed else "") + f" ({count})")

@@ -1,0 +1,291 @@
+"""benchmarks/paper/campaign (issue 23): the campaign's definition, its statistics rules, records made
+end to end from a tiny sweep, and the committed report outputs up to date with the committed records."""
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.paper.campaign import PAPER, ROOT, Campaign, Part
+from benchmarks.paper.campaign import records as rec
+from benchmarks.paper.campaign import report, runs
+from benchmarks.paper.campaign import stats as st
+from benchmarks.paper.campaign.__main__ import main
+
+
+# ---- the committed outputs -----------------------------------------------------------------------
+def test_committed_report_is_up_to_date_with_the_records():
+    assert report.stale(PAPER) == [], "run: python -m benchmarks.paper.campaign report"
+
+
+def test_base_is_paper_fluid_with_extrusion_and_rare_fields_only():
+    paper = tomllib.loads((ROOT / "configs/paper_fluid.toml").read_text())
+    base = tomllib.loads((ROOT / "configs/campaign/base.toml").read_text())
+    assert base["cells"].pop("on_collapse") == "extrude"
+    assert base["output"].pop("fields_every") == 20 and paper["output"].pop("fields_every") == 1
+    assert base == paper                          # every other key, the protocol, as the paper's config
+
+
+def test_the_planned_tiers_are_the_issues():
+    got = {}
+    for part, p in runs.points(PAPER):
+        v = dict(p.values)
+        got.setdefault(part.tier, set()).add((v["adhesion.sigma"], v["adhesion.tau"], p.seed))
+        assert p.config.time.output_every == 1000.0 and p.config.time.duration == 180000.0
+        assert p.config.time.equilibrate == 30000.0 and p.config.n_cells == 100 and p.config.dt == 0.2
+    seeds = (0, 1, 2)
+    core = {(1.1, t, s) for t in (100.0, 316.0, 1000.0, 3160.0, 10000.0) for s in seeds}
+    core |= {(g, 1000.0, s) for g in (0.5, 0.7, 0.9) for s in seeds}
+    second = {(1.5, t, s) for t in (1000.0, 10000.0) for s in seeds} | {(0.9, 1e4, 0), (1.3, 1e4, 0)}
+    assert got == {"core": core, "second": second} and len(core) == 24
+
+
+# ---- the rules -----------------------------------------------------------------------------------
+def S(*values):
+    return st.stat(values)
+
+
+TAUS = [100.0, 316.0, 1000.0, 3160.0, 10000.0]
+
+
+def test_stat_is_the_mean_and_standard_error():
+    s = S(1.0, 2.0, 3.0)
+    assert s.mean == 2.0 and s.sem == pytest.approx(1 / math.sqrt(3), rel=1e-12) and s.n == 3
+    assert math.isnan(S(5.0).sem) and S(5.0, float("nan")).n == 1
+
+
+def test_tau_rule_non_monotonic():
+    # the middle mean 3.0 +- 0.058 against ends 1.0 +- 0.058: 24 combined s.e. above both
+    sts = [S(0.9, 1.0, 1.1), S(2.0, 2.1, 1.9), S(2.9, 3.0, 3.1), S(1.9, 2.0, 2.1), S(0.9, 1.0, 1.1)]
+    d = st.tau_shape(TAUS, sts, 15, 15)
+    assert d.verdict == "agrees" and "τ = 1000" in d.reading and not d.provisional
+    assert "15 of 15 runs recorded" in d.reading
+
+
+def test_tau_rule_monotonic():
+    sts = [S(0.9, 1.0, 1.1), S(1.9, 2.0, 2.1), S(2.9, 3.0, 3.1), S(3.9, 4.0, 4.1), S(4.9, 5.0, 5.1)]
+    d = st.tau_shape(TAUS, sts, 15, 15)
+    assert d.verdict == "differs" and "largest τ = 10000" in d.reading
+    d = st.tau_shape(TAUS, sts[::-1], 15, 15)
+    assert d.verdict == "differs" and "smallest τ = 100" in d.reading
+
+
+def test_tau_rule_undecided_within_twice_the_combined_error():
+    # interior 1.3 against ends 1.0 and 1.1, each +- 0.115 (s.e.): 1.8 and 1.2 combined s.e. above them
+    sts = [S(0.8, 1.0, 1.2), S(0.9, 1.1, 1.3), S(1.1, 1.3, 1.5), S(0.9, 1.1, 1.3), S(0.9, 1.1, 1.3)]
+    d = st.tau_shape(TAUS, sts, 15, 15)
+    assert d.verdict == "undecided" and d.reading.startswith("undecided")
+    # a clear interior maximum but one seed at one tau: no standard error there, so undecided
+    sts = [S(1.0, 1.1), S(2.0), S(3.0, 3.1), S(2.0, 2.1), S(1.0, 1.1)]
+    d = st.tau_shape(TAUS, sts, 9, 15)
+    assert d.verdict == "undecided" and "fewer than 2 seeds at τ = 316" in d.reading and "9 of 15 runs" in d.reading
+
+
+def test_tau_rule_is_provisional_while_runs_are_missing():
+    sts = [S(0.9, 1.0), S(2.0, 2.1), S(2.9, 3.0), S(1.9, 2.0), S(0.9, 1.0)]
+    d = st.tau_shape(TAUS, sts, 10, 15)
+    assert d.verdict == "agrees" and d.provisional and "10 of 15" in d.reading
+
+
+def test_phase_and_boundary():
+    assert st.phase(0.0, 0.99) == "solid" and st.phase(1.3e-3, 0.1) == "fluid"
+    assert st.phase(1e-3, 0.8) == "mixed" and st.phase(1e-5, 0.3) == "mixed"
+    sig = [0.5, 0.7, 0.9, 1.1]
+    d = st.boundary(sig, ["solid", "solid", "fluid", "fluid"], 12, 12)
+    assert d.verdict == "located" and "between σ = 0.7 (solid) and σ = 0.9 (fluid)" in d.reading
+    d = st.boundary(sig, ["solid", "mixed", "fluid", "fluid"], 12, 12)
+    assert d.verdict == "located" and "σ = 0.7 mixed" in d.reading and "σ = 0.5 (solid)" in d.reading
+    assert st.boundary(sig, ["solid", "fluid", "solid", "fluid"], 12, 12).verdict == "undecided"
+    assert "above σ = 1.1" in st.boundary(sig, ["solid"] * 4, 12, 12).reading
+    d = st.boundary(sig, ["solid", "solid", "fluid", "fluid"], 11, 12)
+    assert d.verdict == "undecided" and "11 of 12 runs recorded" in d.reading
+
+
+# ---- synthetic records through the report --------------------------------------------------------
+def _record(sigma, tau, seed, D, dN, psi6, beta=1.0):
+    t = [0.0, 1000.0, 10000.0, 180000.0]
+    return {"format": rec.FORMAT, "version": rec.VERSION, "id": f"sigma{sigma}_tau{tau}_s{seed}-synthetic",
+            "part": "p", "tier": "core", "sigma": sigma, "tau": tau, "seed": seed, "config": "", "config_sha256": "",
+            "stack": {"mpfield_version": "0", "cpu_model": "test"}, "created": "", "resumed": [],
+            "timing": {"segments": [], "wall_seconds": 3600.0, "steps": 1050000, "steps_per_second": 291.7,
+                       "n_steps": 1050000, "complete_timing": True, "git_commits": []},
+            "summary": {"T": 180000.0, "n_frames": 181, "frame_spacing": 1000.0, "n_cells": 100, "n_cells_alive": 100,
+                        "n_cells_msd": 100, "D_diff": D, "final_msd": 4 * 180000.0 * D, "beta": beta,
+                        "beta_stderr_lsq": 0.01, "beta_stderr_boot": 0.02, "fit_range": [1000.0, 180000.0],
+                        "dN_final": dN, "dN_removal": 0.0, "dN_rate": dN / 180000.0, "psi6_final": psi6,
+                        "shape_index": {"mean": 3.9}, "n_extruded": 0, "extrusions": [], "warnings": []},
+            "curves": {"t": t, "msd": [0.0, *(4 * D * x for x in t[1:])], "mean_dN": [0.0, 1.0, 2.0, dN],
+                       "psi6": [1.0, 0.5, 0.3, psi6]},
+            "last_frame": {"t": 180000.0, "step": 1050000, "sha256": f"{seed:064d}", "what": rec.DIGEST_WHAT}}
+
+
+SPEC = """base = "base.toml"
+[sweep]
+"adhesion.sigma" = {sigma}
+"adhesion.tau" = {tau}
+seeds = {seeds}
+"""
+TINY = """[domain]
+Lx = 60
+Ly = 52
+[cells]
+nx = 4
+ny = 4
+R = 8.0
+on_collapse = "extrude"
+[adhesion]
+sigma = 1.1
+tau = 100.0
+[time]
+substeps = 5
+equilibrate = 10.0
+duration = 60.0
+output_every = 4.0
+[output]
+fields_every = 5
+checkpoint_seconds = 0.5
+"""
+
+
+def _campaign(tmp_path, parts, doc=None) -> Campaign:
+    cfg = tmp_path / "configs"
+    cfg.mkdir(exist_ok=True)
+    (cfg / "base.toml").write_text(TINY)
+    out = []
+    for name, tier, sigma, tau, seeds in parts:
+        (cfg / f"{name}.toml").write_text(SPEC.format(sigma=sigma, tau=tau, seeds=seeds))
+        out.append(Part(name, tier, cfg / f"{name}.toml", name))
+    return Campaign(tuple(out), tmp_path / "runs", tmp_path / "records", tmp_path / "out", doc)
+
+
+DOC = "intro\n" + "".join(f"<!-- campaign:{b} -->\nold\n<!-- /campaign:{b} -->\n" for b in report.BLOCKS)
+
+
+def test_report_from_synthetic_records_and_its_staleness(tmp_path):
+    (tmp_path / "doc.md").write_text(DOC)
+    c = _campaign(tmp_path, [("tau", "core", [1.1], [100.0, 1000.0, 10000.0], [0, 1]),
+                             ("sig", "core", [0.5], [1000.0], [0, 1])], doc=tmp_path / "doc.md")
+    data = [(1.1, 100.0, 1e-5, 20.0, 0.6), (1.1, 1000.0, 3e-3, 170.0, 0.1), (1.1, 10000.0, 1.5e-3, 95.0, 0.1),
+            (0.5, 1000.0, 1e-5, 0.5, 0.9)]
+    for sigma, tau, D, dN, psi6 in data:
+        for seed, f in ((0, 0.95), (1, 1.05)):
+            r = _record(sigma, tau, seed, D * f, dN * f, psi6)
+            rec.write(c.records / f"{r['id']}.json", r)
+    assert report.stale(c)                                   # nothing written yet
+    report.write(c)
+    assert report.stale(c) == []
+    res = json.loads((c.out / "report.json").read_text())
+    v = res["verdicts"]["tau_D_diff"]
+    assert v["verdict"] == "agrees" and [p["n"] for p in v["points"]] == [2, 2, 2]
+    assert v["points"][1]["mean"] == pytest.approx(3e-3) and v["points"][1]["sem"] == pytest.approx(1.5e-4)
+    assert res["verdicts"]["tau_dN_final"]["verdict"] == "agrees"
+    b = res["verdicts"]["boundary"]
+    assert b["verdict"] == "located" and "between σ = 0.5 (solid) and σ = 1.1 (fluid)" in b["reading"]
+    assert res["progress"] == {"core": {"planned": 8, "recorded": 8}, "second": {"planned": 0, "recorded": 0}}
+    md = (c.out / "report.md").read_text()
+    assert "| 1000 | 0.003 | 0.00015 | 2 |" in md                   # mean, standard error and seeds beside the verdict
+    doc = (tmp_path / "doc.md").read_text()
+    assert "old" not in doc and doc.startswith("intro\n") and "8 of 8 runs recorded" in doc
+    assert {p.name for p in c.out.glob("*.png")} == {"fig3_heatmaps.png", "figS1_lines.png", "boundary_sigma.png",
+                                                     "figS2_msd.png"}
+    # a record changed after the report was written: every output built from it is stale
+    r = json.loads((c.records / "sigma1.1_tau1000.0_s1-synthetic.json").read_text())
+    r["summary"]["D_diff"] = 1e-6
+    rec.write(c.records / "sigma1.1_tau1000.0_s1-synthetic.json", r)
+    bad = report.stale(c)
+    assert {Path(b).name for b in bad} >= {"report.md", "report.json", "doc.md", "fig3_heatmaps.png", "figS1_lines.png"}
+    assert "figS2_msd.png" not in {Path(b).name for b in bad}        # its curves did not change
+    assert main(["report", "--check"], campaign=c) == 1
+    report.write(c)
+    assert main(["report", "--check"], campaign=c) == 0
+    assert json.loads((c.out / "report.json").read_text())["verdicts"]["tau_D_diff"]["verdict"] == "undecided"
+
+
+def test_report_with_too_few_records_says_so(tmp_path):
+    c = _campaign(tmp_path, [("tau", "core", [1.1], [100.0, 1000.0, 10000.0], [0, 1, 2])])
+    r = _record(1.1, 1000.0, 0, 3e-3, 170.0, 0.1)
+    rec.write(c.records / f"{r['id']}.json", r)
+    report.write(c)
+    res = json.loads((c.out / "report.json").read_text())
+    assert res["verdicts"]["tau_D_diff"]["verdict"] == "undecided"
+    assert "1 of 9 runs recorded" in res["verdicts"]["tau_D_diff"]["reading"]
+    assert "core tier: 1 of 9 runs recorded" in (c.out / "report.md").read_text()
+
+
+# ---- records end to end --------------------------------------------------------------------------
+def test_digest_is_of_centres_and_omega():
+    com, pairs, omega = np.zeros((3, 2)), np.array([[0, 1], [1, 2]]), np.array([0.5, -0.25])
+    d = rec.last_frame_digest(com, pairs, omega)
+    assert d == rec.last_frame_digest(com.copy(), pairs.astype(np.int64), omega.copy())     # dtype fixed
+    assert d != rec.last_frame_digest(com, pairs, np.nextafter(omega, 1.0))          # one ulp of omega
+    com2 = com.copy()
+    com2[2, 1] = 1e-300
+    assert d != rec.last_frame_digest(com2, pairs, omega)
+
+
+def test_curve_indices_are_compact_and_end_at_the_last_frame():
+    assert rec.curve_indices(10) == list(range(10))
+    idx = rec.curve_indices(181)
+    assert idx[0] == 0 and idx[-1] == 180 and len(idx) <= rec.N_CURVE and idx == sorted(set(idx))
+
+
+def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
+    """Two 4 x 4 runs of 350 steps through run (mpfield sweep, local executor): each recorded as it
+    completes, with its digest, summary and timing equal to what the trajectory gives; a second record is
+    "unchanged", a record whose digest differs is kept and reported; a recorded point whose trajectory
+    is gone is not run again."""
+    from mpfield.analysis import summarise
+    from mpfield.io.trajectory import open_trajectory
+    from mpfield.sweep.spec import read_manifest, run_dir
+
+    c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0, 100.0], [0])])
+    assert main(["run", "--jobs", "0"], campaign=c) == 2 and not c.runs.exists()     # bad input: nothing written
+    assert main(["run", "--jobs", "1", "--threads", "1"], campaign=c) == 0
+    d = c.sweep_dir(c.parts[0])
+    _, rows = read_manifest(d)
+    assert len(rows) == 2 and len(list(c.records.glob("*.json"))) == 2
+    for row in rows:
+        r = json.loads((c.records / f"{row.id}.json").read_text())
+        out = run_dir(d, row.id) / "out.h5"
+        with open_trajectory(out) as tr:
+            pairs, omega = tr.neighbours(-1)
+            assert r["last_frame"]["sha256"] == rec.last_frame_digest(tr.com[-1], pairs, omega)
+            assert r["config"] == tr.config_text and r["stack"]["cpu_model"] == tr.attrs["cpu_model"]
+            s = summarise(tr)
+        assert r["summary"]["D_diff"] == s["D_diff"] and r["summary"]["beta"] == s["fit"]["beta"]
+        assert r["summary"]["dN_final"] == s["final_mean_dN"] and r["summary"]["psi6_final"] == s["final_psi6"]
+        assert r["summary"]["shape_index"]["mean"] == s["shape_index"]["mean"] and r["summary"]["frame_spacing"] == 4.0
+        assert (r["sigma"], r["tau"], r["seed"]) == (1.1, row.values["adhesion.tau"], 0)
+        seg = r["timing"]["segments"]
+        assert len(seg) == 1 and seg[0]["end_step"] - seg[0]["start_step"] == 350 == r["timing"]["n_steps"]
+        assert seg[0]["wall_seconds"] > 0 and seg[0]["threads"] == 1 and r["timing"]["complete_timing"]
+        assert seg[0]["git_commit"] == rec.git_state(ROOT)["commit"]              # from the campaign's log
+        assert len(r["curves"]["t"]) == len(r["curves"]["msd"]) == 16 and r["curves"]["t"][-1] == 60.0
+    assert all(w == "unchanged" for _, w in runs.record(c))
+    # a record that the rerun does not reproduce is kept, and the command fails
+    p = c.records / f"{rows[0].id}.json"
+    r = json.loads(p.read_text())
+    r["last_frame"]["sha256"] = "0" * 64
+    p.write_text(json.dumps(r))
+    assert main(["record"], campaign=c) == 1 and json.loads(p.read_text())["last_frame"]["sha256"] == "0" * 64
+    # the trajectory of a recorded run is gone: status says done, run leaves it alone
+    (run_dir(d, rows[1].id) / "out.h5").unlink()
+    states = runs.status(c)
+    assert [s.state for s in states] == ["done", "done"]
+    assert runs.selections(states) == []
+    assert main(["run", "--jobs", "1", "--threads", "1"], campaign=c) == 0
+    assert not (run_dir(d, rows[1].id) / "out.h5").exists()
+
+
+def test_selections_leave_out_the_recorded_runs():
+    def ps(sigma, tau, seed, recorded, status="pending"):
+        return runs.PointState("p", "core", f"{sigma}{tau}{seed}", sigma, tau, seed, status, recorded)
+    states = [ps(1.1, t, s, False) for t in (1e2, 1e3) for s in (0, 1)]
+    assert runs.selections(states) == [None]
+    states[0] = ps(1.1, 1e2, 0, True)                              # recorded, trajectory gone
+    assert runs.selections(states) == [{"seed": 0, "adhesion.sigma": 1.1, "adhesion.tau": 1e3}, {"seed": 1}]
+    states = [ps(1.1, 1e2, 0, True, "complete"), ps(1.1, 1e3, 0, False)]
+    assert runs.selections(states) == [None]                       # a complete run is skipped by the sweep
