@@ -149,6 +149,8 @@ def checkpoint_to_schema1(path) -> None:
     with h5py.File(path, "r+") as f:
         assert f["phi"].shape[1] == f["phi"].shape[2] and np.all(f["shape"][()] == f["phi"].shape[1])
         del f["shape"]
+        if "state_sha256" in f.attrs:             # checkpoints of schema 1 had no digest
+            del f.attrs["state_sha256"]
         f.attrs["schema_version"] = 1
 
 

@@ -25,7 +25,7 @@ SUBLAYERS = {
                   "initial": 3, "integrator": 4, "simulation": 5, "__init__": 6},
     ("engine", "kernels"): {"__init__": 0, "boxmaps": 1, "fields": 1},
     ("cli",): {"_common": 0, "run": 1, "analyse": 1, "plot": 1, "sweep": 1, "__init__": 2, "__main__": 3},
-    ("io",): {"schema": 0, "lock": 0, "trajectory": 1, "checkpoint": 1, "__init__": 2},
+    ("io",): {"schema": 0, "lock": 0, "h5safe": 1, "trajectory": 2, "checkpoint": 2, "__init__": 3},
 }
 ENGINE_ONLY_FROM = {"errors", "config", "engine"}   # the engine reads no files and parses no arguments
 HEAVY = {"h5py", "click", "tqdm", "matplotlib"}

@@ -10,6 +10,7 @@ write, after the data is in the temp file and before it is renamed, so that test
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import time
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..errors import SchemaError
 from . import schema as S
+from .h5safe import discard, open_read
 
 logger = logging.getLogger(__name__)
 
@@ -65,21 +67,12 @@ def _fsync(path: Path, directory: bool = False) -> None:
 def write_checkpoint(out, state: dict, *, counts: dict, config_text: str, attrs: dict) -> Path:
     """Atomically write the checkpoint of output ``out``; returns its path."""
     final, prev, tmp = checkpoint_path(out), previous_path(out), temp_path(out)
-    with h5py.File(tmp, "w") as f:
-        f.attrs[S.A_FORMAT] = S.CHECKPOINT_FORMAT
-        f.attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
-        f.attrs[S.A_CONFIG] = config_text
-        for k, v in attrs.items():
-            f.attrs[k] = v
-        for k, v in counts.items():
-            f.attrs[S.CKPT_COUNT_PREFIX + k] = int(v)
-        for k in S.CKPT_STATE:
-            f.create_dataset(k, data=np.asarray(state[k]))
-        pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
-        if pause > 0:
-            f.flush()
-            time.sleep(pause)
-    _fsync(tmp)
+    try:
+        _write(tmp, state, counts, config_text, attrs)
+        _fsync(tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)       # a full disk: the checkpoint and .prev stay as they were
+        raise
     if final.exists():
         os.replace(final, prev)
     os.replace(tmp, final)
@@ -88,11 +81,48 @@ def write_checkpoint(out, state: dict, *, counts: dict, config_text: str, attrs:
     return final
 
 
+def state_digest(state: dict, keys) -> str:
+    """sha256 over each state dataset's name, dtype, shape and bytes (in ``keys`` order)."""
+    h = hashlib.sha256()
+    for k in keys:
+        a = np.asarray(state[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _write(tmp: Path, state: dict, counts: dict, config_text: str, attrs: dict) -> None:
+    f = h5py.File(tmp, "w")
+    try:
+        _fill(f, state, counts, config_text, attrs)
+        f.close()
+    except BaseException:
+        discard(f)                        # a full disk: close without a crash (the file is removed)
+        raise
+
+
+def _fill(f: h5py.File, state: dict, counts: dict, config_text: str, attrs: dict) -> None:
+    f.attrs[S.A_FORMAT] = S.CHECKPOINT_FORMAT
+    f.attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
+    f.attrs[S.A_CONFIG] = config_text
+    for k, v in attrs.items():
+        f.attrs[k] = v
+    for k, v in counts.items():
+        f.attrs[S.CKPT_COUNT_PREFIX + k] = int(v)
+    for k in S.CKPT_STATE:
+        f.create_dataset(k, data=np.asarray(state[k]))
+    f.attrs[S.CKPT_DIGEST] = state_digest(state, S.CKPT_STATE)
+    pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
+    if pause > 0:
+        f.flush()
+        time.sleep(pause)
+
+
 def read_checkpoint(path) -> Checkpoint:
     """Read one checkpoint file; SchemaError if it is not a complete mpfield checkpoint."""
     path = Path(path)
     try:
-        with h5py.File(path, "r") as f:
+        with open_read(path, swmr=False) as f:
             if f.attrs.get(S.A_FORMAT) != S.CHECKPOINT_FORMAT:
                 raise SchemaError(f"{path}: not an mpfield checkpoint")
             ver = int(f.attrs.get(S.A_SCHEMA, -1))
@@ -108,19 +138,23 @@ def read_checkpoint(path) -> Checkpoint:
                 else:
                     attrs[k] = v.decode() if isinstance(v, bytes) else v
             text = str(attrs.pop(S.A_CONFIG))
-    except (OSError, KeyError) as e:
-        raise SchemaError(f"{path}: unreadable checkpoint ({e})") from None
+    except (OSError, KeyError, RuntimeError, ValueError, TypeError) as e:
+        raise SchemaError(f"{path}: unreadable checkpoint ({' '.join(str(e).split())[:160]})") from None
+    digest = attrs.pop(S.CKPT_DIGEST, None)          # absent in checkpoints written before 2026-12-20
+    if digest is not None and digest != state_digest(state, keys):
+        raise SchemaError(f"{path}: checkpoint damaged (its state does not match the sha256 stored with it)")
     return Checkpoint(state, counts, text, attrs, path)
 
 
 def latest_checkpoint(out) -> Checkpoint | None:
-    """The newest readable checkpoint of ``out`` (falls back to ``.prev``), or None."""
+    """The newest readable checkpoint of ``out`` (falls back to ``.prev`` with a warning), or None."""
     for p in (checkpoint_path(out), previous_path(out)):
         if p.exists():
             try:
                 return read_checkpoint(p)
             except SchemaError as e:
-                logger.warning("ignoring checkpoint %s: %s", p, e)
+                logger.warning("ignoring checkpoint %s: %s; %s", p, str(e).split(": ", 1)[-1],
+                               "using the previous one" if p == checkpoint_path(out) else "none left")
     return None
 
 

@@ -163,6 +163,7 @@ EVENT_DATASETS: tuple[DatasetSpec, ...] = (
 )
 DEFAULT_CHUNK_SIDE = 32           # box axes' chunk side when the writer is given no side
 
+CHECKSUM = True                   # Fletcher-32 on every chunk: a damaged chunk fails to read, never reads as data
 COMPRESSION = "gzip"
 COMPRESSION_OPTS = 4
 
@@ -190,4 +191,5 @@ def count_key(group: str, counter: str) -> str:
 # ---- checkpoint --------------------------------------------------------------------------------
 CKPT_STATE = ("phi", "shape", "origin", "pairs", "omega", "step", "t", "rng")  # datasets = Simulation.state()
 CKPT_SCHEMA1_MISSING = ("shape",)   # absent in schema-1 checkpoints (every box the size of its slice)
-CKPT_COUNT_PREFIX = "count:"        # attrs "count:frames", "count:equilibration/pairs", ...
+CKPT_COUNT_PREFIX = "count:"
+CKPT_DIGEST = "state_sha256"        # sha256 of the state datasets (name, dtype, shape, bytes), checked on load        # attrs "count:frames", "count:equilibration/pairs", ...

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import SchemaError
 from . import schema as S
+from .h5safe import discard, open_read
 from .lock import holder as lock_holder
 
 logger = logging.getLogger(__name__)
@@ -134,7 +135,7 @@ class TrajectoryWriter:
                     kw["fillvalue"] = 0
                 if spec.compress:
                     kw.update(compression=S.COMPRESSION, compression_opts=S.COMPRESSION_OPTS, shuffle=True)
-                ds = f.create_dataset(S.group_path(g, spec.name), **kw)
+                ds = f.create_dataset(S.group_path(g, spec.name), fletcher32=S.CHECKSUM, **kw)
                 ds.attrs["units"] = spec.units
                 ds.attrs["axes"] = spec.axes
             if g:
@@ -142,7 +143,7 @@ class TrajectoryWriter:
                 f[g].attrs["axes"] = "frame group: frames at negative times (equilibration)"
         for spec in S.EVENT_DATASETS:
             ds = f.create_dataset(spec.name, shape=(1 if spec.plus_one else 0,), maxshape=(None,),
-                                  dtype=spec.dtype, chunks=(256,))
+                                  dtype=spec.dtype, chunks=(256,), fletcher32=S.CHECKSUM)
             ds.attrs["units"] = spec.units
             ds.attrs["axes"] = spec.axes
         f[S.EXTRUSIONS].attrs["units"] = "-"
@@ -182,7 +183,25 @@ class TrajectoryWriter:
         """
         path = Path(path)
         tmp = path.with_name(path.name + ".resume.tmp")
-        with h5py.File(path, "r", swmr=True) as old:
+        try:
+            cls._rebuild(path, tmp, counts, attrs_update)
+        except BaseException:
+            tmp.unlink(missing_ok=True)         # the old file is untouched until the rename
+            raise
+        os.replace(tmp, path)
+        f = h5py.File(path, "a", libver="latest")
+        f.swmr_mode = True
+        f.flush()
+        groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in f else (S.MAIN,)
+        counts = dict(counts)
+        for c in S.EVENT_COUNTERS:            # a checkpoint of schema 1 or 2: no extrusion yet
+            counts.setdefault(c, 0)
+        return cls(f, groups, counts)
+
+    @classmethod
+    def _rebuild(cls, path: Path, tmp: Path, counts: dict, attrs_update: dict | None) -> None:
+        """Write ``tmp``: ``path`` cut to ``counts`` (see :meth:`resume`)."""
+        with open_read(path) as old:
             attrs = {k: old.attrs[k] for k in old.attrs}
             attrs.update(attrs_update or {})
             attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
@@ -219,7 +238,7 @@ class TrajectoryWriter:
                         step = max(1, 64 * S.chunk_rows(spec, n_cells))
                         for a in range(0, n, step):
                             b = min(n, a + step)
-                            dst[a:b] = src[a:b, :, :mx, :my] if spec.grows else src[a:b]
+                            dst[a:b] = _read(src, np.s_[a:b, :, :mx, :my] if spec.grows else np.s_[a:b], path)
                 counts = dict(counts)
                 for c in S.EVENT_COUNTERS:            # a checkpoint of schema 1 or 2: no extrusion yet
                     counts.setdefault(c, 0)
@@ -230,13 +249,8 @@ class TrajectoryWriter:
                         raise SchemaError(f"{path}: dataset {spec.name} has {src.shape[0]} rows, the checkpoint "
                                           f"needs {n}; the output does not belong to this checkpoint")
                     new[spec.name].resize(n, axis=0)
-                    new[spec.name][:n] = src[:n]
+                    new[spec.name][:n] = _read(src, np.s_[:n], path)
                 new[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
-        os.replace(tmp, path)
-        f = h5py.File(path, "a", libver="latest")
-        f.swmr_mode = True
-        f.flush()
-        return cls(f, groups, counts)
 
     # ---- writing ------------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
@@ -325,6 +339,11 @@ class TrajectoryWriter:
         if self.f.id.valid:
             self.f.close()
 
+    def abandon(self) -> None:
+        """Close after a failed write (disk full, file-size limit) without writing or raising again
+        (:func:`~mpfield.io.h5safe.discard`); the rows flushed before the failure stay readable."""
+        discard(self.f)
+
     def __enter__(self):
         return self
 
@@ -377,6 +396,29 @@ class Extrusions:
                    np.zeros(1, np.int64), np.zeros(0, np.int32))
 
 
+def _read(ds, sel, path):
+    """``ds[sel]``; SchemaError naming the dataset when HDF5 cannot read it (a damaged chunk)."""
+    try:
+        return ds[sel]
+    except (OSError, RuntimeError) as e:
+        raise SchemaError(f"{path}: dataset {getattr(ds, 'name', '?')} is damaged and was not read "
+                          f"({' '.join(str(e).split())[:160]})") from None
+
+
+class _Checked:
+    """A dataset whose reads turn HDF5 errors (a failed Fletcher-32 checksum, a damaged chunk) into one
+    SchemaError line naming the file and dataset, instead of returning or hiding damaged data."""
+
+    def __init__(self, ds: h5py.Dataset, path: Path):
+        self._d, self._path = ds, path
+
+    def __getattr__(self, name):
+        return getattr(self._d, name)
+
+    def __getitem__(self, sel):
+        return _read(self._d, sel, self._path)
+
+
 class Trajectory:
     """Read access to one frame group of a trajectory file (see :func:`open_trajectory`).
 
@@ -405,10 +447,16 @@ class Trajectory:
         return self.box_size == "auto"
 
     # ---- plumbing -----------------------------------------------------------------------------
-    def _ds(self, name: str) -> h5py.Dataset:
-        ds = self.f[S.group_path(self.group, name)]
-        ds.refresh()
-        return ds
+    def _ds(self, name: str) -> "_Checked":
+        path = name if name.startswith("/") else S.group_path(self.group, name)
+        try:
+            ds = self.f[path]
+            ds.refresh()
+        except KeyError:
+            raise SchemaError(f"{self.path}: dataset {path} is missing (damaged or not written by mpfield)") from None
+        except (OSError, RuntimeError) as e:
+            raise SchemaError(f"{self.path}: dataset {path} is damaged ({' '.join(str(e).split())[:160]})") from None
+        return _Checked(ds, self.path)
 
     def _rows(self, name: str, n: int) -> np.ndarray:
         return self._ds(name)[:n]
@@ -447,8 +495,7 @@ class Trajectory:
     @property
     def status(self) -> str:
         """``running``, ``complete`` or ``failed: <reason>`` as stored."""
-        ds = self.f[S.STATUS]
-        ds.refresh()
+        ds = self._ds("/" + S.STATUS)
         return bytes(ds[()]).rstrip(b"\0").decode("utf-8", "replace")
 
     @property
@@ -564,9 +611,7 @@ class Trajectory:
         """Every removal of the run (also those during equilibration): see :class:`Extrusions`."""
         if S.EXTRUSIONS not in self.f:
             return Extrusions.empty()
-        ds = {spec.name.rsplit("/", 1)[1]: self.f[spec.name] for spec in S.EVENT_DATASETS}
-        for d in ds.values():
-            d.refresh()
+        ds = {spec.name.rsplit("/", 1)[1]: self._ds("/" + spec.name) for spec in S.EVENT_DATASETS}
         n = int(ds["time"].shape[0])             # written last: every other row is complete
         off = ds["offsets"][:n + 1]
         return Extrusions(ds["step"][:n], ds["time"][:n], ds["cell"][:n], ds["area"][:n], off,
@@ -691,10 +736,7 @@ def open_trajectory(path) -> Trajectory:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such trajectory: {path}")
-    try:
-        f = h5py.File(path, "r", swmr=True)
-    except OSError as e:
-        raise SchemaError(f"{path}: not a readable HDF5 file ({e})") from None
+    f = open_read(path)       # bounded wait; SchemaError for a truncated or damaged file
     try:
         fmt = f.attrs.get(S.A_FORMAT)
         ver = f.attrs.get(S.A_SCHEMA)
@@ -705,7 +747,14 @@ def open_trajectory(path) -> Trajectory:
             shown = int(ver) if isinstance(ver, (int, np.integer)) else repr(ver)
             raise SchemaError(f"{path}: schema_version {shown}, this mpfield reads "
                               f"{', '.join(map(str, S.READABLE_SCHEMAS))}")
-        return Trajectory(f)
+        tr = Trajectory(f)
+        tr.status                                   # the status dataset exists and reads
+        return tr
+    except (KeyError, ValueError, TypeError, OSError, RuntimeError) as e:
+        f.close()
+        what = f"attribute {e.args[0]!r}" if isinstance(e, KeyError) and e.args else " ".join(str(e).split())[:160]
+        raise SchemaError(f"{path}: claims the mpfield trajectory format but is incomplete or damaged "
+                          f"({what}); it cannot be read") from None
     except BaseException:
         f.close()
         raise
