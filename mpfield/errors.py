@@ -42,6 +42,11 @@ class SchemaError(MpfieldError):
     """A file that does not follow the mpfield output layout (or an unsupported version of it)."""
 
 
+class WriteError(MpfieldError):
+    """Writing the output failed (disk full, file-size limit, I/O error): the run stopped without
+    writing anything more; the frames before and the last checkpoint are kept (exit status 1)."""
+
+
 class Interrupted(MpfieldError):
     """A run or a sweep stopped on SIGTERM / SIGINT after its state was checkpointed.
 

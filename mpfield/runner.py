@@ -24,6 +24,7 @@ import contextlib
 import datetime
 import logging
 import platform
+import re
 import signal
 import time
 from dataclasses import dataclass
@@ -34,12 +35,13 @@ import numpy as np
 from . import __version__
 from .engine.adhesion import PinSchedule
 from .config import Config
-from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError
+from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError, WriteError
 from .io import schema as S
 from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
+from .io.h5safe import is_write_failure
 from .io.lock import acquire, release
 from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
-from .signals import StopSignals
+from .signals import StopRequested, StopSignals
 from .engine.simulation import Simulation
 from .engine.state import rng_to_array
 
@@ -404,7 +406,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     Parameters
     ----------
     cfg : Config
-    out : path of the trajectory; its checkpoint is ``<stem>.ckpt.h5`` and its lock ``<out>.lock``.
+    out : path of the trajectory; its checkpoint is ``<stem>.ckpt.h5`` and its lock ``<out>.lock``
+        (a symlink is followed: the lock, checkpoint and file are the target's).
     resume : continue from the checkpoint (refused if the config differs other than time.duration
         extended); without a checkpoint the run starts afresh. A complete run is left untouched.
     force : overwrite an existing output.
@@ -412,60 +415,171 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     command : recorded in the file's ``command`` attribute.
     base_dir : directory that a relative ``[init] from`` is relative to (default: cwd).
     handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
-        (only in the main thread).
+        (only in the main thread); during start-up, before the output is touched, into
+        :class:`StartupInterrupted` (nothing written).
 
-    Raises ConfigError before anything is written; SimulationError after writing status
-    ``failed: ...`` and a checkpoint of the state before the failing step; RunInterrupted.
+    Raises ConfigError before anything is written (also when ``--resume`` / ``--force`` would
+    overwrite a file that is not an mpfield trajectory); SimulationError after writing status
+    ``failed: ...`` and a checkpoint of the state before the failing step; WriteError when the
+    output cannot be written (disk full, ...: nothing more is written, the checkpoint is kept);
+    RunInterrupted.
     """
     out = Path(out)
     base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
     if resume and force:
         raise ConfigError("--resume and --force exclude each other")
+    if out.is_symlink():
+        out = out.resolve()                       # one file, one lock, however it is spelled
     if not out.parent.is_dir():
         raise ConfigError(f"output.path = '{out}' is invalid: directory {out.parent} does not exist")
     if out.exists() and not (resume or force):
         raise ConfigError(f"output.path = '{out}' exists; use --resume to continue it or --force to overwrite it")
     if cfg.init.frame is not None and cfg.init.from_ is None:
         raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
-    text = cfg.to_toml(include_output_path=False)
-    ck = None
-    if resume and out.exists():
-        ck = latest_checkpoint(out)
-        old_text = ck.config_text if ck is not None else _file_config(out)
-        if old_text is not None:
-            check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
-        if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
-                and old_text == text:
-            logger.info("%s is already complete; nothing to do", out)
-            return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
-                             int(ck.state["step"]), int(ck.state["step"]), 0.0)
-        if ck is None:
-            logger.warning("%s has no checkpoint: starting it again from the beginning", out)
-    _warn_idle_pins(cfg)
-    init_state, init_attrs = (None, {})
-    if ck is None and cfg.init.from_ is not None:
-        init_state, init_attrs = initial_state(cfg, base_dir)
+    _check_overwrite(out, resume)
+    check_resources(cfg)
+    with StopSignals(handle_signals, immediate=True) as sig:
+        try:
+            return _run(cfg, out, resume, on_progress, command, base_dir, sig)
+        except StopRequested as e:        # raised only before the output was touched
+            raise StartupInterrupted(e.signum, out) from None
 
+
+class StartupInterrupted(Interrupted):
+    """SIGTERM / SIGINT while the run was starting (before its output was written): nothing written."""
+
+    def __init__(self, signum: int, out: Path):
+        self.signum, self.exit_code, self.out = signum, 128 + signum, out
+        MpfieldError.__init__(self, f"run interrupted by {signal.Signals(signum).name} while starting, "
+                                    f"before anything was written to {out}")
+
+
+# bytes per site of the lattice-sized arrays (energy workspace, neighbour maps) and per site of every
+# cell's box (phi, mu, velocities, RHS, stencil buffers), and per scheduled frame (an Event): lower
+# bounds, so that a run refused here could not have started
+LATTICE_BYTES, BOX_BYTES, EVENT_BYTES = 3 * 8, 30 * 8, 200
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB"
+
+
+def check_resources(cfg: Config, available: int | None = None) -> None:
+    """ConfigError (before anything is written) when the run cannot fit in this machine's memory: the
+    lattice-sized arrays, every cell's box and the frame schedule, against ``available`` bytes
+    (default: MemAvailable of /proc/meminfo; no check where that is unknown)."""
+    tm, d, n = cfg.time, cfg.domain, cfg.n_cells
+    n_out = tm.steps(tm.output_every)
+    n_frames = tm.steps(tm.duration) // n_out + 1
+    if cfg.output.equilibration_frames:
+        n_frames += tm.n_equilibrate // n_out
+    side = cfg.initial_box_side
+    parts = {f"the {d.Lx} x {d.Ly} lattice": LATTICE_BYTES * d.Lx * d.Ly,
+             f"{n} boxes of {side} x {side} sites": BOX_BYTES * n * side * side,
+             f"a schedule of {n_frames} frames (time.duration / time.output_every)": EVENT_BYTES * n_frames}
+    need = sum(parts.values())
+    avail = _available_memory() if available is None else available
+    if avail is not None and need > avail:
+        big = max(parts, key=parts.get)
+        raise ConfigError(f"the run needs at least {_gb(need)} of memory, this machine has {_gb(avail)} available; "
+                          f"most of it for {big} ({_gb(parts[big])}): make it smaller")
+
+
+def _check_overwrite(out: Path, resume: bool) -> None:
+    """ConfigError unless ``out`` is absent or an mpfield trajectory: --resume and --force never touch
+    another file; a damaged (truncated) trajectory may be overwritten (--force) when its checkpoint
+    or lock shows it is a run's own, and is never resumed."""
+    from .io.h5safe import classify
+    from .io.checkpoint import checkpoint_path, previous_path
+    from .io.lock import lock_path
+    kind, why = classify(out)
+    flag = "--resume" if resume else "--force"
+    if kind in ("absent", "trajectory"):
+        return
+    if kind == "damaged":
+        ours = any(p.exists() for p in (checkpoint_path(out), previous_path(out), lock_path(out)))
+        if resume:
+            raise ConfigError(f"--resume of '{out}' refused: {why}; its checkpoint holds the state but not the "
+                              "frames before it: restore the file, or start again with --force")
+        if ours:
+            return
+    raise ConfigError(f"{flag} refused: '{out}' is not an mpfield trajectory ({why}) and is left untouched; "
+                      "choose another output path or remove the file yourself")
+
+
+def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: Path, sig) -> RunResult:
+    text = cfg.to_toml(include_output_path=False)
     acquire(out)
     try:
+        ck = None
+        if resume and out.exists():
+            ck = latest_checkpoint(out)
+            old_text = ck.config_text if ck is not None else _file_config(out)
+            if old_text is not None:
+                check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
+            if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
+                    and old_text == text:
+                logger.info("%s is already complete; nothing to do", out)
+                return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
+                                 int(ck.state["step"]), int(ck.state["step"]), 0.0)
+            if ck is None:
+                logger.warning("%s has no checkpoint: starting it again from the beginning", out)
+        _warn_idle_pins(cfg)
+        init_state, init_attrs = (None, {})
+        if ck is None and cfg.init.from_ is not None:
+            init_state, init_attrs = initial_state(cfg, base_dir)
         if ck is not None:
-            _stack_warning(ck.attrs)
-            resumed = (_file_attr(out, S.A_RESUMED) or "")
-            upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
-                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
-            writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
             sim = Simulation.from_state(cfg, ck.state)
-            logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
-                        ck.counts["frames"])
         else:
-            remove_checkpoints(out)
-            writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.initial_box_side,
-                                             equilibration=cfg.output.equilibration_frames,
-                                             attrs=_root_attrs(cfg, text, command, init_attrs))
             sim = Simulation(cfg) if init_state is None else Simulation.from_state(cfg, init_state)
-        return _loop(cfg, text, sim, writer, out, on_progress, handle_signals)
+        _warm_up(cfg, sim)                  # JIT: a signal here stops the run with nothing written
+        sig.immediate = False               # from here on a signal is honoured at the next step
+        try:
+            if ck is not None:
+                _stack_warning(ck.attrs)
+                resumed = (_file_attr(out, S.A_RESUMED) or "")
+                upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
+                       S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
+                writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
+                logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
+                            ck.counts["frames"])
+            else:
+                remove_checkpoints(out)
+                writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.initial_box_side,
+                                                 equilibration=cfg.output.equilibration_frames,
+                                                 attrs=_root_attrs(cfg, text, command, init_attrs))
+        except (OSError, RuntimeError) as e:
+            if not is_write_failure(e):
+                raise
+            raise _write_error(out, e, ck) from None
+        return _loop(cfg, text, sim, writer, out, on_progress, sig)
     finally:
         release(out)
+
+
+def _write_error(out: Path, e: BaseException, ck=None, step: int | None = None) -> WriteError:
+    """The one-line WriteError of a failed write (h5py's OSError carries errno in its text)."""
+    msg = " ".join(str(e).split())
+    m = re.search(r"error message = '([^']*)'", msg)
+    reason = m.group(1) if m else (e.strerror if getattr(e, "strerror", None) else msg[:160])
+    from .io.checkpoint import latest_checkpoint as _latest
+    ck = _latest(out) if ck is None else ck
+    kept = (f"its checkpoint at step {int(ck.state['step'])} ({ck.counts.get('frames', 0)} frames) is intact; "
+            f"free space and continue with: mpfield run CONFIG -o {out} --resume") if ck is not None else \
+        "no checkpoint was written yet: free space and start again with --force"
+    at = f" at step {step}" if step is not None else ""
+    return WriteError(f"run stopped{at}: cannot write {out.parent}: {reason}; nothing more was written, {kept}")
 
 
 def _file_config(out: Path) -> str | None:
@@ -489,7 +603,7 @@ def _file_status(out: Path) -> str | None:
 
 
 def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out: Path,
-          on_progress, handle_signals: bool) -> RunResult:
+          on_progress, sig: StopSignals) -> RunResult:
     events = schedule(cfg)
     pins = PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate, cfg.time.substeps)
     n_total, n_eq = cfg.time.n_total, cfg.time.n_equilibrate
@@ -503,7 +617,6 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
         write_checkpoint(out, state, counts=writer.counts(), config_text=text, attrs=stack)
         ckpt_step = int(state["step"])
 
-    _warm_up(cfg, sim)
     start_step = sim.step_index
     t_start, t_end = -cfg.time.equilibrate, cfg.time.duration
     wall0 = time.monotonic()
@@ -515,36 +628,40 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
             on_progress(Progress(sim.step_index, start_step, n_total, n_eq, sim.t, t_start, t_end,
                                  time.monotonic() - wall0))
 
-    progress()
     before = None
     try:
-        with StopSignals(handle_signals) as sig:
-            while True:
-                while ev < len(events) and events[ev].step == sim.step_index:
-                    e = events[ev]
-                    writer.write_frame(capture(sim, pins, e.fields), e.group)
-                    ev += 1
-                if ev < len(events) and events[ev].step < sim.step_index:
-                    raise RuntimeError(f"frame schedule out of step: frame {events[ev]} is due before "
-                                       f"step {sim.step_index} (checkpoint counts do not match)")
-                if sig.signum is not None:
-                    if ckpt_step != sim.step_index:
-                        checkpoint(sim.state())
-                    raise RunInterrupted(sig.signum, out)
-                if sim.step_index >= n_total:
-                    break
-                if time.monotonic() - last_ckpt >= every:
+        progress()
+        while True:
+            while ev < len(events) and events[ev].step == sim.step_index:
+                e = events[ev]
+                writer.write_frame(capture(sim, pins, e.fields), e.group)
+                ev += 1
+            if ev < len(events) and events[ev].step < sim.step_index:
+                raise RuntimeError(f"frame schedule out of step: frame {events[ev]} is due before "
+                                   f"step {sim.step_index} (checkpoint counts do not match)")
+            if sig.signum is not None:
+                if ckpt_step != sim.step_index:
                     checkpoint(sim.state())
-                    last_ckpt = time.monotonic()
-                # advance in chunks that end at the next frame (so no frame is written between the
-                # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
-                stop = min(n_total, sim.step_index + CHUNK)
-                if ev < len(events):
-                    stop = min(stop, events[ev].step)
-                before = sim.state()
-                sim.advance(stop - sim.step_index)
-                write_extrusions(writer, sim.take_extrusions(), int(sim.alive().sum()))
-                progress()
+                raise RunInterrupted(sig.signum, out)
+            if sim.step_index >= n_total:
+                break
+            if time.monotonic() - last_ckpt >= every:
+                checkpoint(sim.state())
+                last_ckpt = time.monotonic()
+            # advance in chunks that end at the next frame (so no frame is written between the
+            # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
+            stop = min(n_total, sim.step_index + CHUNK)
+            if ev < len(events):
+                stop = min(stop, events[ev].step)
+            before = sim.state()
+            sim.advance(stop - sim.step_index)
+            write_extrusions(writer, sim.take_extrusions(), int(sim.alive().sum()))
+            progress()
+        if ckpt_step != sim.step_index:
+            checkpoint(sim.state())
+        writer.set_status(S.STATUS_COMPLETE)
+        c = writer.counts()
+        writer.close()
     except SimulationError as e:
         if before is not None:
             # the state of the last good step: replay (deterministic) from the chunk's snapshot
@@ -560,17 +677,22 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
     except (RunInterrupted, KeyboardInterrupt):
         writer.close()
         raise
+    except (OSError, RuntimeError) as e:
+        if not is_write_failure(e):
+            writer.set_status(f"{S.STATUS_FAILED}: {type(e).__name__}: {e}")
+            writer.close()
+            raise
+        # disk full, file-size limit, I/O error: write nothing more (the status stays "running", so
+        # readers see an interrupted run), close without a crash; the last checkpoint is untouched
+        writer.abandon()
+        logger.debug("write failure at step %d: %s", sim.step_index, e)
+        raise _write_error(out, e, step=sim.step_index) from None
     except BaseException as e:
         try:
             writer.set_status(f"{S.STATUS_FAILED}: {type(e).__name__}: {e}")
         finally:
             writer.close()
         raise
-    if ckpt_step != sim.step_index:
-        checkpoint(sim.state())
-    writer.set_status(S.STATUS_COMPLETE)
-    c = writer.counts()
-    writer.close()
     res = RunResult(out, S.STATUS_COMPLETE, c["frames"], c["fields"], start_step, sim.step_index,
                     time.monotonic() - wall0)
     logger.debug("%s", res.summary())

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from ..config import Config, parse_override
-from ..errors import ConfigError, Interrupted, SchemaError, SimulationError
+from ..errors import ConfigError, Interrupted, SchemaError, SimulationError, WriteError
 
 logger = logging.getLogger("mpfield")
 
@@ -24,9 +24,9 @@ def fail(message: str, code: int):
 
 
 def cli_errors(fn):
-    """ConfigError / SchemaError / missing file -> exit 2; SimulationError -> exit 1;
-    Interrupted (a run or a sweep stopped by a signal) -> 128 + signal. Other exceptions keep their
-    traceback."""
+    """ConfigError / SchemaError / missing file -> exit 2; SimulationError, WriteError -> exit 1;
+    Interrupted (a run or a sweep stopped by a signal) and a signal during start-up -> 128 + signal.
+    Other exceptions keep their traceback."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
@@ -37,7 +37,37 @@ def cli_errors(fn):
             fail(e, 1)
         except Interrupted as e:
             fail(e, e.exit_code)
+        except WriteError as e:
+            fail(e, 1)
+        except KeyboardInterrupt as e:        # SIGINT / SIGTERM before a run could checkpoint
+            import signal
+            signum = getattr(e, "signum", signal.SIGINT)
+            fail(f"interrupted by {signal.Signals(signum).name} while starting; nothing was written", 128 + signum)
     return wrapper
+
+
+def check_writable(path: Path, option: str) -> None:
+    """One line and exit 2 (before any work) unless ``path`` can be written: its directory exists and
+    takes a new file (a probe created and removed at once; root passes permission checks that
+    /sys or a read-only mount still refuse), an existing ``path`` opens for appending."""
+    import os
+    import tempfile
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        fail(f"{option} {path}: directory {parent} does not exist", 2)
+    try:
+        if path.exists():
+            if path.is_dir():
+                fail(f"{option} {path}: is a directory, a file path is needed", 2)
+            with open(path, "ab"):
+                pass
+        else:
+            fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as e:
+        fail(f"{option} {path}: cannot write there ({e.strerror})", 2)
 
 
 def load_config(config_path: Path, overrides) -> Config:

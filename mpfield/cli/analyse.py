@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from ._common import cli_errors, fail
+from ._common import check_writable, cli_errors, fail
 
 from ..analysis.report import CSV_COLUMNS, Q_THRESHOLD, analyse as _analyse, format_table
 
@@ -62,6 +62,9 @@ def analyse(path, json_path, csv_path, fit_range, window, drift, q_threshold):
         fail(f"--fit-range {fit_range[0]:g} {fit_range[1]:g}: need T0 < T1", 2)
     if not math.isfinite(q_threshold):
         fail(f"--q-threshold {q_threshold}: need a finite number", 2)
+    for p, opt in ((json_path or default_json_path(path), "--json"), (csv_path, "--csv")):
+        if p is not None:
+            check_writable(p, opt)
     with open_trajectory(path) as tr:
         try:
             a = _analyse(tr, fit_range=fit_range or None, window=window, drift=drift, q_threshold=q_threshold)

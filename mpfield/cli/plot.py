@@ -16,7 +16,7 @@ import click
 import numpy as np
 
 from ..config import parse_override
-from ._common import cli_errors, fail
+from ._common import check_writable, cli_errors, fail
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SWEEP_KINDS = ("heatmap", "lines", "msd")
@@ -190,6 +190,8 @@ def plot(path, kind, frame, track, at, labels, out):
     _need_matplotlib("plot")
     if not path.exists():
         raise FileNotFoundError(f"no such file or directory: {path}")
+    if out is not None:
+        check_writable(out, "-o")
     if kind == "snapshot":
         if path.is_dir():
             fail(f"{path} is a directory: --kind heatmap, lines or msd take a sweep directory", 2)

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import click
 
-from ._common import ProgressReporter, cli_errors, load_config, output_path, setup_logging
+from ..signals import raising_stop_signals
+from ._common import ProgressReporter, check_writable, cli_errors, load_config, output_path, setup_logging
 
 
 @click.command()
@@ -23,11 +24,13 @@ from ._common import ProgressReporter, cli_errors, load_config, output_path, set
 @click.option("--threads", type=int, help="numba threads (results do not depend on it)")
 @click.option("--quiet", is_flag=True, help="no progress bar: a log line per ~10 %")
 @cli_errors
+@raising_stop_signals()                  # SIGINT / SIGTERM while starting: one line, 130 / 143
 def run(config_path, overrides, out, resume, force, threads, quiet):
     """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
     from .. import runner
     cfg = load_config(config_path, overrides)
     out = output_path(cfg, config_path, out)
+    check_writable(out, "-o")
     runner.set_threads(threads)
     bar = not quiet and sys.stderr.isatty()
     setup_logging(bar)

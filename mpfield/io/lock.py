@@ -1,5 +1,8 @@
 """The lock file ``<out>.lock`` (PID and host of the writing process) that tells ``running`` from
-``interrupted``, and keeps two runs from writing the same output."""
+``interrupted``, and keeps two runs from writing the same output.
+
+The lock belongs to the file, not to its name: ``out`` is resolved first (symlinks, ``..``, a
+relative spelling), so every path to one file finds the same lock."""
 
 from __future__ import annotations
 
@@ -11,7 +14,8 @@ from ..errors import ConfigError
 
 
 def lock_path(out) -> Path:
-    out = Path(out)
+    """``<resolved out>.lock``: beside the file itself (a symlink's target)."""
+    out = Path(out).resolve()
     return out.with_name(out.name + ".lock")
 
 
@@ -51,6 +55,8 @@ def acquire(out) -> Path:
     for _ in range(2):
         try:
             fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except PermissionError as e:
+            raise ConfigError(f"output.path = '{out}' is not writable: cannot create {p} ({e.strerror})") from None
         except FileExistsError:
             pid = holder(out)
             if pid is not None and pid != os.getpid():
@@ -58,6 +64,8 @@ def acquire(out) -> Path:
                                   f"(lock file {p}); wait for it or stop it first") from None
             p.unlink(missing_ok=True)
             continue
+        except OSError as e:          # read-only file system (/sys), no such directory, ...
+            raise ConfigError(f"output.path = '{out}' is not writable: cannot create {p} ({e.strerror})") from None
         with os.fdopen(fd, "w") as fh:
             fh.write(me)
         return p
