@@ -49,6 +49,9 @@ class DomainParams:
 
 
 COLLAPSE_MODES = ("stop", "extrude")     # cells.on_collapse
+# smallest domain area per cell, as a fraction of the target area pi R^2: below it the area constraint
+# cannot be met and the tissue collapses within tens of steps (the paper's density is 0.97)
+MIN_AREA_PER_CELL = 0.5
 
 
 @dataclass(frozen=True)
@@ -242,6 +245,9 @@ class TimeParams:
         for k in ("equilibrate", "duration", "output_every"):
             if not _is_multiple(getattr(self, k), self.dt):
                 _fail("time", k, getattr(self, k), f"must be a multiple of dt = 1/substeps = {self.dt!r}")
+        if self.duration < self.output_every:
+            _fail("time", "duration", self.duration, f"must be at least time.output_every = {self.output_every!r}: "
+                  "a shorter run writes only the frame at t = 0 and its end state in no frame")
 
     @property
     def dt(self) -> float:
@@ -268,6 +274,8 @@ class RunParams:
     def __post_init__(self):
         if self.seed < 0:
             _fail("run", "seed", self.seed, "must be >= 0")
+        if self.seed >= 2 ** 64:
+            _fail("run", "seed", self.seed, "must be < 2**64 (it is stored as an unsigned 64-bit integer)")
 
 
 @dataclass(frozen=True)
@@ -434,6 +442,13 @@ class Config:
                 _fail("cells", "extrude_area", self.cells.extrude_area, f"must be below the area of the initial discs "
                       f"({a0:.3g} pi R^2 for init_radius = {r0:g}): every cell would collapse at the first step")
         n = self.cells.n_cells
+        per_cell = d.Lx * d.Ly / n / (math.pi * R * R)
+        if per_cell < MIN_AREA_PER_CELL:
+            key = "nx" if self.cells.nx >= self.cells.ny else "ny"
+            _fail("cells", key, getattr(self.cells, key), f"too many cells for the domain: {n} cells of target area "
+                  f"pi R^2 = {math.pi * R * R:.3g} on {d.Lx} x {d.Ly} leave {per_cell:.2f} pi R^2 each (at least "
+                  f"{MIN_AREA_PER_CELL} needed; at most {int(d.Lx * d.Ly / (MIN_AREA_PER_CELL * math.pi * R * R))} "
+                  f"cells fit): use fewer cells, a smaller cells.R or a larger domain")
         for p in self.adhesion.pins:
             if max(p.cells) >= n:
                 _fail("adhesion.pins", "cells", list(p.cells), f"cell indices must be < nx*ny = {n}")

@@ -111,9 +111,9 @@ def test_box_size_is_auto_by_default_and_an_integer_keeps_a_fixed_box():
     assert Config.from_dict({}).box.auto
     fixed = Config.from_dict({"box": {"size": 40.0}})          # an integral float, as from --set box.size=40.0
     assert fixed.box.size == 40 and isinstance(fixed.box.size, int) and not fixed.box.auto
-    lim = Config.from_dict({"domain": {"Lx": 60, "Ly": 52}}).box_limits
+    lim = Config.from_dict({"domain": {"Lx": 60, "Ly": 52}, "cells": {"nx": 4, "ny": 4}}).box_limits
     assert lim == (56, 48)                                     # min 16 + k 4, below the period
-    assert Config.from_dict({"domain": {"Lx": 60, "Ly": 52}, "box": {"max": 40}}).box_limits == (40, 40)
+    assert Config.from_dict({"domain": {"Lx": 60, "Ly": 52}, "cells": {"nx": 4, "ny": 4}, "box": {"max": 40}}).box_limits == (40, 40)
 
 
 def test_box_thresholds_follow_the_leak_and_matter_only_for_auto_boxes():

@@ -59,6 +59,13 @@ BAD = [
     ("on-collapse", _tables(cells={"on_collapse": "remove"}), [], "[cells] on_collapse = 'remove' is invalid: allowed"),
     ("extrude-area", _tables(), ["--set", "cells.extrude_area=0"], "[cells] extrude_area = 0.0 is invalid: must lie in (0, 1)"),
     ("extrude-area-type", _tables(cells={"extrude_area": "small"}), [], "[cells] extrude_area"),
+    # issue 27: validation that knows the machine and the physics
+    ("seed-64-bit", _tables(), ["--set", f"run.seed={2**64}"], "[run] seed = 18446744073709551616 is invalid: must be < 2**64"),
+    ("duration-below-output-every", _tables(time={"duration": 1.0, "output_every": 2.0}), [],
+     "[time] duration = 1.0 is invalid: must be at least time.output_every"),
+    ("too-dense-nx", _tables(), ["--set", "cells.nx=10"], "[cells] nx = 10 is invalid: too many cells for the domain"),
+    ("too-dense-400", _tables(cells={"nx": 20, "ny": 20}), [], "400 cells of target area"),
+    ("schedule-memory", _tables(), ["--set", "time.duration=1e12"], "of memory"),
     ("extrude-area-initial", _tables(cells={"on_collapse": "extrude", "extrude_area": 0.2}), [],
      "[cells] extrude_area = 0.2 is invalid: must be below the area of the initial discs (0.175 pi R^2"),
 ]
