@@ -579,7 +579,7 @@ def _write_error(out: Path, e: BaseException, ck=None, step: int | None = None) 
             f"free space and continue with: mpfield run CONFIG -o {out} --resume") if ck is not None else \
         "no checkpoint was written yet: free space and start again with --force"
     at = f" at step {step}" if step is not None else ""
-    return WriteError(f"run stopped{at}: cannot write {out.parent}: {reason}; nothing more was written, {kept}")
+    return WriteError(f"run stopped{at}: cannot write {out}: {reason}; nothing more was written, {kept}")
 
 
 def _file_config(out: Path) -> str | None:
