@@ -248,16 +248,11 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
     key = f"[init] from = {cfg.init.from_!r}"
     if not src.exists():
         raise ConfigError(f"{key} is invalid: file not found ({src})")
-    import h5py
-    try:
-        with h5py.File(src, "r", swmr=True) as f:
-            fmt = f.attrs.get(S.A_FORMAT)
-    except OSError:
-        try:
-            with h5py.File(src, "r") as f:
-                fmt = f.attrs.get(S.A_FORMAT)
-        except OSError as e:
-            raise ConfigError(f"{key} is invalid: not a readable HDF5 file ({e})") from None
+    from .io.h5safe import classify
+    kind, why = classify(src)             # bounded: a truncated source is answered, not waited on
+    if kind in ("damaged", "foreign"):
+        raise ConfigError(f"{key} is invalid: {why}")
+    fmt = {"checkpoint": S.CHECKPOINT_FORMAT, "trajectory": S.TRAJECTORY_FORMAT}.get(kind)
     n, d = cfg.n_cells, cfg.domain
     if fmt == S.CHECKPOINT_FORMAT:
         if cfg.init.frame is not None:
@@ -445,8 +440,9 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
             raise StartupInterrupted(e.signum, out) from None
 
 
-class StartupInterrupted(Interrupted):
-    """SIGTERM / SIGINT while the run was starting (before its output was written): nothing written."""
+class StartupInterrupted(RunInterrupted):
+    """SIGTERM / SIGINT while the run was starting (before its output was written): nothing written.
+    A RunInterrupted, so that a sweep counts the run as interrupted, not failed."""
 
     def __init__(self, signum: int, out: Path):
         self.signum, self.exit_code, self.out = signum, 128 + signum, out

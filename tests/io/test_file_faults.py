@@ -197,3 +197,15 @@ def test_memory_estimate_refuses_what_cannot_fit():
     big = Config.from_dict(tiny(domain={"Lx": 100000, "Ly": 52}))
     with pytest.raises(ConfigError, match="100000 x 52 lattice"):
         check_resources(big, available=10**8)
+
+
+def test_init_from_a_truncated_source_is_refused_in_seconds(done, tmp_path):
+    """[init] from opened its source with an SWMR read that waits on a truncated file."""
+    from mpfield.runner import initial_state
+    src = copy_run(done, tmp_path, "src.h5")
+    os.truncate(src, 2000)
+    cfg = Config.from_dict(tiny(**SHORT, init={"from": str(src)}))
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"\[init\] from = .* is invalid: truncated"):
+        initial_state(cfg, tmp_path)
+    assert time.monotonic() - t0 < 5
