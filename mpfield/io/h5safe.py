@@ -185,15 +185,18 @@ def discard(f: h5py.File) -> None:
     try:
         if not f.id.valid:
             return
+        name = f.filename                      # never touch f's properties after a failed close
         try:
             fd = f.id.get_vfd_handle()
+            # HDF5's last writes succeed there; its final truncate fails (EINVAL), which is logged
+            # (a memory file would not do: a file-size limit applies to it as well)
             nul = os.open(os.devnull, os.O_WRONLY)
             try:
                 os.dup2(nul, fd)
             finally:
                 os.close(nul)
         except Exception as e:                 # not the sec2 driver: close as it is
-            logger.debug("no descriptor to detach from %s: %s", f.filename, e)
+            logger.debug("no descriptor to detach from %s: %s", name, e)
         f.close()
     except Exception as e:
-        logger.debug("closing %s after a write failure: %s", getattr(f, "filename", "?"), e)
+        logger.debug("closing a file after a write failure: %s", " ".join(str(e).split())[:200])

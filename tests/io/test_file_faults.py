@@ -209,3 +209,33 @@ def test_init_from_a_truncated_source_is_refused_in_seconds(done, tmp_path):
     with pytest.raises(ConfigError, match=r"\[init\] from = .* is invalid: truncated"):
         initial_state(cfg, tmp_path)
     assert time.monotonic() - t0 < 5
+
+
+CKPT_UNDER_LIMIT = """
+import resource, sys
+import numpy as np
+from mpfield.io import checkpoint as C
+out = sys.argv[1]
+def state(n):
+    return {"phi": np.full((4, n, n), 0.5), "shape": np.full((4, 2), n), "origin": np.zeros((4, 2), np.int64),
+            "pairs": np.array([[0, 1]]), "omega": np.zeros(1), "step": np.int64(n), "t": np.float64(n),
+            "rng": np.arange(6, dtype=np.uint64)}
+C.write_checkpoint(out, state(16), counts={"frames": 1}, config_text="", attrs={})      # ~70 kB
+resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+try:
+    C.write_checkpoint(out, state(128), counts={"frames": 2}, config_text="", attrs={})  # ~4 MB
+except (OSError, RuntimeError) as e:
+    print("write failed:", type(e).__name__)
+"""
+
+
+def test_a_checkpoint_write_on_a_full_disk_keeps_the_previous_one(tmp_path):
+    """A checkpoint that cannot be written (file-size limit) raises, removes its temp file, leaves the
+    last checkpoint as it was, and does not crash the process on closing."""
+    out = tmp_path / "run.h5"
+    r = subprocess.run([sys.executable, "-c", CKPT_UNDER_LIMIT, str(out)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and "write failed" in r.stdout, r.stdout + r.stderr
+    assert not C.temp_path(out).exists()
+    ck = C.read_checkpoint(C.checkpoint_path(out))
+    assert int(ck.state["step"]) == 16 and ck.counts == {"frames": 1}
