@@ -435,7 +435,11 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     check_resources(cfg)
     with StopSignals(handle_signals, immediate=True) as sig:
         try:
-            return _run(cfg, out, resume, on_progress, command, base_dir, sig)
+            acquire(out)
+            try:
+                return _run(cfg, out, resume, on_progress, command, base_dir, sig)
+            finally:
+                release(out)
         except StopRequested as e:        # raised only before the output was touched
             raise StartupInterrupted(e.signum, out) from None
 
@@ -515,53 +519,51 @@ def _check_overwrite(out: Path, resume: bool) -> None:
 
 
 def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: Path, sig) -> RunResult:
+    """run() under the lock: checkpoint, initial state, warm-up (signals raise at once), then the
+    writer and the loop (signals honoured at the next step)."""
     text = cfg.to_toml(include_output_path=False)
-    acquire(out)
+    ck = None
+    if resume and out.exists():
+        ck = latest_checkpoint(out)
+        old_text = ck.config_text if ck is not None else _file_config(out)
+        if old_text is not None:
+            check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
+        if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
+                and old_text == text:
+            logger.info("%s is already complete; nothing to do", out)
+            return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
+                             int(ck.state["step"]), int(ck.state["step"]), 0.0)
+        if ck is None:
+            logger.warning("%s has no checkpoint: starting it again from the beginning", out)
+    _warn_idle_pins(cfg)
+    init_state, init_attrs = (None, {})
+    if ck is None and cfg.init.from_ is not None:
+        init_state, init_attrs = initial_state(cfg, base_dir)
+    if ck is not None:
+        sim = Simulation.from_state(cfg, ck.state)
+    else:
+        sim = Simulation(cfg) if init_state is None else Simulation.from_state(cfg, init_state)
+    _warm_up(cfg, sim)                  # JIT: a signal here stops the run with nothing written
+    sig.immediate = False               # from here on a signal is honoured at the next step
     try:
-        ck = None
-        if resume and out.exists():
-            ck = latest_checkpoint(out)
-            old_text = ck.config_text if ck is not None else _file_config(out)
-            if old_text is not None:
-                check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
-            if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
-                    and old_text == text:
-                logger.info("%s is already complete; nothing to do", out)
-                return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
-                                 int(ck.state["step"]), int(ck.state["step"]), 0.0)
-            if ck is None:
-                logger.warning("%s has no checkpoint: starting it again from the beginning", out)
-        _warn_idle_pins(cfg)
-        init_state, init_attrs = (None, {})
-        if ck is None and cfg.init.from_ is not None:
-            init_state, init_attrs = initial_state(cfg, base_dir)
         if ck is not None:
-            sim = Simulation.from_state(cfg, ck.state)
+            _stack_warning(ck.attrs)
+            resumed = (_file_attr(out, S.A_RESUMED) or "")
+            upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
+                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
+            writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
+            logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
+                        ck.counts["frames"])
         else:
-            sim = Simulation(cfg) if init_state is None else Simulation.from_state(cfg, init_state)
-        _warm_up(cfg, sim)                  # JIT: a signal here stops the run with nothing written
-        sig.immediate = False               # from here on a signal is honoured at the next step
-        try:
-            if ck is not None:
-                _stack_warning(ck.attrs)
-                resumed = (_file_attr(out, S.A_RESUMED) or "")
-                upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
-                       S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
-                writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
-                logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
-                            ck.counts["frames"])
-            else:
-                remove_checkpoints(out)
-                writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.initial_box_side,
-                                                 equilibration=cfg.output.equilibration_frames,
-                                                 attrs=_root_attrs(cfg, text, command, init_attrs))
-        except (OSError, RuntimeError) as e:
-            if not is_write_failure(e):
-                raise
-            raise _write_error(out, e, ck) from None
-        return _loop(cfg, text, sim, writer, out, on_progress, sig)
-    finally:
-        release(out)
+            remove_checkpoints(out)
+            writer = TrajectoryWriter.create(out, n_cells=cfg.n_cells, box=cfg.initial_box_side,
+                                             equilibration=cfg.output.equilibration_frames,
+                                             attrs=_root_attrs(cfg, text, command, init_attrs))
+    except (OSError, RuntimeError) as e:
+        if not is_write_failure(e):
+            raise
+        raise _write_error(out, e, ck) from None
+    return _loop(cfg, text, sim, writer, out, on_progress, sig)
 
 
 def _write_error(out: Path, e: BaseException, ck=None, step: int | None = None) -> WriteError:
@@ -624,35 +626,36 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
             on_progress(Progress(sim.step_index, start_step, n_total, n_eq, sim.t, t_start, t_end,
                                  time.monotonic() - wall0))
 
+    progress()
     before = None
     try:
-        progress()
-        while True:
-            while ev < len(events) and events[ev].step == sim.step_index:
-                e = events[ev]
-                writer.write_frame(capture(sim, pins, e.fields), e.group)
-                ev += 1
-            if ev < len(events) and events[ev].step < sim.step_index:
-                raise RuntimeError(f"frame schedule out of step: frame {events[ev]} is due before "
-                                   f"step {sim.step_index} (checkpoint counts do not match)")
-            if sig.signum is not None:
-                if ckpt_step != sim.step_index:
+        with contextlib.nullcontext(sig):     # signals: installed by run()
+            while True:
+                while ev < len(events) and events[ev].step == sim.step_index:
+                    e = events[ev]
+                    writer.write_frame(capture(sim, pins, e.fields), e.group)
+                    ev += 1
+                if ev < len(events) and events[ev].step < sim.step_index:
+                    raise RuntimeError(f"frame schedule out of step: frame {events[ev]} is due before "
+                                       f"step {sim.step_index} (checkpoint counts do not match)")
+                if sig.signum is not None:
+                    if ckpt_step != sim.step_index:
+                        checkpoint(sim.state())
+                    raise RunInterrupted(sig.signum, out)
+                if sim.step_index >= n_total:
+                    break
+                if time.monotonic() - last_ckpt >= every:
                     checkpoint(sim.state())
-                raise RunInterrupted(sig.signum, out)
-            if sim.step_index >= n_total:
-                break
-            if time.monotonic() - last_ckpt >= every:
-                checkpoint(sim.state())
-                last_ckpt = time.monotonic()
-            # advance in chunks that end at the next frame (so no frame is written between the
-            # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
-            stop = min(n_total, sim.step_index + CHUNK)
-            if ev < len(events):
-                stop = min(stop, events[ev].step)
-            before = sim.state()
-            sim.advance(stop - sim.step_index)
-            write_extrusions(writer, sim.take_extrusions(), int(sim.alive().sum()))
-            progress()
+                    last_ckpt = time.monotonic()
+                # advance in chunks that end at the next frame (so no frame is written between the
+                # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
+                stop = min(n_total, sim.step_index + CHUNK)
+                if ev < len(events):
+                    stop = min(stop, events[ev].step)
+                before = sim.state()
+                sim.advance(stop - sim.step_index)
+                write_extrusions(writer, sim.take_extrusions(), int(sim.alive().sum()))
+                progress()
         if ckpt_step != sim.step_index:
             checkpoint(sim.state())
         writer.set_status(S.STATUS_COMPLETE)
