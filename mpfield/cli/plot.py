@@ -20,6 +20,7 @@ from ._common import cli_errors, fail
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SWEEP_KINDS = ("heatmap", "lines", "msd")
+FILE_KINDS = ("snapshot", "energy")
 
 
 
@@ -36,7 +37,7 @@ def require_fields(tr, path) -> np.ndarray:
     """The frame indices with stored fields; exit 2 with one line when there are none."""
     ff = tr.field_frames
     if len(ff) == 0:
-        fail(f"{path} stores no fields, nothing to draw: rerun the simulation with fields stored, "
+        fail(f"{path} stores no fields, no tissue to draw: rerun the simulation with fields stored, "
               f"e.g. --set output.fields_every=1 (a frame with fields every N frames)", 2)
     return ff
 
@@ -60,17 +61,24 @@ def central_cell(com0, Lx, Ly) -> int:
 
 
 def highlights(tr, track=None):
-    """Which cells to colour: ``(colours, track, caption)``.
+    """Which cells to colour: ``(colours, track, caption)``; each cell has at most one colour.
 
-    T1 demo (the config has pins): the first pinned pair red and the second blue (Movie S1); a cell
-    is tracked only when ``track`` is given. Otherwise the tracked cell is ``track`` or, by
-    default, the cell nearest the domain centre at t = 0, and its t = 0 neighbours are coloured.
+    T1 demo (the config pins one pair, or two pairs with no cell in common): the first pinned pair
+    red and the second blue (Movie S1). Other pins (e.g. the ring of the extrusion demo, junctions
+    sharing cells) colour every pinned cell alike. A cell is tracked only when ``track`` is given if
+    the config has pins; otherwise the tracked cell is ``track`` or, by default, the cell nearest
+    the domain centre at t = 0, and its t = 0 neighbours are coloured. Cells extruded during the
+    run have their own colour (they win over the others) and are named with their removal time.
     """
     from ..plotting.snapshot import tissue_colours
     n = tr.n_cells
     pins = pinned_pairs(tr.config)
-    red = pins[0] if pins else ()
-    blue = pins[1] if len(pins) > 1 else ()
+    ex = tr.extrusions
+    extruded = [int(c) for c in ex.cell]
+    quartet = len(pins) <= 2 and not (len(pins) == 2 and set(pins[0]) & set(pins[1]))
+    red = [c for c in pins[0] if c not in extruded] if pins and quartet else []
+    blue = [c for c in pins[1] if c not in extruded] if len(pins) > 1 and quartet else []
+    ring = [] if quartet else sorted({c for p in pins for c in p} - set(extruded))
     if track is None and not pins:
         track = central_cell(tr.com[0] if tr.n_frames else np.zeros((n, 2)), tr.Lx, tr.Ly)
     if track is not None and not 0 <= track < n:
@@ -78,16 +86,28 @@ def highlights(tr, track=None):
     neighbours, at = [], 0
     if track is not None:
         neighbours, at = first_neighbours(tr, track)
-    colours = tissue_colours(n, track=track, neighbours=neighbours, red=red, blue=blue)
+    taken = set(red) | set(blue) | set(ring) | set(extruded)
+    neighbours = [c for c in neighbours if c not in taken and c != track]
+    colours = tissue_colours(n, track=track, neighbours=neighbours, red=red, blue=blue, pinned=ring,
+                             extruded=extruded)
     bits = []
     if red:
-        bits.append(f"red: cells {red[0]}, {red[1]}")
+        bits.append(f"red: {_cells(red)}")
     if blue:
-        bits.append(f"blue: cells {blue[0]}, {blue[1]}")
-    if track is not None:
+        bits.append(f"blue: {_cells(blue)}")
+    if ring:
+        bits.append(f"light blue: pinned {_cells(ring)}")
+    if track is not None and track not in extruded:
         when = "t = 0" if at == 0 else f"frame {at}, the first in which it has any"
         bits.append(f"tracked: cell {track} (+ {len(neighbours)} neighbours at {when})")
+    if extruded:
+        bits.append("purple / ×: " + ", ".join(f"cell {c} extruded at t = {t:.6g}"
+                                              for c, t in zip(extruded, ex.time)))
     return colours, track, "; ".join(bits)
+
+
+def _cells(cells) -> str:
+    return ("cell " if len(cells) == 1 else "cells ") + ", ".join(map(str, cells))
 
 
 def first_neighbours(tr, cell):
@@ -137,15 +157,34 @@ def pick_frame(tr, frame, field_frames) -> int:
 
 # ---- plot ---------------------------------------------------------------------------------------
 def _sweep_figure(kind, sweep_dir, at):
+    """The sweep figure ``kind`` of ``sweep_dir`` at the selection ``at``; a bad selection or a sweep
+    with nothing to draw is one line and exit 2."""
     try:
         from ..plotting import sweep
     except ImportError as e:
         fail(f"--kind {kind} needs mpfield.plotting.sweep, which is not available ({e})", 2)
-    if kind == "heatmap":
-        return sweep.heatmaps(sweep_dir)
-    if kind == "lines":
-        return sweep.lines(sweep_dir)
-    return sweep.msd_curves(sweep_dir, at)
+    fn = {"heatmap": sweep.heatmaps, "lines": sweep.lines, "msd": sweep.msd_curves}[kind]
+    try:
+        return fn(sweep_dir, at)
+    except ValueError as e:          # ConfigError (a bad --at) and "nothing to plot"
+        fail(e, 2)
+
+
+def sweep_figure_name(kind, at) -> str:
+    """Default file name of a sweep figure (``msd_tau1000.png``: see plotting.sweep.figure_name)."""
+    from ..plotting.sweep import figure_name
+    return figure_name(kind, at)
+
+
+def parse_at(items) -> dict:
+    """``--at KEY=VALUE`` items as a dict; a key given twice is refused."""
+    out = {}
+    for item in items:
+        k, v = parse_override(item, "--at")
+        if k in out:
+            fail(f"--at {k} is given twice ({out[k]!r} and {v!r}): each key selects one value", 2)
+        out[k] = v
+    return out
 
 
 def snapshot_of(path, frame=None, track=None, labels=False):
@@ -154,53 +193,94 @@ def snapshot_of(path, frame=None, track=None, labels=False):
     from ..io.trajectory import open_trajectory
     from ..plotting.snapshot import snapshot_figure
     with open_trajectory(path) as tr:
+        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
+        try:
+            a = analyse(tr, n_boot=0, shape=False)      # the figure draws MSD and dN only
+        except ValueError:
+            a = None
+        if len(tr.field_frames) == 0 and frame is None and a is not None:
+            # no fields (sweep configs: fields_every = 0): the MSD and neighbour-change panels need none
+            return snapshot_figure(None, tr.Lx, tr.Ly, a,
+                                   title=f"{Path(path).name}{state}: {tr.n_frames} frames, no stored fields")
         ff = require_fields(tr, path)
         k = pick_frame(tr, frame, ff)
         colours, track, caption = highlights(tr, track)
         t = tr.time
         com = tr.com
         alive = tr.alive
-        try:
-            a = analyse(tr, n_boot=0, shape=False)      # the figure draws MSD and dN only
-        except ValueError:
-            a = None
-        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
-        _, gone_at = removed_cells(com, alive, k)
+        gone, gone_at = removed_cells(com, alive, k)
+        head = f"{Path(path).name}{state}: frame {k}, {cell_count(alive[k])}"
         return snapshot_figure(tr.fields(k), tr.Lx, tr.Ly, a, time=float(t[k]), colours=colours,
                                path=com[:k + 1, track] if track is not None else None, labels=labels,
-                               com=com[k], removed=gone_at,
-                               title=f"{Path(path).name}{state}: frame {k}, {cell_count(alive[k])}" +
-                               (f" — {caption}" if caption else ""))
+                               com=com[k], removed=gone_at, removed_cells=gone,
+                               title=head + (f"\n{caption}" if caption else ""))
+
+
+def energy_of(path):
+    """The energy figure of trajectory ``path`` (see :func:`mpfield.plotting.series.energy_figure`),
+    with the equilibration frames when the file stores them."""
+    import math
+    from ..io.trajectory import open_trajectory
+    from ..plotting.series import energy_figure
+    with open_trajectory(path) as tr:
+        if tr.n_frames == 0:
+            fail(f"{path} has no frames yet, nothing to draw", 2)
+        parts = [tr]
+        eq = tr.equilibration
+        if eq is not None and eq.n_frames:
+            parts.insert(0, eq)
+        t = np.concatenate([p.time for p in parts])
+        energy = {k: np.concatenate([p.energy[k] for p in parts]) for k in parts[-1].energy}
+        area = np.concatenate([p.area for p in parts])
+        alive = np.concatenate([p.alive for p in parts])
+        R = tr.config.cells.R
+        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
+        return energy_figure(t, energy, area, alive, target_area=math.pi * R ** 2,
+                             title=f"{Path(path).name}{state}: {tr.n_cells} cells")
 
 
 @click.command()
 @click.argument("path", metavar="OUT.h5|SWEEP_DIR", type=click.Path(path_type=Path))
-@click.option("--kind", type=click.Choice(("snapshot",) + SWEEP_KINDS), default="snapshot", show_default=True,
-              help="snapshot: a trajectory (Fig. 2 style); heatmap / lines / msd: a sweep directory")
+@click.option("--kind", type=click.Choice(FILE_KINDS + SWEEP_KINDS), default="snapshot", show_default=True,
+              help="snapshot: a trajectory (Fig. 2 style); energy: a trajectory's free-energy terms, areas "
+                   "and living cells against t; heatmap / lines / msd: a sweep directory")
 @click.option("--frame", type=int, help="frame to draw (default: the last with fields; negative counts from the end)")
 @click.option("--track", type=int, metavar="CELL",
               help="cell to colour with its t = 0 neighbours (default: the most central; none for a T1 demo)")
-@click.option("--at", "at", multiple=True, metavar="KEY=VALUE", help="--kind msd: the sweep point (repeatable)")
+@click.option("--at", "at", multiple=True, metavar="KEY=VALUE",
+              help="sweep kinds: pin a swept key to one of its grid values (repeatable); msd draws one line "
+                   "per value of the keys left free")
 @click.option("--labels", is_flag=True, help="write each cell's index at its centre")
 @click.option("-o", "--out", type=click.Path(path_type=Path),
-              help="figure file, .png / .pdf / .svg (default: <OUT>.png, or <SWEEP_DIR>/<kind>.png)")
+              help="figure file, .png / .pdf / .svg (default: <OUT>.png, <OUT>_energy.png, or "
+                   "<SWEEP_DIR>/<kind>[_<key><value>...].png named after --at)")
 @cli_errors
 def plot(path, kind, frame, track, at, labels, out):
     """Figure of a trajectory (snapshot + MSD + neighbour changes) or of a sweep directory."""
     _need_matplotlib("plot")
     if not path.exists():
         raise FileNotFoundError(f"no such file or directory: {path}")
-    if kind == "snapshot":
+    if out is not None and out.suffix.lower() not in FIGURE_SUFFIXES:
+        fail(f"-o {out}: the figure format must be one of {', '.join(FIGURE_SUFFIXES)}", 2)
+    sel = parse_at(at)
+    if kind in FILE_KINDS:
         if path.is_dir():
             fail(f"{path} is a directory: --kind heatmap, lines or msd take a sweep directory", 2)
-        fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")
+        if sel:
+            fail(f"--at selects a point of a sweep: it applies to --kind heatmap, lines and msd on a sweep "
+                 f"directory, not to the trajectory {path}", 2)
+        if kind == "energy":
+            fig, out = energy_of(path), out or path.with_name(path.stem + "_energy.png")
+        else:
+            fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")
     else:
         if not path.is_dir():
             fail(f"--kind {kind} takes a sweep directory, {path} is a file", 2)
-        fig = _sweep_figure(kind, path, dict(parse_override(s) for s in at))
-        out = out or path / f"{kind}.png"
-    if out.suffix.lower() not in FIGURE_SUFFIXES:
-        fail(f"-o {out}: the figure format must be one of {', '.join(FIGURE_SUFFIXES)}", 2)
+        for name, value in (("--frame", frame), ("--track", track), ("--labels", labels or None)):
+            if value is not None:
+                fail(f"{name} applies to a trajectory (--kind snapshot), not to --kind {kind}", 2)
+        fig = _sweep_figure(kind, path, sel)
+        out = out or path / sweep_figure_name(kind, sel)
     fig.savefig(out, dpi=150)
     click.echo(f"wrote {out}", err=True)
 
@@ -213,11 +293,11 @@ def movie_frames(tr, frames, colours, track, caption, width=640):
     removals = not np.all(alive)
     for k in frames:
         k = int(k)
-        _, gone_at = removed_cells(com, alive, k)
+        gone, gone_at = removed_cells(com, alive, k)
         title = "; ".join(x for x in (cell_count(alive[k]) if removals else "", caption) if x)
         yield tissue_frame(tr.fields(k), tr.Lx, tr.Ly, time=float(t[k]), colours=colours,
                            path=com[:k + 1, track] if track is not None else None, title=title or None,
-                           width=width, removed=gone_at)
+                           width=width, removed=gone_at, removed_cells=gone)
 
 
 @click.command()
@@ -237,6 +317,8 @@ def movie(path, out, fps, track, every, width):
     from tqdm import tqdm
     from ..io.trajectory import open_trajectory
     from ..plotting.movie import MOVIE_SUFFIXES, write_movie
+    if path.is_dir():
+        fail(f"{path} is a directory: mpfield movie takes one trajectory, e.g. {path / 'runs' / '<id>' / 'out.h5'}", 2)
     out = out or path.with_suffix(".mp4")
     if out.suffix.lower() not in MOVIE_SUFFIXES:
         fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)

@@ -29,7 +29,7 @@ def frame_size(Lx, Ly, width=640):
 
 
 def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=None, width=640, dpi=100,
-                 removed=None):
+                 removed=None, removed_cells=None):
     """One movie frame: the tissue (as :func:`~mpfield.plotting.snapshot.draw_tissue`) with its time.
 
     Parameters
@@ -40,7 +40,7 @@ def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=No
         Domain size [sites].
     time : float, optional
         Time stamp drawn in the top-left corner.
-    colours, path, removed
+    colours, path, removed, removed_cells
         As in :func:`~mpfield.plotting.snapshot.draw_tissue`.
     title : str, optional
         Small caption at the bottom.
@@ -56,7 +56,8 @@ def tissue_frame(fields, Lx, Ly, *, time=None, colours=None, path=None, title=No
     fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
-    draw_tissue(ax, fields, Lx, Ly, colours=colours, time=time, path=path, removed=removed)
+    draw_tissue(ax, fields, Lx, Ly, colours=colours, time=time, path=path, removed=removed,
+                removed_cells=removed_cells)
     ax.set_axis_off()
     if title:
         ax.text(0.5, 0.01, title, transform=ax.transAxes, ha="center", va="bottom", fontsize=8, zorder=6,

@@ -8,8 +8,14 @@ axes ``[0, Lx] × [0, Ly]``. Lattice site ``(x, y)`` sits at the point ``(x, y)`
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from matplotlib.figure import Figure
+
+from ._layout import clear_legend
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["draw_tissue", "snapshot_figure", "tissue_colours", "wrapped_path", "PALETTE"]
 
@@ -22,10 +28,15 @@ PALETTE = {
     "blue": "#1f77b4",        # T1 demo: the second pinned pair
     "path": "#7f2704",        # trajectory of the tracked cell
     "removed": "#7f7f7f",     # where a removed (extruded) cell was last
+    "pinned": "#9ecae1",      # cells of pinned junctions that are not a T1 quartet (e.g. a ring)
+    "extruded": "#9467bd",    # a cell that is extruded later in the run, before its removal
 }
 
+LABEL_FONTSIZE = 9            # cell indices [points]: readable at the size the figures are shown
+FALL = 0.10                   # an MSD falling by more than this fraction in the fit range is no power law
 
-def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=()):
+
+def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=(), pinned=(), extruded=()):
     """Fill colour of every highlighted cell.
 
     Parameters
@@ -38,6 +49,11 @@ def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=()):
     red, blue : iterable of int
         The two pinned pairs of the T1 demo (``PALETTE["red"]``, ``PALETTE["blue"]``); they win over
         the tracking colours.
+    pinned : iterable of int
+        Cells of pinned junctions that are not a T1 quartet (``PALETTE["pinned"]``).
+    extruded : iterable of int
+        Cells removed later in the run (``PALETTE["extruded"]``); this colour wins over every other,
+        so a cell has one colour.
 
     Returns
     -------
@@ -46,7 +62,7 @@ def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=()):
     """
     out = {}
     for cells, key in ((neighbours, "neighbour"), ([] if track is None else [track], "track"),
-                       (red, "red"), (blue, "blue")):
+                       (pinned, "pinned"), (red, "red"), (blue, "blue"), (extruded, "extruded")):
         for c in cells:
             c = int(c)
             if not 0 <= c < n_cells:
@@ -79,8 +95,13 @@ def wrapped_path(xy, Lx, Ly):
     return np.array(out)
 
 
+def _inside(v, L, margin):
+    """Label positions kept ``margin`` sites inside ``[0, L]`` so the text is not cut at the edge."""
+    return np.clip(v, margin, L - margin)
+
+
 def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=None, labels=False,
-                com=None, linewidth=0.9, removed=None):
+                com=None, linewidth=0.9, removed=None, removed_cells=None):
     """Draw every cell's φ = ``level`` contour on the periodic domain into ``ax``.
 
     Parameters
@@ -107,6 +128,8 @@ def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=
     removed : (m, 2) array_like, optional
         Last centres [sites] of cells removed from the tissue (extruded), marked with a grey ×; a
         removed cell's field is 0, so it is not drawn otherwise (it is gone).
+    removed_cells : (m,) array_like of int, optional
+        Their indices, written beside each × (``5 extruded``).
 
     Returns
     -------
@@ -128,32 +151,44 @@ def draw_tissue(ax, fields, Lx, Ly, *, colours=None, level=0.5, time=None, path=
     if path is not None:
         p = wrapped_path(path, Lx, Ly)
         ax.plot(p[:, 0], p[:, 1], color=PALETTE["path"], lw=1.2, zorder=4)
+    margin = 0.035 * max(Lx, Ly)       # about half a label's size on the figures' scale
     if removed is not None and len(removed):
         r = np.mod(np.asarray(removed, dtype=float).reshape(-1, 2), [Lx, Ly])
-        ax.plot(r[:, 0], r[:, 1], "x", color=PALETTE["removed"], ms=7, mew=1.5, zorder=4)
+        ax.plot(r[:, 0], r[:, 1], "x", color=PALETTE["removed"], ms=9, mew=2.0, zorder=4,
+                label="extruded" if removed_cells is None else "_extruded")
+        if removed_cells is not None:
+            for c, (rx, ry) in zip(removed_cells, r):
+                if np.isfinite(rx) and np.isfinite(ry):
+                    ax.text(_inside(rx, Lx, 3 * margin), _inside(ry - 1.6 * margin, Ly, margin),
+                            f"{int(c)} extruded", ha="center", va="center", fontsize=LABEL_FONTSIZE,
+                            color="#404040", zorder=5, bbox=dict(boxstyle="round,pad=0.15", fc="white",
+                                                                 ec="none", alpha=0.8))
     if labels and com is not None:
         for i, (cx, cy) in enumerate(np.mod(np.asarray(com, dtype=float), [Lx, Ly])):
             if np.isfinite(cx) and np.isfinite(cy):          # a removed cell has no centre
-                ax.text(cx, cy, str(i), ha="center", va="center", fontsize=6, zorder=5)
+                ax.text(_inside(cx, Lx, margin), _inside(cy, Ly, margin), str(i), ha="center",
+                        va="center", fontsize=LABEL_FONTSIZE, zorder=5,
+                        bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.6))
     if time is not None:
         ax.text(0.02, 0.98, f"t = {time:g}", transform=ax.transAxes, ha="left", va="top", fontsize=10,
                 zorder=6, bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="none", alpha=0.85))
     ax.set_xlim(0, Lx)
     ax.set_ylim(0, Ly)
     ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel("x [sites]")
+    ax.set_ylabel("y [sites]")
     return ax
 
 
 def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, path=None, labels=False,
-                    com=None, title=None, removed=None):
+                    com=None, title=None, removed=None, removed_cells=None):
     """The paper's Fig. 2 layout: tissue snapshot, MSD(t) with its power-law fit, ⟨ΔN_i⟩(t).
 
     Parameters
     ----------
-    fields : (n_cells, Lx, Ly) array_like of float
-        Fields of the frame shown, full lattice, x-major.
+    fields : (n_cells, Lx, Ly) array_like of float, or None
+        Fields of the frame shown, full lattice, x-major; None (a run that stores no fields) draws
+        only the two panels, side by side.
     Lx, Ly : int
         Domain size [sites].
     analysis : mpfield.analysis.Analysis, optional
@@ -161,7 +196,7 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
         snapshot is drawn.
     time : float, optional
         Time of the frame shown (marked on the panels and in the snapshot's corner).
-    colours, path, labels, com, removed
+    colours, path, labels, com, removed, removed_cells
         As in :func:`draw_tissue`.
     title : str, optional
         Figure title.
@@ -171,20 +206,53 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
     fig : matplotlib.figure.Figure
     """
     aspect = Ly / Lx
-    if analysis is None:
+    tissue = dict(colours=colours, time=time, path=path, labels=labels, com=com, removed=removed,
+                  removed_cells=removed_cells)
+    if fields is None:
+        if analysis is None:
+            raise ValueError("snapshot_figure needs fields or an analysis: there is nothing to draw")
+        fig = Figure(figsize=(10.0, 4.0), layout="constrained")
+        ax1, ax2 = fig.subplots(1, 2)
+        msd_panel(ax1, analysis, time=time)
+        dn_panel(ax2, analysis, time=time)
+    elif analysis is None:
         fig = Figure(figsize=(6.0, 6.0 * aspect + 0.6), layout="constrained")
-        draw_tissue(fig.add_subplot(), fields, Lx, Ly, colours=colours, time=time, path=path,
-                    labels=labels, com=com, removed=removed)
+        draw_tissue(fig.add_subplot(), fields, Lx, Ly, **tissue)
     else:
         fig = Figure(figsize=(11.0, max(4.8, 6.0 * aspect + 0.6)), layout="constrained")
         gs = fig.add_gridspec(2, 2, width_ratios=[1.35, 1.0])
-        draw_tissue(fig.add_subplot(gs[:, 0]), fields, Lx, Ly, colours=colours, time=time, path=path,
-                    labels=labels, com=com, removed=removed)
+        draw_tissue(fig.add_subplot(gs[:, 0]), fields, Lx, Ly, **tissue)
         msd_panel(fig.add_subplot(gs[0, 1]), analysis, time=time)
         dn_panel(fig.add_subplot(gs[1, 1]), analysis, time=time)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=10)
+    for ax in fig.axes:                 # again, now that the layout is final
+        if ax.get_legend() is not None:
+            clear_legend(ax, fontsize=7)
     return fig
+
+
+def power_law_doubt(t, msd, fit) -> str | None:
+    """Why the MSD is not a power law over the fit's range, or None.
+
+    A power law α t^β with β > 0 never falls, so a curve that falls by more than ``FALL`` (10 %)
+    below an earlier value inside ``[fit.t_min, fit.t_max]`` is not one (noise of a few % is
+    allowed); a fitted β <= 0 says the same.
+    """
+    t, m = np.asarray(t, float), np.asarray(msd, float)
+    sel = (t >= fit.t_min) & (t <= fit.t_max) & np.isfinite(m)
+    m = m[sel]
+    if len(m) < 3:
+        return None
+    peak = np.maximum.accumulate(m)
+    drop = 1.0 - m / np.where(peak > 0, peak, np.inf)
+    k = int(np.argmax(drop))
+    if drop[k] > FALL:
+        return (f"not a power law: the MSD falls by {100 * drop[k]:.0f} % (at t = {t[sel][k]:.3g}) "
+                "inside the fit range")
+    if not fit.beta > 0:
+        return f"not a power law: fitted β = {fit.beta:.3g} <= 0"
+    return None
 
 
 def msd_panel(ax, analysis, time=None):
@@ -200,21 +268,26 @@ def msd_panel(ax, analysis, time=None):
         ax.loglog(lag[okw], a.msd_window[okw], "s--", ms=2.5, lw=1, color="0.45", label="window MSD")
     f = a.fit
     if f is not None:
-        tt = np.geomspace(f.t_min, f.t_max, 50)
+        tt = np.geomspace(f.t_min, f.t_max, 50)          # over the fitted range only
         err = f"{f.beta_stderr_lsq:.2g}" if np.isfinite(f.beta_stderr_lsq) else "n/a"
-        ax.loglog(tt, f(tt), "-", lw=2, color=PALETTE["track"], alpha=0.8,
-                  label=f"{f.alpha:.3g} t^{f.beta:.3f} (β ± {err}, LSQ)")
+        doubt = power_law_doubt(lag, a.msd_fitted, f)
+        label = (rf"${f.alpha:.3g}\,t^{{{f.beta:.3f}}}$ ($\beta$ ± {err}, LSQ; "
+                 f"t = {f.t_min:.3g}–{f.t_max:.3g})")
+        if doubt:
+            logger.warning("MSD fit %s: %s", label, doubt)
+            label += "\n" + doubt.replace(" inside", "\ninside")
+        ax.loglog(tt, f(tt), "--" if doubt else "-", lw=2, color=PALETTE["track"], alpha=0.8, label=label)
     if time is not None and time - a.t[0] > 0:
         ax.axvline(time - a.t[0], color="0.6", lw=0.8, ls=":")
-    ax.set_xlabel("t")
-    ax.set_ylabel("MSD [sites²]")
+    ax.set_xlabel("t [time]")
+    ax.set_ylabel(r"MSD [sites$^2$]")
     # under about a decade matplotlib labels the minor ticks too, and they overlap on the t axis
     from matplotlib.ticker import NullFormatter
     ax.xaxis.set_minor_formatter(NullFormatter())
     if a.meta.get("drift_subtracted"):
         ax.set_title("drift subtracted", fontsize=8)
     if np.any(ok):
-        ax.legend(fontsize=7, loc="upper left")
+        clear_legend(ax, fontsize=7)
     return ax
 
 
@@ -226,11 +299,11 @@ def dn_panel(ax, analysis, time=None):
     removal = a.mean_dn_removal
     if removal is not None and np.any(removal > 0):   # counted apart: not neighbour changes
         ax.plot(a.t, removal, "--", color=PALETTE["removed"], lw=1.2, label="neighbours lost to removals")
-        ax.legend(fontsize=7, loc="upper left")
+        clear_legend(ax, fontsize=7)
     if time is not None:
         ax.axvline(time, color="0.6", lw=0.8, ls=":")
-    ax.set_xlabel("t")
-    ax.set_ylabel("⟨ΔN_i⟩")
+    ax.set_xlabel("t [time]")
+    ax.set_ylabel(r"$\langle \Delta N_i\rangle$ [changes per cell]")
     ax.set_ylim(bottom=0)
     ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))   # 1e5-scale times: "×10⁵", not 6 digits
     return ax

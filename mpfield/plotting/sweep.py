@@ -16,14 +16,17 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..config import parse_value
+from ..errors import ConfigError
+from ._layout import clear_legend
 
 TAU, SIGMA = "adhesion.tau", "adhesion.sigma"
 SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values match the planned ones
 HEATMAPS = (("D_diff", r"$D_\mathrm{diff}$ [sites$^2$/time]"),
-            ("dN_final", r"final $\langle \Delta N_i \rangle$"),
+            ("dN_final", r"final $\langle \Delta N_i \rangle$ [changes per cell]"),
             ("psi6_final", r"final $|\psi_6|$"),
-            ("n_extruded", "cells extruded"),
+            ("n_extruded", "cells extruded per run"),
             ("shape_index", r"mean shape index $q = P/\sqrt{A}$"))
+COUNTS = ("dN_final", "n_extruded")   # counts: >= 0, sequential colour bar from 0
 METRIC_COLUMNS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above", "n_extruded")
 
 
@@ -39,18 +42,64 @@ def _read_csv(path: Path) -> list[dict]:
         raise FileNotFoundError(f"{path} not found; run 'mpfield sweep analyse {path.parent}' first") from None
 
 
-def _means(sweep_dir) -> list[dict]:
+def _same(a, b) -> bool:
+    """Grid values equal after rounding to SIG_DIGITS significant digits (strings compared as text)."""
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return _round(a) == _round(b)
+    return str(a) == str(b)
+
+
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def symbol(key: str) -> str:
+    """The axis / legend name of a swept key: mathtext τ and σ for the adhesion keys, else the key."""
+    return {TAU: r"$\tau$", SIGMA: r"$\sigma$"}.get(key, key)
+
+
+def _parse_at(at) -> dict:
+    return {k: parse_value(v) if isinstance(v, str) else v for k, v in (at or {}).items()}
+
+
+def select(rows: list[dict], swept: list[str], at: dict, where: str) -> list[dict]:
+    """The rows matching every ``--at KEY=VALUE`` of ``at``; ConfigError (one line) for a key that
+    is not swept or a value that is not on the grid, naming what is allowed."""
+    for k, v in at.items():
+        if k not in swept:
+            raise ConfigError(f"--at {k}={_fmt(v)}: {k} is not a swept key of {where} "
+                              f"(swept: {', '.join(swept) or 'none'})")
+        grid = sorted({r[k] for r in rows}, key=lambda x: (not isinstance(x, (int, float)), x))
+        if not any(_same(g, v) for g in grid):
+            raise ConfigError(f"--at {k}={_fmt(v)}: not a value of the grid of {where} "
+                              f"({k} = {', '.join(_fmt(g) for g in grid)})")
+    return [r for r in rows if all(_same(r[k], v) for k, v in at.items())]
+
+
+def _means(sweep_dir, at=None, *, kind="heatmap") -> list[dict]:
+    """Rows of DIR/summary_mean.csv at the selection ``at``, checked to span adhesion.tau x
+    adhesion.sigma with one value of every other swept key."""
     rows = _read_csv(Path(sweep_dir) / "summary_mean.csv")
     if not rows:
         raise ValueError(f"{sweep_dir}: no complete runs in summary_mean.csv; nothing to plot")
     for k in (TAU, SIGMA):
         if k not in rows[0]:
-            raise ValueError(f"{sweep_dir} does not sweep {k}; the τ–σ figures need both adhesion.tau and "
-                             "adhesion.sigma")
-    others = [k for k in rows[0] if k not in (TAU, SIGMA, "n_seeds") and not k.startswith(METRIC_COLUMNS)]
+            raise ConfigError(f"{sweep_dir} does not sweep {k}; the τ–σ figures need both adhesion.tau and "
+                              "adhesion.sigma")
+    swept = [k for k in rows[0] if k != "n_seeds" and not k.startswith(METRIC_COLUMNS)]
+    at = _parse_at(at)
+    fixed = (TAU, SIGMA) if kind == "heatmap" else (TAU,)
+    for k in at:
+        if k in fixed:
+            raise ConfigError(f"--at {k}: --kind {kind} draws every value of {' and '.join(fixed)}; "
+                              f"--at can pin only the other swept keys"
+                              + ("" if kind == "heatmap" else f" ({SIGMA} picks lines)"))
+    rows = select(rows, swept, at, str(sweep_dir))
+    others = [k for k in swept if k not in (TAU, SIGMA)]
     for k in others:
         if len({repr(r[k]) for r in rows}) > 1:
-            raise ValueError(f"{sweep_dir} also sweeps {k}; the τ–σ figures need one value of every other key")
+            raise ConfigError(f"{sweep_dir} also sweeps {k}; the τ–σ figures need one value of it: "
+                              f"pin it with --at {k}=VALUE")
     return rows
 
 
@@ -65,53 +114,81 @@ def _grid(rows, q):
     return np.array(taus), np.array(sigmas), Z, E
 
 
-def _edges(c: np.ndarray, log: bool) -> np.ndarray:
-    x = np.log10(c) if log else c
-    if len(x) == 1:
-        e = np.array([x[0] - 0.5, x[0] + 0.5]) if log else np.array([x[0] - 0.1, x[0] + 0.1])
-    else:
-        mid = (x[1:] + x[:-1]) / 2
-        e = np.concatenate(([x[0] - (mid[0] - x[0])], mid, [x[-1] + (x[-1] - mid[-1])]))
-    return 10 ** e if log else e
-
-
 def _has_values(rows, q) -> bool:
     """The column ``q`` exists and holds a finite value for some point."""
     return q in rows[0] and any(isinstance(r[q], (int, float)) and np.isfinite(float(r[q])) for r in rows)
 
 
-def heatmaps(sweep_dir) -> Figure:
-    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ (log axis) × σ, the mean
+def _norm(q, Zm):
+    """Colour scale of map ``q``: counts (≥ 0 by nature) on a sequential scale from 0 (up to 1 when
+    every value is 0); D_diff on a log scale when it spans more than a decade; else the data range."""
+    from matplotlib.colors import LogNorm, Normalize
+    if not Zm.count():
+        return None
+    lo, hi = float(Zm.min()), float(Zm.max())
+    if q in COUNTS:
+        return Normalize(vmin=0.0, vmax=hi if hi > 0 else 1.0)
+    if q == "D_diff" and lo > 0 and hi > 10 * lo:
+        return LogNorm(vmin=lo, vmax=hi)
+    if hi == lo:
+        return Normalize(vmin=lo - 0.5 * (abs(lo) or 1.0), vmax=hi + 0.5 * (abs(hi) or 1.0))
+    return Normalize(vmin=lo, vmax=hi)
+
+
+def _grid_ticks(ax, axis, values) -> None:
+    """Ticks of a grid axis drawn by index: one at each measured value, labelled with it."""
+    set_ticks = ax.set_xticks if axis == "x" else ax.set_yticks
+    set_ticks(np.arange(len(values)), [f"{v:g}" for v in values])
+
+
+def heatmaps(sweep_dir, at=None) -> Figure:
+    """Fig. 3: D_diff, final ⟨ΔN_i⟩ and final |ψ6| (means over seeds) over τ × σ, the mean
     number of cells extruded per run (not drawn for a summary written before it was recorded) and the
     mean shape index q when the summary has it (runs with stored fields; a sweep without fields, or a
-    summary_mean.csv written before the shape index, leaves it out)."""
-    rows = _means(sweep_dir)
+    summary_mean.csv written before the shape index, leaves it out).
+
+    Each measured (τ, σ) is one cell, centred on its tick: the axes are the grid's values in order
+    (evenly spaced, τ usually on a log grid), each cell also printed with its value. Counts
+    (⟨ΔN_i⟩, cells extruded) have a sequential colour bar from 0. ``at`` pins swept keys other than
+    τ and σ (``{"model.velocity": "cell"}``)."""
+    rows = _means(sweep_dir, at, kind="heatmap")
     panels = [(q, label) for q, label in HEATMAPS if q in rows[0]
               and (q != "shape_index" or _has_values(rows, "shape_index"))]
     fig = Figure(figsize=(4.4 * len(panels), 4), layout="constrained")
-    axes = fig.subplots(1, len(panels))
+    axes = np.atleast_1d(fig.subplots(1, len(panels)))
     for ax, (q, label) in zip(axes, panels):
         taus, sigmas, Z, _ = _grid(rows, q)
         Zm = np.ma.masked_invalid(Z)
-        norm = None
-        if q == "D_diff" and Zm.count() and Zm.min() > 0 and Zm.max() > 10 * Zm.min():
-            from matplotlib.colors import LogNorm
-            norm = LogNorm(vmin=Zm.min(), vmax=Zm.max())   # D_diff spans decades across the scan
-        m = ax.pcolormesh(_edges(taus, True), _edges(sigmas, False), Zm, cmap="viridis", norm=norm,
-                          shading="flat")
-        ax.set_xscale("log")
+        norm = _norm(q, Zm)
+        m = ax.pcolormesh(np.arange(len(taus) + 1) - 0.5, np.arange(len(sigmas) + 1) - 0.5, Zm,
+                          cmap="viridis", norm=norm, shading="flat")
+        _grid_ticks(ax, "x", taus)
+        _grid_ticks(ax, "y", sigmas)
+        if norm is not None:
+            for i in range(len(sigmas)):
+                for j in range(len(taus)):
+                    if np.isfinite(Z[i, j]):
+                        light = norm(Z[i, j]) > 0.6 if not np.ma.is_masked(norm(Z[i, j])) else False
+                        ax.text(j, i, f"{Z[i, j]:.2g}", ha="center", va="center", fontsize=8,
+                                color="black" if light else "white")
         ax.set_xlabel(r"$\tau$ [time]")
-        ax.set_ylabel(r"$\sigma$")
+        ax.set_ylabel(r"$\sigma$ [energy]")
         ax.set_title(label)
-        fig.colorbar(m, ax=ax)
-    fig.suptitle(f"{Path(sweep_dir).name}: {len(rows)} points")
+        cb = fig.colorbar(m, ax=ax)
+        if q == "n_extruded":
+            from matplotlib.ticker import MaxNLocator
+            cb.locator = MaxNLocator(integer=True)
+            cb.update_ticks()
+    pinned = ", ".join(f"{k} = {_fmt(v)}" for k, v in _parse_at(at).items())
+    fig.suptitle(f"{Path(sweep_dir).name}: {len(rows)} points" + (f" at {pinned}" if pinned else ""))
     return fig
 
 
-def lines(sweep_dir) -> Figure:
-    """Fig. S1: D_diff and final ⟨ΔN_i⟩ against τ (log axis), one line per σ; error bars are the
-    standard errors over seeds (none with a single seed); τ* of each σ marked if DIR/peak.csv exists."""
-    rows = _means(sweep_dir)
+def lines(sweep_dir, at=None) -> Figure:
+    """Fig. S1: D_diff and final ⟨ΔN_i⟩ against τ (log axis, a tick at each measured τ), one line
+    per σ; error bars are the standard errors over seeds (none with a single seed); τ* of each σ
+    marked if DIR/peak.csv exists. ``at`` pins σ (one line) or other swept keys."""
+    rows = _means(sweep_dir, at, kind="lines")
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, (q, label) in zip(axes, HEATMAPS[:2]):
@@ -124,9 +201,18 @@ def lines(sweep_dir) -> Figure:
         if q == "D_diff":
             _mark_peaks(ax, Path(sweep_dir))
         ax.set_xscale("log")
+        from matplotlib.ticker import NullLocator
+        ax.set_xticks(taus, [f"{t:g}" for t in taus])
+        ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xlabel(r"$\tau$ [time]")
         ax.set_ylabel(label)
-        ax.legend(fontsize="small")
+        if q in COUNTS:
+            ax.set_ylim(bottom=0)
+    for ax in axes:
+        clear_legend(ax, fontsize="small")
+    pinned = ", ".join(f"{k} = {_fmt(v)}" for k, v in _parse_at(at).items())
+    if pinned:
+        fig.suptitle(f"{Path(sweep_dir).name} at {pinned}")
     return fig
 
 
@@ -150,60 +236,85 @@ def _mark_peaks(ax, sweep_dir: Path) -> None:
             ax.axvspan(lo, hi, color=c, alpha=0.12, lw=0)
 
 
-def msd_curves(sweep_dir, at: dict) -> Figure:
-    """Fig. S2: MSD(t) of every σ at the point ``at`` (e.g. ``{"adhesion.tau": 1e4}``; values are
-    rounded to 12 significant digits before matching), averaged over seeds, on log–log axes, with
-    the fitted exponent β of the seed-averaged curve in the legend."""
+def figure_name(kind: str, at=None) -> str:
+    """Default file name of a sweep figure: ``<kind>.png``, with the ``--at`` selection appended
+    (``msd_tau1000.png``, ``msd_sigma1.5_tau1e+04.png``: keys by their last part, sorted)."""
+    parts = [f"{k.split('.')[-1]}{_fmt(v)}" for k, v in sorted(_parse_at(at).items())]
+    safe = "_".join(parts).replace("/", "-").replace(" ", "")
+    return f"{kind}_{safe}.png" if safe else f"{kind}.png"
+
+
+MAX_LINES = 10
+
+
+def msd_curves(sweep_dir, at=None) -> Figure:
+    """Fig. S2: MSD(t) on log–log axes, one line per value of the swept keys that ``at`` leaves
+    free (e.g. ``at = {"adhesion.tau": 1e4}``: one line per σ), each averaged over the seeds of its
+    complete runs, labelled with the free keys' values, the fitted exponent β of the averaged curve
+    and the number of seeds averaged. Values of ``at`` are rounded to 12 significant digits before
+    matching and must be grid values (ConfigError otherwise, naming the grid); more than
+    ``MAX_LINES`` lines are refused, naming the keys to pin."""
     from ..analysis import analyse, power_law_fit
     from ..io.trajectory import open_trajectory
     sweep_dir = Path(sweep_dir)
     rows = _read_csv(sweep_dir / "manifest.csv")
     if not rows:
         raise ValueError(f"{sweep_dir}: the manifest lists no runs")
-    at = {k: parse_value(v) if isinstance(v, str) else v for k, v in (at or {}).items()}
-    for k in at:
-        if k not in rows[0] or k in ("index", "id", "status"):
-            keys = [c for c in rows[0] if c not in ("index", "id", "seed", "status")]
-            raise ValueError(f"--at {k}: not a swept key of {sweep_dir} (swept: {', '.join(keys)})")
-
-    def same(a, b):
-        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-            return _round(a) == _round(b)
-        return str(a) == str(b)
-
-    sel = [r for r in rows if all(same(r[k], v) for k, v in at.items())]
-    if not sel:
-        raise ValueError(f"--at {at}: no run of {sweep_dir} has these values")
-    curves: dict = {}
+    swept = [c for c in rows[0] if c not in ("index", "id", "seed", "status")]
+    at = _parse_at(at)
+    sel = select(rows, swept, at, str(sweep_dir))
+    free = [k for k in swept if k not in at]
+    groups: dict = {}
     for r in sel:
-        out = sweep_dir / "runs" / str(r["id"]) / "out.h5"
-        if not out.exists():
-            continue
-        with open_trajectory(out) as tr:
-            if tr.run_state != "complete":
+        groups.setdefault(tuple(r[k] for k in free), []).append(r)
+    if len(groups) > MAX_LINES:
+        raise ConfigError(f"--kind msd: {len(groups)} lines, one per combination of {', '.join(free)}; "
+                          f"at most {MAX_LINES}: pin all but one of these keys with --at KEY=VALUE")
+    curves: dict = {}
+    for key, runs in groups.items():
+        for r in runs:
+            out = sweep_dir / "runs" / str(r["id"]) / "out.h5"
+            if not out.exists():
                 continue
-            a = analyse(tr, n_boot=0, shape=False)
-        curves.setdefault(float(r[SIGMA]) if SIGMA in r else 0.0, []).append((a.t - a.t[0], a.msd))
+            with open_trajectory(out) as tr:
+                if tr.run_state != "complete":
+                    continue
+                a = analyse(tr, n_boot=0, shape=False)
+            curves.setdefault(key, {})[r["seed"]] = (a.t - a.t[0], a.msd)
     if not curves:
-        raise ValueError(f"--at {at}: none of the {len(sel)} matching runs of {sweep_dir} is complete")
-    fig = Figure(figsize=(6, 4.5), layout="constrained")
+        raise ConfigError(f"--kind msd: none of the {len(sel)} runs of {sweep_dir} at "
+                          f"{_fmt_at(at)} is complete")
+    fig = Figure(figsize=(6.4, 4.5), layout="constrained")
     ax = fig.subplots()
-    for s in sorted(curves):
-        n = min(len(t) for t, _ in curves[s])
-        t = curves[s][0][0][:n]
-        m = np.mean([c[:n] for _, c in curves[s]], axis=0)
+
+    def order(k):
+        return tuple((not isinstance(x, (int, float)), x) for x in k)
+
+    for key in sorted(curves, key=order):
+        by_seed = curves[key]
+        n = min(len(t) for t, _ in by_seed.values())
+        t = next(iter(by_seed.values()))[0][:n]
+        m = np.mean([c[:n] for _, c in by_seed.values()], axis=0)
         try:
             beta = f"{power_law_fit(t, m).beta:.2f}"
         except ValueError:
             beta = "n/a"
-        k = len(curves[s])
-        ax.loglog(t[1:], m[1:], label=rf"$\sigma$ = {s:g}, $\beta$ = {beta}" + (f" ({k} seeds)" if k > 1 else ""))
+        k, planned = len(by_seed), len({r["seed"] for r in groups[key]})
+        seeds = f"{k} seed{'s' if k > 1 else ''}" + (f" of {planned}" if planned > k else "")
+        name = ", ".join(f"{symbol(f)} = {_fmt(v)}" for f, v in zip(free, key))
+        ok = (t > 0) & (m > 0)
+        ax.loglog(t[ok], m[ok], label=(name + ", " if name else "") + rf"$\beta$ = {beta} ({seeds})")
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())       # under a decade the minor labels overlap
     ax.set_xlabel("t [time]")
     ax.set_ylabel(r"MSD [sites$^2$]")
-    ax.set_title(", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in at.items())
-                 or sweep_dir.name)
-    ax.legend(fontsize="small")
+    ax.set_title(_fmt_at(at) if at else sweep_dir.name)
+    clear_legend(ax, fontsize="small")
     return fig
 
 
-__all__ = ["heatmaps", "lines", "msd_curves", "HEATMAPS"]
+def _fmt_at(at: dict) -> str:
+    return ", ".join(f"{k} = {_fmt(v)}" for k, v in at.items()) or "every point"
+
+
+__all__ = ["heatmaps", "lines", "msd_curves", "figure_name", "select", "HEATMAPS"]

@@ -92,10 +92,12 @@ def test_plot_frame_without_fields(tmp_path):
     assert r.exit_code == 2 and "frame 1 has no stored fields" in r.stderr and "0, 2" in r.stderr
 
 
-@pytest.mark.parametrize("command", ["plot", "movie"])
+@pytest.mark.parametrize("command", ["plot --frame 2", "movie"])
 def test_no_fields_exit_2_one_line(tmp_path, command):
+    # plot without --frame draws the MSD and neighbour-change panels (tests/plotting/test_figures.py)
     p = write_synthetic(tmp_path / "bare.h5", n_frames=4, with_fields=False)
-    r = invoke(command, p, "-o", tmp_path / ("x.png" if command == "plot" else "x.gif"))
+    r = invoke(*command.split()[:1], p, *command.split()[1:],
+               "-o", tmp_path / ("x.png" if command.startswith("plot") else "x.gif"))
     assert r.exit_code == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "stores no fields" in lines[0] and "output.fields_every" in lines[0]
@@ -180,6 +182,7 @@ def test_sweep_kinds_dispatch_to_plotting_sweep(tmp_path, monkeypatch):
 
     fake = types.ModuleType("mpfield.plotting.sweep")
     fake.heatmaps, fake.lines, fake.msd_curves = fig("heatmaps"), fig("lines"), fig("msd_curves")
+    fake.figure_name = lambda kind, at: f"{kind}.png"
     monkeypatch.setitem(sys.modules, "mpfield.plotting.sweep", fake)
     import mpfield.plotting
     monkeypatch.setattr(mpfield.plotting, "sweep", fake, raising=False)
@@ -192,7 +195,7 @@ def test_sweep_kinds_dispatch_to_plotting_sweep(tmp_path, monkeypatch):
     r = invoke("plot", d, "--kind", "msd", "--at", "adhesion.sigma=1.1", "--at", "adhesion.tau=100",
                "-o", tmp_path / "m.svg")
     assert r.exit_code == 0, r.output
-    assert calls == [("heatmaps", (d,)), ("lines", (d,)),
+    assert calls == [("heatmaps", (d, {})), ("lines", (d, {})),
                      ("msd_curves", (d, {"adhesion.sigma": 1.1, "adhesion.tau": 100}))]
     r = invoke("plot", d)
     assert r.exit_code == 2 and "is a directory" in r.stderr
