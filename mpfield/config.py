@@ -273,7 +273,7 @@ class RunParams:
 @dataclass(frozen=True)
 class OutputParams:
     """[output]: the HDF5 trajectory."""
-    path: str | None = _f(None, "-", "output file (default <config stem>.h5 beside the config)")
+    path: str | None = _f(None, "-", "output file (default <config stem>.h5 beside the config; for a config shipped in configs/, in the current directory)")
     fields_every: int = _f(10, "frames", "store fields every this many frames (0 = never)")
     equilibration_frames: bool = _f(False, "-", "also write frames at negative times to equilibration/")
     checkpoint_seconds: float = _f(300.0, "s", "wall time between checkpoints")
@@ -671,3 +671,37 @@ def reference_table() -> list[tuple[str, Any, str, str]]:
     for key, f in _keys(Pin).items():
         rows.append((f"adhesion.pins[].{key}", f.default, f.metadata.get("unit", ""), f.metadata.get("doc", "")))
     return rows
+
+
+def template_toml() -> str:
+    """A commented config: every key at its default with its meaning and unit (``mpfield config
+    template``); keys without a fixed default are commented out, and a commented example pin shows
+    ``[[adhesion.pins]]``. Loading it gives the defaults (``Config.from_dict({})``)."""
+    rows = {name: (unit, doc) for name, _, unit, doc in reference_table()}
+    defaults = {name: d for name, d, _, _ in reference_table()}
+    lines = ["# mpfield config: every key at its default (mpfield config template).",
+             "# Run it with: mpfield run config.toml [--set table.key=value ...] [-o out.h5]",
+             "# Units: lengths in lattice sites, times in time units, energies in energy units (docs/model.md).",
+             ""]
+    for table, cls in _SECTIONS.items():
+        lines.append(f"[{table}]")
+        for key in _keys(cls):
+            name = f"{table}.{key}"
+            unit, doc = rows.get(name, ("", ""))
+            note = f"# {doc}" + (f" [{unit}]" if unit and unit not in ("-", "1") else "")
+            if table == "adhesion" and key == "pins":
+                continue
+            if defaults.get(name) is not None:
+                lines.append(f"{key} = {_toml_value(defaults[name])}    {note}")
+            else:                   # derived from other keys (the meaning says how) or unset
+                lines.append(f"# {key} =    {note}")
+        lines.append("")
+        if table == "adhesion":
+            lines += ["# A protocol pin holds omega_ij of one pair at a set value for a while (repeatable):",
+                      "# [[adhesion.pins]]"]
+            for key, f in _keys(Pin).items():
+                unit, doc = rows.get(f"adhesion.pins[].{key}", ("", ""))
+                example = {"cells": "[9, 10]", "omega": "-3.0", "start": "0.0", "end": "50.0"}.get(key, "...")
+                lines.append(f"# {key} = {example}    # {doc}" + (f" [{unit}]" if unit and unit != "-" else ""))
+            lines.append("")
+    return "\n".join(lines)

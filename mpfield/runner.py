@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import datetime
 import logging
+import os
 import platform
 import signal
 import time
@@ -120,6 +121,9 @@ class RunResult:
         return n / self.wall_seconds if self.wall_seconds > 0 else float("nan")
 
     def summary(self) -> str:
+        if self.status == S.STATUS_COMPLETE and self.end_step == self.start_step:
+            return (f"{self.path} is already complete ({self.n_frames} frames, {self.n_field_frames} with "
+                    f"fields, {self.end_step} steps): nothing to do")
         return (f"{self.status}: {self.n_frames} frames ({self.n_field_frames} with fields), "
                 f"{self.end_step - self.start_step} steps in {self.wall_seconds:.1f} s "
                 f"({self.steps_per_second:.1f} steps/s) -> {self.path}")
@@ -344,6 +348,23 @@ def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> No
                     e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
 
 
+def default_threads() -> int:
+    """Threads a run takes when none are asked for: the cores this process may run on
+    (``os.sched_getaffinity``) less the ones the 1-minute load average says are busy, at least 1 and
+    at most numba's ``NUMBA_NUM_THREADS``. On an idle 2-core machine 2; beside another run 1 (with
+    every core in use, a second run's threads wait on each other: 18x slower was measured)."""
+    import numba
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):          # not on Linux
+        cores = os.cpu_count() or 1
+    try:
+        busy = int(os.getloadavg()[0] + 0.5)
+    except (AttributeError, OSError):
+        busy = 0
+    return max(1, min(cores - busy, numba.config.NUMBA_NUM_THREADS))
+
+
 def set_threads(n: int | None) -> None:
     """Set numba's thread count for this process (at call time, never at import); None keeps it."""
     if n is None:
@@ -398,7 +419,8 @@ def _warn_idle_pins(cfg: Config) -> None:
 
 
 def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
-        command: str | None = None, base_dir=None, handle_signals: bool = True) -> RunResult:
+        command: str | None = None, base_dir=None, handle_signals: bool = True,
+        threads: int | None = None) -> RunResult:
     """Run ``cfg`` and write its trajectory to ``out`` (HDF5, docs/output.md).
 
     Parameters
@@ -413,6 +435,9 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     base_dir : directory that a relative ``[init] from`` is relative to (default: cwd).
     handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
         (only in the main thread).
+    threads : numba threads for this process (results are bitwise the same for any count). None: at
+        most :func:`default_threads` (free cores by affinity and load average), and never more than a
+        count set before with :func:`set_threads` (as ``mpfield sweep`` does per run).
 
     Raises ConfigError before anything is written; SimulationError after writing status
     ``failed: ...`` and a checkpoint of the state before the failing step; RunInterrupted.
@@ -442,6 +467,11 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         if ck is None:
             logger.warning("%s has no checkpoint: starting it again from the beginning", out)
     _warn_idle_pins(cfg)
+    if threads is not None:
+        set_threads(threads)
+    else:
+        import numba
+        numba.set_num_threads(min(numba.get_num_threads(), default_threads()))
     init_state, init_attrs = (None, {})
     if ck is None and cfg.init.from_ is not None:
         init_state, init_attrs = initial_state(cfg, base_dir)
@@ -555,7 +585,7 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
             checkpoint(good.state())
         writer.set_status(f"{S.STATUS_FAILED}: {e}")
         writer.close()
-        logger.error("run failed: %s", e)
+        logger.debug("run failed: %s", e)      # the exception carries the message (the CLI prints it once)
         raise
     except (RunInterrupted, KeyboardInterrupt):
         writer.close()

@@ -1,6 +1,6 @@
 """The ``mpfield`` command line: one click group, a module per command group.
 
-    run.py      mpfield run, mpfield info
+    run.py      mpfield run, mpfield info, mpfield config template
     analyse.py  mpfield analyse
     plot.py     mpfield plot, mpfield movie (matplotlib imported only when they run)
     sweep.py    mpfield sweep plan | run | run-one | status | analyse
@@ -19,7 +19,7 @@ from .. import __version__
 from ._common import cli_errors, fail, load_config, output_path  # noqa: F401  (the shared helpers)
 from .analyse import analyse
 from .plot import movie, plot
-from .run import info, run
+from .run import config_cli, info, run
 from .sweep import sweep_cli
 
 
@@ -29,7 +29,7 @@ def cli():
     """mpfield: multi-phase-field simulations of epithelial monolayers."""
 
 
-for _cmd in (run, info, analyse, plot, movie, sweep_cli):
+for _cmd in (run, info, config_cli, analyse, plot, movie, sweep_cli):
     cli.add_command(_cmd)
 
 

@@ -45,14 +45,20 @@ def load_config(config_path: Path, overrides) -> Config:
     return Config.from_toml(config_path, dict(parse_override(s) for s in overrides))
 
 
+SHIPPED_CONFIGS = Path(__file__).resolve().parents[2] / "configs"     # configs/ of a clone
+
+
 def output_path(cfg: Config, config_path: Path, out: Path | None) -> Path:
     """``-o`` wins; else ``[output] path`` (relative to the config's directory); else
-    ``<config stem>.h5`` beside the config."""
+    ``<config stem>.h5`` beside the config, except for a config shipped in the clone's
+    ``configs/`` folder: then in the current directory (runs never write into the repository)."""
     if out is not None:
         return out
     if cfg.output.path:
         p = Path(cfg.output.path).expanduser()
         return p if p.is_absolute() else config_path.parent / p
+    if config_path.resolve().is_relative_to(SHIPPED_CONFIGS):
+        return Path(config_path.stem + ".h5")
     return config_path.parent / (config_path.stem + ".h5")
 
 

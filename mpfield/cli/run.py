@@ -26,18 +26,30 @@ from ._common import ProgressReporter, cli_errors, load_config, output_path, set
 def run(config_path, overrides, out, resume, force, threads, quiet):
     """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
     from .. import runner
+    from ..errors import Interrupted
     cfg = load_config(config_path, overrides)
     out = output_path(cfg, config_path, out)
-    runner.set_threads(threads)
+    runner.set_threads(threads)           # checked before anything is written
     bar = not quiet and sys.stderr.isatty()
     setup_logging(bar)
     reporter = ProgressReporter(bar)
     try:
         result = runner.run(cfg, out, resume=resume, force=force, on_progress=reporter,
-                              command=shlex.join(sys.argv), base_dir=config_path.parent)
+                            command=shlex.join(sys.argv), base_dir=config_path.parent, threads=threads)
+    except runner.RunInterrupted as e:       # the hint with this run's real config, output and --set
+        raise Interrupted(e.signum, "run", resume_command(config_path, overrides, out, quiet)) from None
     finally:
         reporter.close()
     click.echo(f"mpfield: {result.summary()}", err=True)
+
+
+def resume_command(config_path, overrides, out, quiet=False) -> str:
+    """The shell line that continues this run: the same config and --set options, --resume."""
+    args = ["mpfield", "run", str(config_path)]
+    for s in overrides:
+        args += ["--set", s]
+    args += ["-o", str(out), "--resume"] + (["--quiet"] if quiet else [])
+    return shlex.join(args)
 
 
 @click.command()
@@ -45,7 +57,80 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
 @click.option("--config", "config_only", is_flag=True, help="print only the resolved config (TOML)")
 @cli_errors
 def info(path, config_only):
-    """Describe a trajectory: state of the run, frames, time range, versions and config."""
+    """Describe a trajectory: state of the run, frames, time range, versions and config; for a run
+    still going (or interrupted): t of T, percent done, steps/s and ETA."""
     from ..io.trajectory import open_trajectory
     with open_trajectory(path) as tr:
-        click.echo(tr.config_text if config_only else tr.describe())
+        if config_only:
+            return click.echo(tr.config_text)
+        text = tr.describe()
+        if tr.run_state != "complete" and not tr.run_state == "failed":
+            lines = text.splitlines()
+            k = next(i for i, line in enumerate(lines) if line.startswith("frames:")) + 1
+            text = "\n".join(lines[:k] + [f"progress:    {progress_text(tr)}"] + lines[k:])
+        click.echo(text)
+
+
+def _duration(s: float) -> str:
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def progress_text(tr, now: float | None = None) -> str:
+    """``t = 120 of 400 (30 % of the steps), 410 steps/s since the start, ETA 2 min (last frame 3 s
+    ago)`` for a run that is not complete: the simulation time reached of the configured duration,
+    the share of all steps (equilibration included) and, for a run not resumed, the mean rate since
+    its start (JIT compile included) from the file's creation time and its last write."""
+    import datetime
+    import os
+    import time
+    from ..io import schema as S
+    tm = tr.config.time
+    n_total = tm.n_total
+    eq = tr.equilibration
+    src = tr if tr.n_frames else (eq if eq is not None and eq.n_frames else None)
+    if src is None:
+        return f"no frame yet (T = {tm.duration:g}, {n_total} steps with {tm.equilibrate:g} of equilibration)"
+    step, t = int(src.step[-1]), float(src.time[-1])
+    phase = "" if t >= 0 else ", equilibrating"
+    text = f"t = {t:.6g} of {tm.duration:g}{phase} ({100 * step / n_total:.0f} % of the {n_total} steps)"
+    now = time.time() if now is None else now
+    written = os.path.getmtime(tr.path)
+    a = tr.attrs
+    resumed = str(a.get(S.A_RESUMED) or "")
+    if resumed:
+        since = datetime.datetime.fromisoformat(resumed.splitlines()[-1]).timestamp()
+        text += f", resumed {_duration(max(0.0, now - since))} ago (no rate: the step it resumed at is not recorded)"
+    else:
+        start = datetime.datetime.fromisoformat(str(a.get(S.A_CREATED))).timestamp()
+        if written > start and step > 0:
+            rate = step / (written - start)
+            text += f", {rate:.1f} steps/s since the start, ETA {_duration((n_total - step) / rate)}"
+    return text + f" (last frame written {_duration(max(0.0, now - written))} ago)"
+
+
+@click.group("config")
+def config_cli():
+    """Config files: a commented template."""
+
+
+@config_cli.command("template")
+@click.option("-o", "--out", type=click.Path(path_type=Path), help="write it to this file (default: stdout)")
+@click.option("--force", is_flag=True, help="overwrite an existing file")
+@cli_errors
+def template_cmd(out, force):
+    """Print (or write) a config with every key at its default, its meaning and unit as comments."""
+    from ..config import template_toml
+    from ..errors import ConfigError
+    text = template_toml()
+    if out is None:
+        return click.echo(text, nl=False)
+    if out.exists() and not force:
+        raise ConfigError(f"-o {out} exists; use --force to overwrite it")
+    if not out.parent.is_dir():
+        raise ConfigError(f"-o {out}: directory {out.parent} does not exist")
+    out.write_text(text)
+    click.echo(f"mpfield: wrote {out}; run it with: mpfield run {out}", err=True)

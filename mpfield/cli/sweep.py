@@ -30,7 +30,9 @@ def sweep_cli():
 def plan_cmd(spec, directory, overrides):
     """Expand SPEC into DIR/runs/<id>/config.toml and DIR/manifest.csv (nothing written on error)."""
     setup_logging(bar=False)
-    res = plan(spec, directory, dict(parse_override(s) for s in overrides))
+    overrides = dict(parse_override(s) for s in overrides)
+    _refuse_swept_overrides(spec, overrides)
+    res = plan(spec, directory, overrides)
     click.echo(f"mpfield: {res.summary()}", err=True)
 
 
@@ -71,13 +73,32 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
     from tqdm import tqdm
     rows = select(directory, only)
     n_done = sum(run_status(run_dir(directory, r.id)) == COMPLETE for r in rows)
-    with tqdm(total=len(rows), initial=n_done, unit="run", disable=quiet, file=sys.stderr) as bar:
+    # disable=None: no bar when stderr is not a terminal (a log file gets no \r-lines)
+    with tqdm(total=len(rows), initial=n_done, unit="run", disable=True if quiet else None, file=sys.stderr) as bar:
         rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
                   retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)),
                   only=only, overrides=overrides)
     click.echo(f"mpfield: {rep.summary()}", err=True)
     if rep.count(FAILED):
         raise SystemExit(1)
+
+
+def _refuse_swept_overrides(spec_path, overrides: dict) -> None:
+    """--set of a key the spec sweeps (or of run.seed, set by ``seeds``) would be silently replaced
+    by every point's own value: refused, naming the key's grid."""
+    if not overrides:
+        return
+    from ..sweep.spec import parse_spec
+    spec = parse_spec(spec_path)
+    for key, v in overrides.items():
+        if key == "run.seed":
+            raise ConfigError(f"--set run.seed={v}: the seeds of a sweep are its [sweep] seeds = "
+                              f"{list(spec.seeds)}; change them in {spec_path}")
+        for k, vals in spec.axes:
+            if k == key:
+                grid = ", ".join(f"{x:g}" if isinstance(x, float) else str(x) for x in vals)
+                raise ConfigError(f"--set {key}={v}: {key} is swept by {spec_path} ({grid}), so --set would be "
+                                  "ignored; change its [sweep] values instead")
 
 
 def _only(items) -> dict:

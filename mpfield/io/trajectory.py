@@ -368,7 +368,13 @@ class Extrusions:
         return len(self.step)
 
     def neighbours_of(self, e: int) -> np.ndarray:
-        """The neighbours of extrusion ``e`` when it was removed."""
+        """The neighbours of extrusion ``e`` (0 .. len - 1) when it was removed; IndexError naming
+        the range otherwise (a run without extrusions has none)."""
+        n = len(self.offsets) - 1
+        if not -n <= e < n:
+            raise IndexError(f"extrusion {e} does not exist: this run has {n} extrusion{'s' if n != 1 else ''}"
+                             + (f" (0 .. {n - 1})" if n else ""))
+        e = e % n
         return self.neighbours[int(self.offsets[e]):int(self.offsets[e + 1])]
 
     @classmethod
