@@ -11,7 +11,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection
 
-__all__ = ["clear_legend", "data_points", "renderer_of"]
+__all__ = ["clear_legend", "data_points", "renderer_of", "MARKER"]
+
+MARKER = "time-marker"        # gid of annotation lines (the frame's time) that a legend may cover
 
 _INSIDE = ("upper left", "upper right", "lower left", "lower right", "center left", "center right",
            "upper center", "lower center")
@@ -39,10 +41,11 @@ def _dense(xy: np.ndarray, step: float = 2.0) -> np.ndarray:
 
 def data_points(ax) -> np.ndarray:
     """(n, 2) display coordinates of what ``ax`` draws as data: line vertices and the points along
-    their segments, error bars, scatter points (spans and filled areas are not counted)."""
+    their segments, error bars, scatter points (spans, filled areas and lines with gid ``MARKER``
+    are not counted)."""
     pts = [np.zeros((0, 2))]
     for ln in ax.get_lines():
-        if not ln.get_visible():
+        if not ln.get_visible() or ln.get_gid() == MARKER:
             continue
         xy = np.asarray(ln.get_xydata(), dtype=float).reshape(-1, 2)
         if len(xy):
@@ -60,7 +63,7 @@ def data_points(ax) -> np.ndarray:
     return p[np.all(np.isfinite(p), axis=1)]
 
 
-def covers(bbox, pts: np.ndarray, pad: float = 1.0) -> bool:
+def covers(bbox, pts: np.ndarray, pad: float = 4.0) -> bool:
     """Whether any point of ``pts`` (display coordinates) lies inside ``bbox`` grown by ``pad`` pixels."""
     if not len(pts):
         return False

@@ -13,7 +13,7 @@ import logging
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._layout import clear_legend
+from ._layout import MARKER, clear_legend
 
 logger = logging.getLogger(__name__)
 
@@ -33,7 +33,7 @@ PALETTE = {
 }
 
 LABEL_FONTSIZE = 9            # cell indices [points]: readable at the size the figures are shown
-FALL = 0.10                   # an MSD falling by more than this fraction in the fit range is no power law
+FALL = 0.20                   # an MSD falling by more than this fraction in the fit range is no power law
 
 
 def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=(), pinned=(), extruded=()):
@@ -235,9 +235,9 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
 def power_law_doubt(t, msd, fit) -> str | None:
     """Why the MSD is not a power law over the fit's range, or None.
 
-    A power law α t^β with β > 0 never falls, so a curve that falls by more than ``FALL`` (10 %)
-    below an earlier value inside ``[fit.t_min, fit.t_max]`` is not one (noise of a few % is
-    allowed); a fitted β <= 0 says the same.
+    A power law α t^β with β > 0 never falls, so a curve that falls by more than ``FALL`` (20 %)
+    below an earlier value inside ``[fit.t_min, fit.t_max]`` is not one (the wobble of a 16-cell
+    tissue's MSD, about 10 % in configs/quickstart.toml, is allowed); a fitted β <= 0 says the same.
     """
     t, m = np.asarray(t, float), np.asarray(msd, float)
     sel = (t >= fit.t_min) & (t <= fit.t_max) & np.isfinite(m)
@@ -271,14 +271,14 @@ def msd_panel(ax, analysis, time=None):
         tt = np.geomspace(f.t_min, f.t_max, 50)          # over the fitted range only
         err = f"{f.beta_stderr_lsq:.2g}" if np.isfinite(f.beta_stderr_lsq) else "n/a"
         doubt = power_law_doubt(lag, a.msd_fitted, f)
-        label = (rf"${f.alpha:.3g}\,t^{{{f.beta:.3f}}}$ ($\beta$ ± {err}, LSQ; "
-                 f"t = {f.t_min:.3g}–{f.t_max:.3g})")
+        label = (rf"${f.alpha:.3g}\,t^{{{f.beta:.3f}}}$ ($\beta$ ± {err}), "
+                 f"t = {f.t_min:.4g}–{f.t_max:.4g}")
         if doubt:
-            logger.warning("MSD fit %s: %s", label, doubt)
-            label += "\n" + doubt.replace(" inside", "\ninside")
+            logger.warning("MSD fit %.3g t^%.3f on t = %.4g..%.4g: %s", f.alpha, f.beta, f.t_min, f.t_max, doubt)
+            label += "\n" + doubt.split(" (at")[0].replace("the MSD falls", "falls")
         ax.loglog(tt, f(tt), "--" if doubt else "-", lw=2, color=PALETTE["track"], alpha=0.8, label=label)
     if time is not None and time - a.t[0] > 0:
-        ax.axvline(time - a.t[0], color="0.6", lw=0.8, ls=":")
+        ax.axvline(time - a.t[0], color="0.6", lw=0.8, ls=":", gid=MARKER)
     ax.set_xlabel("t [time]")
     ax.set_ylabel(r"MSD [sites$^2$]")
     # under about a decade matplotlib labels the minor ticks too, and they overlap on the t axis
@@ -301,7 +301,7 @@ def dn_panel(ax, analysis, time=None):
         ax.plot(a.t, removal, "--", color=PALETTE["removed"], lw=1.2, label="neighbours lost to removals")
         clear_legend(ax, fontsize=7)
     if time is not None:
-        ax.axvline(time, color="0.6", lw=0.8, ls=":")
+        ax.axvline(time, color="0.6", lw=0.8, ls=":", gid=MARKER)
     ax.set_xlabel("t [time]")
     ax.set_ylabel(r"$\langle \Delta N_i\rangle$ [changes per cell]")
     ax.set_ylim(bottom=0)

@@ -174,3 +174,14 @@ def test_a_shipped_config_writes_into_the_current_directory(tmp_path):
     assert out == Path("quickstart.h5") and not out.is_absolute()           # before: configs/quickstart.h5
     mine = write_toml(tmp_path / "mine.toml", tiny(**SHORT))
     assert output_path(Config.from_toml(mine), mine, None) == tmp_path / "mine.h5"   # beside a user's config
+
+
+def test_model_doc_is_self_contained():
+    """docs/model.md is the specification users get: no pointer to a file they never see, and every
+    "MODEL §n" the code and docs cite is a numbered section of it."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "model.md").read_text()
+    assert "shared project folder" not in text and "../shared" not in text and "MODEL.md" not in text
+    for n in range(1, 8):
+        assert f"\n## {n}. " in text and f"(MODEL §{n})" in text, n
+    for needle in ("Hexatic order", "Hexagonal lattice", "x-major", "5-point Laplacian", "white in time"):
+        assert needle in text, needle

@@ -141,9 +141,12 @@ def test_count_maps_have_a_sequential_colour_bar_from_0(sw, tmp_path):
 
 # ---- legends, units, mathtext, labels -------------------------------------------------------------
 def _dense_points(ax):
-    """Display coordinates of every line's vertices and of 20 points on each segment."""
+    """Display coordinates of every line's vertices and of 20 points on each segment (not the
+    dotted line marking the frame's time: an annotation)."""
     out = []
     for ln in ax.get_lines():
+        if ln.get_gid() == "time-marker":
+            continue
         xy = ln.get_transform().transform(np.asarray(ln.get_xydata(), float))
         xy = xy[np.all(np.isfinite(xy), axis=1)]
         for a, b in zip(xy[:-1], xy[1:]):
