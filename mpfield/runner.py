@@ -348,11 +348,23 @@ def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> No
                     e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
 
 
+def _runnable_others() -> int | None:
+    """Threads runnable right now besides the caller (``/proc/loadavg``), or None where unknown."""
+    try:
+        with open("/proc/loadavg") as fh:
+            return max(0, int(fh.read().split()[3].split("/")[0]) - 1)
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def default_threads() -> int:
     """Threads a run takes when none are asked for: the cores this process may run on
-    (``os.sched_getaffinity``) less the ones the 1-minute load average says are busy, at least 1 and
-    at most numba's ``NUMBA_NUM_THREADS``. On an idle 2-core machine 2; beside another run 1 (with
-    every core in use, a second run's threads wait on each other: 18x slower was measured)."""
+    (``os.sched_getaffinity``) less the busy ones, at least 1 and at most ``NUMBA_NUM_THREADS``.
+
+    Busy: the 1-minute load average, but no more than the threads runnable right now besides this
+    process, so the load left by a run that just ended in this process does not count. On an idle
+    2-core machine 2; beside another run 1 (with every core in use, a run's threads wait on each
+    other: 18x slower was measured, 68.7 s against 3.8 s)."""
     import numba
     try:
         cores = len(os.sched_getaffinity(0))
@@ -362,6 +374,9 @@ def default_threads() -> int:
         busy = int(os.getloadavg()[0] + 0.5)
     except (AttributeError, OSError):
         busy = 0
+    now = _runnable_others()
+    if now is not None:
+        busy = min(busy, now)
     return max(1, min(cores - busy, numba.config.NUMBA_NUM_THREADS))
 
 
@@ -435,9 +450,10 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     base_dir : directory that a relative ``[init] from`` is relative to (default: cwd).
     handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
         (only in the main thread).
-    threads : numba threads for this process (results are bitwise the same for any count). None: at
-        most :func:`default_threads` (free cores by affinity and load average), and never more than a
-        count set before with :func:`set_threads` (as ``mpfield sweep`` does per run).
+    threads : numba threads for this run (results are bitwise the same for any count); the count the
+        process had is restored afterwards. None: :func:`default_threads` (the free cores, by affinity
+        and load), and never more than the count set before with :func:`set_threads` (as ``mpfield
+        sweep`` does per run) or NUMBA_NUM_THREADS.
 
     Raises ConfigError before anything is written; SimulationError after writing status
     ``failed: ...`` and a checkpoint of the state before the failing step; RunInterrupted.
@@ -467,11 +483,10 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         if ck is None:
             logger.warning("%s has no checkpoint: starting it again from the beginning", out)
     _warn_idle_pins(cfg)
-    if threads is not None:
-        set_threads(threads)
-    else:
-        import numba
-        numba.set_num_threads(min(numba.get_num_threads(), default_threads()))
+    import numba
+    threads_before = numba.get_num_threads()
+    set_threads(threads)                   # checked here, before anything is written
+    numba.set_num_threads(threads or min(threads_before, default_threads()))
     init_state, init_attrs = (None, {})
     if ck is None and cfg.init.from_ is not None:
         init_state, init_attrs = initial_state(cfg, base_dir)
@@ -496,6 +511,7 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         return _loop(cfg, text, sim, writer, out, on_progress, handle_signals)
     finally:
         release(out)
+        numba.set_num_threads(threads_before)     # for this run only: the next starts from the same count
 
 
 def _file_config(out: Path) -> str | None:

@@ -103,13 +103,29 @@ def test_default_threads_leave_the_busy_cores(monkeypatch):
     import numba
     monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(runner, "_runnable_others", lambda: 1)
     monkeypatch.setattr(os, "getloadavg", lambda: (1.1, 1.0, 0.9))       # one core busy
     assert runner.default_threads() == 1
     monkeypatch.setattr(os, "getloadavg", lambda: (0.05, 0.0, 0.0))
     assert runner.default_threads() == 2
     monkeypatch.setattr(os, "getloadavg", lambda: (7.0, 7.0, 7.0))
     assert runner.default_threads() == 1
+    # the average still holds a run that just ended here, but nothing else is runnable now
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.0, 1.0, 0.5))
+    monkeypatch.setattr(runner, "_runnable_others", lambda: 0)
+    assert runner.default_threads() == 2
     assert "threads" in runner.run.__doc__ and "default_threads" in runner.run.__doc__
+
+
+def test_run_takes_the_default_threads_for_that_run_only(tmp_path, monkeypatch):
+    import numba
+    before = numba.get_num_threads()
+    seen = []
+    monkeypatch.setattr(runner, "default_threads", lambda: 1)
+    cfg = Config.from_dict(tiny(**SHORT))
+    runner.run(cfg, tmp_path / "a.h5", handle_signals=False,
+               on_progress=lambda p: seen.append(numba.get_num_threads()))
+    assert set(seen) == {1} and numba.get_num_threads() == before
 
 
 def test_sweep_plan_refuses_set_of_a_swept_key(tmp_path):
