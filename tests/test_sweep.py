@@ -672,7 +672,7 @@ def test_figures_from_the_summary(local_sweep, tmp_path):
     assert len(heatmaps(local_sweep).axes) == 8               # four maps (n_extruded too, no q: no fields) and their colour bars
     legend = [t.get_text() for t in msd_curves(local_sweep, {"adhesion.tau": 1000.0}).axes[0].get_legend().texts]
     assert len(legend) == 2 and all("beta" in t for t in legend)
-    with pytest.raises(ValueError, match="no run"):
+    with pytest.raises(ValueError, match="not a value of the grid"):      # a ConfigError, one line in the CLI
         msd_curves(local_sweep, {"adhesion.tau": 5.0})
 
 

@@ -270,6 +270,9 @@ def plot(path, kind, frame, track, at, labels, out):
             fail(f"--at selects a point of a sweep: it applies to --kind heatmap, lines and msd on a sweep "
                  f"directory, not to the trajectory {path}", 2)
         if kind == "energy":
+            for name, value in (("--frame", frame), ("--track", track), ("--labels", labels or None)):
+                if value is not None:
+                    fail(f"{name} applies to --kind snapshot, not to --kind energy (every frame is drawn)", 2)
             fig, out = energy_of(path), out or path.with_name(path.stem + "_energy.png")
         else:
             fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")

@@ -697,6 +697,9 @@ def open_trajectory(path) -> Trajectory:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such trajectory: {path}")
+    if path.is_dir():
+        raise SchemaError(f"{path} is a directory, not a trajectory file (the runs of a sweep directory "
+                          f"are {path / 'runs' / '<id>' / 'out.h5'})")
     try:
         f = h5py.File(path, "r", swmr=True)
     except OSError as e:

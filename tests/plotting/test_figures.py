@@ -290,7 +290,12 @@ def test_energy_kind_draws_terms_areas_and_living_cells(tmp_path):
     assert np.allclose(mean, 150.0 / (np.pi * 8.0 ** 2))       # synthetic areas 150, R = 8
     alive = n.get_lines()[0].get_ydata()
     assert list(alive) == [16, 16, 16, 15, 15, 15]
+    one_line_exit_2(invoke("plot", p, "--kind", "energy", "--frame", "2"), "--frame applies to --kind snapshot")
 
 
 def test_movie_of_a_sweep_directory_is_one_line(sw):
     one_line_exit_2(invoke("movie", sw), "is a directory", "one trajectory")
+    for command in ("info", "analyse"):            # before: HDF5's errno text about a directory
+        r = invoke(command, sw)
+        one_line_exit_2(r, "is a directory, not a trajectory file")
+        assert "errno" not in r.stderr
