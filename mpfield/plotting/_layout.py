@@ -50,7 +50,9 @@ def data_points(ax) -> np.ndarray:
         xy = np.asarray(ln.get_xydata(), dtype=float).reshape(-1, 2)
         if len(xy):
             with np.errstate(invalid="ignore", divide="ignore"):
-                pts.append(_dense(ln.get_transform().transform(xy)))
+                d = ln.get_transform().transform(xy)
+            # markers only (e.g. error-bar caps): the points, not segments between them
+            pts.append(d if ln.get_linestyle() in ("None", "none", "", " ") else _dense(d))
     for c in ax.collections:
         if isinstance(c, LineCollection):
             for seg in c.get_segments():

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 
 from ..config import parse_value
 from ..errors import ConfigError
-from ._layout import clear_legend
+from ._layout import MARKER, clear_legend
 
 TAU, SIGMA = "adhesion.tau", "adhesion.sigma"
 SIG_DIGITS = 12                    # as mpfield.sweep.round_sig: --at values match the planned ones
@@ -169,7 +169,8 @@ def heatmaps(sweep_dir, at=None) -> Figure:
                 for j in range(len(taus)):
                     if np.isfinite(Z[i, j]):
                         light = norm(Z[i, j]) > 0.6 if not np.ma.is_masked(norm(Z[i, j])) else False
-                        ax.text(j, i, f"{Z[i, j]:.2g}", ha="center", va="center", fontsize=8,
+                        ax.text(j, i, f"{Z[i, j]:.3g}" if abs(Z[i, j]) >= 1 else f"{Z[i, j]:.2g}",
+                                ha="center", va="center", fontsize=8,
                                 color="black" if light else "white")
         ax.set_xlabel(r"$\tau$ [time]")
         ax.set_ylabel(r"$\sigma$ [energy]")
@@ -229,7 +230,7 @@ def _mark_peaks(ax, sweep_dir: Path) -> None:
             continue
         label = rf"$\sigma$ = {float(r[SIGMA]):g}" if SIGMA in r else None
         c = colours.get(label, "k")
-        ax.axvline(float(r["estimate"]), color=c, ls="--", lw=1,
+        ax.axvline(float(r["estimate"]), color=c, ls="--", lw=1, gid=MARKER,   # a legend may cross it
                    label=rf"$\tau^*$ = {float(r['estimate']):.2g}" + (f" ({label})" if label else ""))
         lo, hi = float(r["lo"]), float(r["hi"])
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:

@@ -149,7 +149,7 @@ def _dense_points(ax):
             continue
         xy = ln.get_transform().transform(np.asarray(ln.get_xydata(), float))
         xy = xy[np.all(np.isfinite(xy), axis=1)]
-        for a, b in zip(xy[:-1], xy[1:]):
+        for a, b in zip(xy[:-1], xy[1:]) if ln.get_linestyle() not in ("None", "none", "", " ") else ():
             out.append(a + np.linspace(0, 1, 21)[:, None] * (b - a))
         out.append(xy)
     return np.concatenate(out) if out else np.zeros((0, 2))
