@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import datetime
 import logging
+import os
 import platform
 import re
 import signal
@@ -122,6 +123,9 @@ class RunResult:
         return n / self.wall_seconds if self.wall_seconds > 0 else float("nan")
 
     def summary(self) -> str:
+        if self.status == S.STATUS_COMPLETE and self.end_step == self.start_step:
+            return (f"{self.path} is already complete ({self.n_frames} frames, {self.n_field_frames} with "
+                    f"fields, {self.end_step} steps): nothing to do")
         return (f"{self.status}: {self.n_frames} frames ({self.n_field_frames} with fields), "
                 f"{self.end_step - self.start_step} steps in {self.wall_seconds:.1f} s "
                 f"({self.steps_per_second:.1f} steps/s) -> {self.path}")
@@ -341,6 +345,38 @@ def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> No
                     e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
 
 
+def _runnable_others() -> int | None:
+    """Threads runnable right now besides the caller (``/proc/loadavg``), or None where unknown."""
+    try:
+        with open("/proc/loadavg") as fh:
+            return max(0, int(fh.read().split()[3].split("/")[0]) - 1)
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def default_threads() -> int:
+    """Threads a run takes when none are asked for: the cores this process may run on
+    (``os.sched_getaffinity``) less the busy ones, at least 1 and at most ``NUMBA_NUM_THREADS``.
+
+    Busy: the 1-minute load average, but no more than the threads runnable right now besides this
+    process, so the load left by a run that just ended in this process does not count. On an idle
+    2-core machine 2; beside another run 1 (with every core in use, a run's threads wait on each
+    other: 18x slower was measured, 68.7 s against 3.8 s)."""
+    import numba
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):          # not on Linux
+        cores = os.cpu_count() or 1
+    try:
+        busy = int(os.getloadavg()[0] + 0.5)
+    except (AttributeError, OSError):
+        busy = 0
+    now = _runnable_others()
+    if now is not None:
+        busy = min(busy, now)
+    return max(1, min(cores - busy, numba.config.NUMBA_NUM_THREADS))
+
+
 def set_threads(n: int | None) -> None:
     """Set numba's thread count for this process (at call time, never at import); None keeps it."""
     if n is None:
@@ -395,7 +431,8 @@ def _warn_idle_pins(cfg: Config) -> None:
 
 
 def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
-        command: str | None = None, base_dir=None, handle_signals: bool = True) -> RunResult:
+        command: str | None = None, base_dir=None, handle_signals: bool = True,
+        threads: int | None = None) -> RunResult:
     """Run ``cfg`` and write its trajectory to ``out`` (HDF5, docs/output.md).
 
     Parameters
@@ -412,6 +449,10 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
         (only in the main thread); during start-up, before the output is touched, into
         :class:`StartupInterrupted` (nothing written).
+    threads : numba threads for this run (results are bitwise the same for any count); the count the
+        process had is restored afterwards. None: :func:`default_threads` (the free cores, by affinity
+        and load), and never more than the count set before with :func:`set_threads` (as ``mpfield
+        sweep`` does per run) or NUMBA_NUM_THREADS.
 
     Raises ConfigError before anything is written (also when ``--resume`` / ``--force`` would
     overwrite a file that is not an mpfield trajectory); SimulationError after writing status
@@ -433,15 +474,24 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
     _check_overwrite(out, resume)
     check_resources(cfg)
-    with StopSignals(handle_signals, immediate=True) as sig:
-        try:
-            acquire(out)
+    import numba
+    threads_before = numba.get_num_threads()
+    set_threads(threads)                   # checked here, before anything is written
+    numba.set_num_threads(threads or min(threads_before, default_threads()))
+    try:
+        with StopSignals(handle_signals, immediate=True) as sig:
             try:
-                return _run(cfg, out, resume, on_progress, command, base_dir, sig)
-            finally:
-                release(out)
-        except StopRequested as e:        # raised only before the output was touched
-            raise StartupInterrupted(e.signum, out) from None
+                from .engine import warmup   # a cold cache: said, and compiled before any file is touched
+                warmup.compile_kernels(cfg, log=logger.info)
+                acquire(out)
+                try:
+                    return _run(cfg, out, resume, on_progress, command, base_dir, sig)
+                finally:
+                    release(out)
+            except StopRequested as e:        # raised only before the output was touched
+                raise StartupInterrupted(e.signum, out) from None
+    finally:
+        numba.set_num_threads(threads_before)     # for this run only: the next starts from the same count
 
 
 class StartupInterrupted(RunInterrupted):
@@ -671,7 +721,7 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
             checkpoint(good.state())
         writer.set_status(f"{S.STATUS_FAILED}: {e}")
         writer.close()
-        logger.error("run failed: %s", e)
+        logger.debug("run failed: %s", e)      # the exception carries the message (the CLI prints it once)
         raise
     except (RunInterrupted, KeyboardInterrupt):
         writer.close()

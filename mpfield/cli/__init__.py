@@ -1,6 +1,6 @@
 """The ``mpfield`` command line: one click group, a module per command group.
 
-    run.py      mpfield run, mpfield info
+    run.py      mpfield run, mpfield info, mpfield config template
     analyse.py  mpfield analyse
     export.py   mpfield export (XDMF for ParaView, the cell table)
     plot.py     mpfield plot, mpfield movie (matplotlib imported only when they run)
@@ -21,7 +21,7 @@ from ._common import cli_errors, fail, load_config, output_path  # noqa: F401  (
 from .analyse import analyse
 from .export import export
 from .plot import movie, plot
-from .run import info, run
+from .run import config_cli, info, run
 from .sweep import sweep_cli
 
 
@@ -31,7 +31,7 @@ def cli():
     """mpfield: multi-phase-field simulations of epithelial monolayers."""
 
 
-for _cmd in (run, info, analyse, export, plot, movie, sweep_cli):
+for _cmd in (run, info, config_cli, analyse, export, plot, movie, sweep_cli):
     cli.add_command(_cmd)
 
 

@@ -388,7 +388,13 @@ class Extrusions:
         return len(self.step)
 
     def neighbours_of(self, e: int) -> np.ndarray:
-        """The neighbours of extrusion ``e`` when it was removed."""
+        """The neighbours of extrusion ``e`` (0 .. len - 1) when it was removed; IndexError naming
+        the range otherwise (a run without extrusions has none)."""
+        n = len(self.offsets) - 1
+        if not -n <= e < n:
+            raise IndexError(f"extrusion {e} does not exist: this run has {n} extrusion{'s' if n != 1 else ''}"
+                             + (f" (0 .. {n - 1})" if n else ""))
+        e = e % n
         return self.neighbours[int(self.offsets[e]):int(self.offsets[e + 1])]
 
     @classmethod
@@ -758,6 +764,9 @@ def open_trajectory(path) -> Trajectory:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such trajectory: {path}")
+    if path.is_dir():
+        raise SchemaError(f"{path} is a directory, not a trajectory file (the runs of a sweep directory "
+                          f"are {path / 'runs' / '<id>' / 'out.h5'})")
     f = open_read(path)       # bounded wait; SchemaError for a truncated or damaged file
     try:
         fmt = f.attrs.get(S.A_FORMAT)
