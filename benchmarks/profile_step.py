@@ -24,17 +24,19 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.bench_step import cpu_model  # noqa: E402
 
 
-def _targets():
-    """(module, attribute, label) of every call worth timing in a step."""
-    from mpfield.engine import adhesion, energy, integrator, neighbours
-    from mpfield.engine.kernels import fields
-    mods = {"fields": fields, "energy": energy, "neighbours": neighbours, "adhesion": adhesion,
-            "integrator": integrator}
-    try:
-        from mpfield.engine.kernels import heun
-        mods["heun"] = heun
-    except ImportError:                      # engines before the fused stages
-        pass
+def _targets(pkg: str = "mpfield"):
+    """(module, attribute, label) of every call worth timing in a step of package ``pkg``'s engine."""
+    import importlib
+    mods = {}
+    for name, mod in (("fields", "engine.kernels.fields"), ("heun", "engine.kernels.heun"),
+                      ("pairs", "engine.kernels.pairs"), ("energy", "engine.energy"),
+                      ("neighbours", "engine.neighbours"), ("adhesion", "engine.adhesion"),
+                      ("integrator", "engine.integrator")):
+        try:
+            mods[name] = importlib.import_module(f"{pkg}.{mod}")
+        except ImportError:                  # engines before the fused stages
+            pass
+    integrator = mods["integrator"]
     out = []
     for mname, mod in mods.items():
         for name in dir(mod):
@@ -52,14 +54,15 @@ def _targets():
 
 
 class Timers:
-    def __init__(self):
+    def __init__(self, pkg: str = "mpfield"):
+        self.pkg = pkg
         self.total = defaultdict(float)
         self.calls = defaultdict(int)
         self.stack = []
         self.saved = []
 
     def install(self):
-        for mod, name, label in _targets():
+        for mod, name, label in _targets(self.pkg):
             fn = getattr(mod, name)
 
             def wrapped(*a, __fn=fn, __label=label, **k):
@@ -83,16 +86,18 @@ class Timers:
         self.saved = []
 
 
-def profile(sim, steps: int, threads: int) -> dict:
+def profile(sim, steps: int, threads: int, pkg=None) -> dict:
+    """Profile ``steps`` steps of a copy of ``sim`` (a Simulation of package ``pkg``, default mpfield)."""
     import numba
-    from mpfield import Simulation
+    import mpfield
+    pkg = pkg or mpfield
     numba.set_num_threads(threads)
-    s = Simulation.from_state(sim.config, sim.state())
+    s = pkg.Simulation.from_state(pkg.Config.from_toml_text(sim.config.to_toml()), sim.state())
     s.advance(5)
     t0 = time.perf_counter()
     s.advance(steps)
     bare = time.perf_counter() - t0
-    tm = Timers()
+    tm = Timers(pkg.__name__)
     tm.install()
     try:
         t0 = time.perf_counter()
@@ -114,20 +119,27 @@ def main(argv=None):
     ap.add_argument("--relax", type=float, default=1000.0)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--baseline", help="also profile this commit's engine, alternating with this one")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "mpfield-bench")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
-    from benchmarks.bench_boxes import relaxed_state
-    sim, _ = relaxed_state(args.sigma, args.relax)
+    import mpfield
+    from benchmarks.bench_engine import config_of, import_baseline, relaxed
+    pkgs = [mpfield] + ([import_baseline(args.baseline)] if args.baseline else [])
+    sim = mpfield.Simulation.from_state(config_of(mpfield, args.sigma), relaxed(args.sigma, args.relax, args.cache))
     sh = sim.box_shapes()
-    res = {"machine": cpu_model(), "sigma": args.sigma, "relax": args.relax,
+    res = {"machine": cpu_model(), "sigma": args.sigma, "relax": args.relax, "baseline": args.baseline,
            "mean_box_sites": float((sh[:, 0] * sh[:, 1]).mean()), "profiles": []}
     for th in args.threads:
-        res["profiles"].append(profile(sim, args.steps, th))
+        for pkg in reversed(pkgs):
+            p = profile(sim, args.steps, th, pkg)
+            p["engine"] = "base" if pkg is not mpfield else "new"
+            res["profiles"].append(p)
     text = json.dumps(res, indent=1)
     if args.json:
         args.json.write_text(text + "\n")
     for p in res["profiles"]:
-        print(f"\n{p['threads']} thread(s): {p['bare_steps_per_s']:.1f} steps/s unprofiled, "
+        print(f"\n{p['engine']}, {p['threads']} thread(s): {p['bare_steps_per_s']:.1f} steps/s unprofiled, "
               f"{p['ms_per_step_profiled']:.3f} ms/step profiled")
         for r in p["rows"]:
             if r["ms_per_step"] >= 0.002:

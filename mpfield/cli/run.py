@@ -39,6 +39,8 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
     try:
         result = runner.run(cfg, out, resume=resume, force=force, on_progress=reporter,
                             command=shlex.join(sys.argv), base_dir=config_path.parent, threads=threads)
+    except runner.StartupInterrupted:        # nothing was written: its own one line, exit 130 / 143
+        raise
     except runner.RunInterrupted as e:       # the hint with this run's real config, output and --set
         raise Interrupted(e.signum, "run", resume_command(config_path, overrides, out, quiet)) from None
     finally:

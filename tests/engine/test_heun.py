@@ -8,7 +8,7 @@ from mpfield.engine import energy, neighbours
 from mpfield.engine.kernels import fields, heun
 
 SMALL = {"cells": {"nx": 4, "ny": 4, "R": 6.0}, "domain": {"Lx": 64, "Ly": 56},
-         "adhesion": {"sigma": 1.1, "tau": 100.0}, "time": {"equilibrate": 0.0, "duration": 100.0}}
+         "adhesion": {"sigma": 1.1, "tau": 100.0}, "time": {"equilibrate": 0.0, "duration": 100.0, "output_every": 10.0}}
 
 
 @pytest.mark.parametrize("form", [0, 1, 2])

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_tiny_config_keeps_the_switches_and_drops_pins_and_init():
     cfg = Config.from_dict({"model": {"velocity": "cell", "D_phi": 0.01}, "box": {"size": 40},
-                            "adhesion": {"form": "linear", "pins": [{"cells": [0, 1], "omega": 1.0}]}})
+                            "adhesion": {"form": "linear", "pins": [{"cells": [0, 1], "omega": 1.0, "start": 0.0, "end": 10.0}]}})
     t = warmup.tiny_config(cfg)
     assert t.n_cells == 4 and len(t.adhesion.pins) == 0
     assert (t.model.velocity, t.model.D_phi, t.box.size, t.adhesion.form) == ("cell", 0.01, 40, "linear")
