@@ -12,7 +12,7 @@ import numpy as np
 from . import adhesion, energy, neighbours
 from ..errors import SimulationError
 from . import kernels as K
-from .kernels import fields, heun, pairs as pair_kernels
+from .kernels import fields, pairs as pair_kernels
 from .state import Extrusion, TissueState
 
 logger = logging.getLogger(__name__)
@@ -45,9 +45,6 @@ class Stepper:
         self._warned_squared = False
         self._edges_key = None
         self._edges = None
-        # "local" and "cell": the two fused Heun stages of kernels.heun; "pressure": the separate kernels
-        self.fused = self.params.velocity != K.VELOCITY_CODES["pressure"]
-        self._carry = None      # what b(phi), A_i in u_cur / area_cur were made for (see _carry_valid)
 
     def fit(self, Mx: int, My: int) -> None:
         """Work arrays for a box buffer of (Mx, My) (grown only, never shrunk)."""
@@ -61,11 +58,6 @@ class Stepper:
         self.phi_star = np.zeros((n, Mx, My))
         self.w = np.zeros((n, Mx, My)) if self.cfg.model.D_phi > 0 else np.zeros((0, Mx, My))
         self.tables = np.zeros((n, Mx + 1, My + 1))
-        self.u_cur = np.zeros((n, Mx, My))       # b(phi) and A_i of the state, carried from one step to the next
-        self.area_cur = np.zeros(n)
-        self.u_star = np.zeros((n, Mx, My))      # b(phi*) and A*_i of the predictor
-        self.area_star = np.zeros(n)
-        self._carry = None
         self.dims = (Mx, My)
 
     # ---- pieces shared with Simulation's observers ------------------------------------------
@@ -127,45 +119,16 @@ class Stepper:
             np.cumsum(sizes, out=offset[1:])
             zeta_f = st.rng.standard_normal(int(offset[-1]))
             fields.interface_noise(st.phi, st.shape, zeta_f, offset, cfg.model.D_phi * math.sqrt(dt), self.w)
-        # 4. Heun predictor-corrector, 5. re-centring (fixed boxes) or per-side resizing (auto), then
-        # health checks (which remove the collapsed cells when cells.on_collapse = "extrude")
-        if self.fused:
-            self._heun_fused(st, pedges, dt)
-            if self.move_boxes(st, have_stats=True):
-                self._carry = (st.phi, st.step + 1, st.origin.copy(), st.shape.copy())
-        else:
-            energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1)
-            fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star)
-            energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2)
-            fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
-            self.move_boxes(st)
+        # 4. Heun predictor-corrector
+        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1)
+        fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star)
+        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2)
+        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
+        # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks (which remove
+        # the collapsed cells when cells.on_collapse = "extrude")
+        self.move_boxes(st)
         st.step += 1
-        n_removed = len(self.extrusions)
         self.check_health(st, self.diag)
-        if len(self.extrusions) != n_removed:
-            self._carry = None
-
-    def _carry_valid(self, st: TissueState) -> bool:
-        """Whether u_cur / area_cur hold b(phi), A_i of this state: made by the last step for this
-        very phi array, at this step, with these boxes (anything else — a new state, set_fields, a
-        removal, a grown buffer — recomputes them)."""
-        c = self._carry
-        return (c is not None and c[0] is st.phi and c[1] == st.step and np.array_equal(c[2], st.origin)
-                and np.array_equal(c[3], st.shape))
-
-    def _heun_fused(self, st: TissueState, pedges, dt: float) -> None:
-        """Step 4 as two parallel regions (kernels.heun), each after the lattice sum of its source's
-        squares; leaves phi(t + dt), its b and A_i (u_cur, area_cur) and its box statistics (diag)."""
-        p, wk = self.params, self.work.arrays
-        if not self._carry_valid(st):
-            fields.prepare(st.phi, st.shape, p, self.u_cur, self.area_cur)
-        fields.scatter_sum(st.phi, st.origin, st.shape, True, self.work.sum2)
-        cell, noise = p.velocity == K.VELOCITY_CODES["cell"], self.w.shape[0] == self.n_cells
-        heun.heun_stage(st.phi, st.phi, self.u_cur, self.area_cur, st.origin, st.shape, pedges, p, wk, self.k1,
-                        self.w, dt, self.phi_star, self.u_star, self.area_star, self.diag, False, cell, noise)
-        fields.scatter_sum(self.phi_star, st.origin, st.shape, True, self.work.sum2)
-        heun.heun_stage(st.phi, self.phi_star, self.u_star, self.area_star, st.origin, st.shape, pedges, p, wk,
-                        self.k1, self.w, dt, st.phi, self.u_cur, self.area_cur, self.diag, True, cell, noise)
 
     def remove(self, st: TissueState, cells) -> list[Extrusion]:
         """Remove ``cells`` from the tissue (an extrusion, MODEL §5): each one's field is dropped (its
@@ -195,25 +158,16 @@ class Stepper:
         self.extrusions.extend(out)
         return out
 
-    def move_boxes(self, st: TissueState, have_stats: bool = False) -> bool:
-        """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it.
-
-        ``have_stats``: the box statistics of phi are in ``self.diag`` already (the fused corrector),
-        and b(phi), A_i in u_cur / area_cur are kept up to date for the boxes that move. Returns
-        whether u_cur / area_cur hold b(phi), A_i of the moved state (False when the buffer grew)."""
+    def move_boxes(self, st: TissueState) -> None:
+        """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
         if self.cfg.box.auto:
-            mx, my = fields.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan,
-                                       have_stats)
+            mx, my = fields.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
             if mx > st.phi.shape[1] or my > st.phi.shape[2]:
                 st.phi = grow_buffer(st.phi, mx, my, self.limits[1], self.limits[2])
-                self.fit(st.phi.shape[1], st.phi.shape[2])      # (drops the carried b and A_i)
-                have_stats = False
+                self.fit(st.phi.shape[1], st.phi.shape[2])
         else:
-            fields.recentre_plan(st.phi, st.shape, self.diag, self.plan, have_stats)
-        moved = fields.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
-        if have_stats and moved:
-            heun.refresh_moved(st.phi, st.shape, self.plan, self.params, self.u_cur, self.area_cur)
-        return have_stats
+            fields.recentre_plan(st.phi, st.shape, self.diag, self.plan)
+        fields.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
 
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside

@@ -3,7 +3,7 @@
 numba compiles each kernel the first time it is called and keeps the machine code in its cache
 (``cache=True``), so only the first run on a machine (or after an upgrade) pays for it. That first
 compile is serial in one process; :func:`compile_kernels` splits it in two: a child process compiles
-the Heun stages and the energy terms — the two largest kernels — from arrays of the right types
+the right-hand side, the Heun updates and the energy terms — the largest kernels — from arrays of the right types
 (:func:`compile_stage_kernels`), while this process compiles the neighbour search, the box moves and
 the rest by building a small tissue of the same kind; each then loads what the other wrote from the
 cache. The kernels' types depend only on the config's switches (velocity reading, field noise, box
@@ -25,10 +25,10 @@ COLD_SECONDS = 60
 
 
 def kernels_cached() -> bool:
-    """True when numba's cache holds the two largest kernels (their index files exist): a run then
+    """True when numba's cache holds kernels every run calls (their index files exist): a run then
     loads its kernels in about a second instead of compiling them."""
-    from .kernels import fields, heun
-    for disp in (heun.heun_stage, fields.energy_terms):
+    from .kernels import fields
+    for disp in (fields.heun_correct, fields.energy_terms):
         try:
             cache = disp._cache
             index = cache._cache_file._index_path
@@ -67,17 +67,23 @@ def _stage_args(cfg):
 
 
 def compile_stage_kernels(cfg) -> None:
-    """Compile (or load) the two Heun stages of cfg's reading and the energy terms."""
+    """Compile (or load) the right-hand side of cfg's velocity reading, the Heun updates, and the
+    energy terms: the largest kernels of a run."""
     from . import kernels as K
-    from .kernels import fields, heun
+    from .kernels import fields
     params, work, phi, origin, shape, pe, w = _stage_args(cfg)
     n = phi.shape[0]
-    if params.velocity != K.VELOCITY_CODES["pressure"]:
-        cell, noise = params.velocity == K.VELOCITY_CODES["cell"], w.shape[0] == n
-        u, area, diag = np.zeros_like(phi), np.zeros(n), np.zeros((n, K.N_DIAG))
-        for corrector in (False, True):
-            heun.heun_stage(phi, phi.copy(), u, area, origin, shape, pe, params, work.arrays, np.zeros_like(phi), w,
-                            0.1, phi.copy(), u.copy(), area.copy(), diag, corrector, cell, noise)
+    out = np.zeros_like(phi)
+    fields.prepare(phi, shape, params, work.u, work.area)
+    fields.scatter_sum(phi, origin, shape, True, work.sum2)
+    if params.velocity == K.VELOCITY_CODES["pressure"]:
+        fields.interaction_terms(phi, origin, shape, pe, params, work.arrays)
+        fields.scatter_sum(work.pm, origin, shape, False, work.press)
+        fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)
+    else:
+        fields.rhs(phi, origin, shape, pe, params, work.arrays, out)
+    fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi))
+    fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
     fields.energy_terms(phi, origin, shape, pe, params, work.arrays, np.zeros((n, 4)))
 
 

@@ -228,12 +228,6 @@ def _smooth_lap_smooth(i, n, ex, ey, Y, T):
 @njit(cache=True)
 def _interactions(i, phi, origin, shape, pe, params, work):
     """Per cell: zero-ringed copy of phi_i, P2_i, and T_i = S^n L S^n Y_i when P_i is not empty."""
-    return _interactions_u(i, phi, origin, shape, pe, params, work, work.u)
-
-
-@njit(cache=True)
-def _interactions_u(i, phi, origin, shape, pe, params, work, u):
-    """:func:`_interactions` with the partners' b(phi_j) read from ``u`` (n_cells, Mx, My)."""
     sx, sy = shape[i, 0], shape[i, 1]
     pad, f = work.pad[i], phi[i]
     for a in range(sx):
@@ -243,7 +237,7 @@ def _interactions_u(i, phi, origin, shape, pe, params, work, u):
         pad[a, sy + 1] = 0.0
     _others_squared(i, phi, origin, shape, work.sum2, work.P2)
     h = params.halo
-    need_y = _gather_y(i, u, pe, sx + 2 * h, sy + 2 * h, work.Y)
+    need_y = _gather_y(i, work.u, pe, sx + 2 * h, sy + 2 * h, work.Y)
     if need_y:
         _smooth_lap_smooth(i, params.n_smooth, sx + 2 * h, sy + 2 * h, work.Y, work.T)
     return need_y
@@ -670,18 +664,16 @@ def _side_max(phi, shape, i, side, rows, absolute):
 
 
 @njit(cache=True, parallel=True)
-def recentre_plan(phi, shape, diag, plan, have_stats):
+def recentre_plan(phi, shape, diag, plan):
     """Fixed boxes: the re-centring shift of every box (MODEL §5 step 5) as a move ``plan``.
 
     Per axis, with ``c`` the phi-weighted centre in box coordinates, the box moves by
     ``s = floor(c - B/2 + 1/2)`` sites: ``plan[i] = (-sx, sx, -sy, sy)`` (sites added on the -x, +x,
-    -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move
-    (already there when ``have_stats``: the Heun corrector leaves them).
+    -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move.
     """
     n = phi.shape[0]
     for i in prange(n):
-        if not have_stats:
-            _box_stats(phi, shape, i, diag)
+        _box_stats(phi, shape, i, diag)
         sx = 0
         sy = 0
         if shape[i, 0] > 0 and diag[i, D_BAD] == 0 and diag[i, D_MASS] > 0.0:
@@ -697,7 +689,7 @@ def recentre_plan(phi, shape, diag, plan, have_stats):
 
 
 @njit(cache=True, parallel=True)
-def adapt_plan(phi, shape, limits, thresholds, diag, plan, have_stats):
+def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     """Adaptive boxes: per side, grow or shrink by ``step`` sites (MODEL §5 step 5), as a move ``plan``.
 
     limits : (min, max_x, max_y, step) int64; thresholds : (grow, shrink) float64.
@@ -709,16 +701,14 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan, have_stats):
     (< 0) on each side. ``diag[i]`` gets the statistics of the box before the move, with D_EDGE the
     largest border value over the sides that do not grow (what the leak check judges).
     A removed cell (box 0 x 0) keeps its 0 x 0 box. Returns the largest new (sx, sy) over the cells
-    (to size the buffer). With ``have_stats`` the statistics are already in ``diag`` (the Heun
-    corrector leaves them) and are not computed again.
+    (to size the buffer).
     """
     n = phi.shape[0]
     smin, step = limits[0], limits[3]
     grow, shrink = thresholds[0], thresholds[1]
     need = np.zeros((n, 2), np.int64)
     for i in prange(n):
-        if not have_stats:
-            _box_stats(phi, shape, i, diag)
+        _box_stats(phi, shape, i, diag)
         if shape[i, 0] == 0:          # a removed cell: its box stays 0 x 0
             for k in range(4):
                 plan[i, k] = 0
