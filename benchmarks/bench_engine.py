@@ -6,7 +6,8 @@ sigma = 1.5 and the solid (sigma = 0.1). For each state and thread count, the en
 tree and the baseline engine (``--baseline REF``: that commit's ``mpfield/`` package, imported as
 ``mpfield_base`` in this same process) advance copies of the same state, alternating block by block
 (base, new, base, new, ...) so that a machine whose speed drifts — these do — hits both alike;
-medians of ``--repeats`` blocks of ``--steps`` steps are reported. celadro's 100-cell runcard
+medians of ``--repeats`` blocks of ``--steps`` steps are reported, the order of the two
+swapped every repeat (ABBA). celadro's 100-cell runcard
 (``../shared/peer/celadro-bench.sh``) is timed in the same run, one thread, between the blocks.
 
 Reported per row: steps/s, cell-box site updates per second (sum over cells of box sites x steps/s:
@@ -94,8 +95,10 @@ def time_pair(engines: dict, state: dict, sigma: float, steps: int, repeats: int
         s.advance(5)                                   # compiled, buffers sized
         sims[name] = s
     times = {name: [] for name in sims}
-    for _ in range(repeats):
-        for name, s in sims.items():
+    names = list(sims)
+    for r in range(repeats):
+        for name in (names if r % 2 == 0 else names[::-1]):      # ABBA: neither always runs first
+            s = sims[name]
             t0 = time.perf_counter()
             s.advance(steps)
             times[name].append(time.perf_counter() - t0)
