@@ -49,6 +49,18 @@ def interaction_edges(origin: np.ndarray, shape: np.ndarray, halo: int, Lx: int,
     return Edges(start, nbr, xp, nxp, yp, nyp)
 
 
+def _edge_overlaps(phi, shape, edges: Edges, halo: int, threshold: float, tables) -> np.ndarray:
+    """n_ij (or its bound below ``threshold``) of every directed edge with j > i, 0 for the others."""
+    n, Mx, My = phi.shape
+    if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
+        tables = np.empty((n, Mx + 1, My + 1))
+    fields.square_tables(phi, shape, tables)
+    out = np.empty(len(edges.nbr))
+    fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
+                                              edges.nyp), halo, threshold, out)
+    return out
+
+
 def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float = 0.0,
                   tables: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Overlaps n_ij of all interacting pairs i < j.
@@ -61,13 +73,7 @@ def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, t
     pairs : (n_pairs, 2) int64, i < j, sorted lexicographically.
     overlap : (n_pairs,) float64, sum_x phi_i phi_j [sites].
     """
-    n, Mx, My = phi.shape
-    if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
-        tables = np.empty((n, Mx + 1, My + 1))
-    fields.square_tables(phi, shape, tables)
-    out = np.empty(len(edges.nbr))
-    fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
-                                              edges.nyp), halo, threshold, out)
+    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables)
     src = edges.src
     keep = edges.nbr > src
     pairs = np.stack([src[keep], edges.nbr[keep]], axis=1).astype(np.int64)
@@ -77,13 +83,7 @@ def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, t
 def neighbour_pairs(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float,
                     tables: np.ndarray | None = None) -> np.ndarray:
     """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
-    n, Mx, My = phi.shape
-    if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
-        tables = np.empty((n, Mx + 1, My + 1))
-    fields.square_tables(phi, shape, tables)
-    out = np.empty(len(edges.nbr))
-    fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
-                                              edges.nyp), halo, threshold, out)
+    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables)
     return pair_kernels.overlap_pairs(edges.start, edges.nbr, out, float(threshold))
 
 

@@ -69,19 +69,11 @@ def _stage_args(cfg):
 def compile_stage_kernels(cfg) -> None:
     """Compile (or load) the right-hand side of cfg's velocity reading, the Heun updates, and the
     energy terms: the largest kernels of a run."""
-    from . import kernels as K
+    from . import energy
     from .kernels import fields
     params, work, phi, origin, shape, pe, w = _stage_args(cfg)
     n = phi.shape[0]
-    out = np.zeros_like(phi)
-    fields.prepare(phi, shape, params, work.u, work.area)
-    fields.scatter_sum(phi, origin, shape, True, work.sum2)
-    if params.velocity == K.VELOCITY_CODES["pressure"]:
-        fields.interaction_terms(phi, origin, shape, pe, params, work.arrays)
-        fields.scatter_sum(work.pm, origin, shape, False, work.press)
-        fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)
-    else:
-        fields.rhs(phi, origin, shape, pe, params, work.arrays, out)
+    out = energy.rhs(phi, origin, shape, pe, params, work, np.zeros_like(phi))
     fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi))
     fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
     fields.energy_terms(phi, origin, shape, pe, params, work.arrays, np.zeros((n, 4)))
