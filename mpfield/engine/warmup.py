@@ -3,10 +3,10 @@
 numba compiles each kernel the first time it is called and keeps the machine code in its cache
 (``cache=True``), so only the first run on a machine (or after an upgrade) pays for it. That first
 compile is serial in one process; :func:`compile_kernels` splits it in two: a child process compiles
-the right-hand side, the Heun updates and the energy terms — the largest kernels — from arrays of the right types
-(:func:`compile_stage_kernels`), while this process compiles the neighbour search, the box moves and
-the rest by building a small tissue of the same kind; each then loads what the other wrote from the
-cache. The kernels' types depend only on the config's switches (velocity reading, field noise, box
+the right-hand side and the Heun updates — the largest kernels — from arrays of the right types
+(:func:`compile_stage_kernels`), while this process compiles the neighbour search, the energy terms,
+the box moves and the rest on a small tissue of the same kind; each then loads what the other wrote
+from the cache. The kernels' types depend only on the config's switches (velocity reading, field noise, box
 mode), never on sizes or values, so a tiny tissue compiles exactly what the real one will run.
 """
 
@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: Seconds of compiling a cold cache takes, measured on an AMD EPYC (2 cores): the README's figure.
-COLD_SECONDS = 60
+#: What compiling a cold cache took for the quickstart on a 2-core AMD EPYC (2026-12-20: 46 s to the end
+#: of the run, against 62 s compiling in one process); slower CPUs take proportionally longer.
+COLD_SECONDS = 45
 
 
 def kernels_cached() -> bool:
@@ -67,8 +68,8 @@ def _stage_args(cfg):
 
 
 def compile_stage_kernels(cfg) -> None:
-    """Compile (or load) the right-hand side of cfg's velocity reading, the Heun updates, and the
-    energy terms: the largest kernels of a run."""
+    """Compile (or load) the right-hand side of cfg's velocity reading and the Heun updates: the
+    largest kernels of a run (about half its compile time)."""
     from . import energy
     from .kernels import fields
     params, work, phi, origin, shape, pe, w = _stage_args(cfg)
@@ -76,7 +77,6 @@ def compile_stage_kernels(cfg) -> None:
     out = energy.rhs(phi, origin, shape, pe, params, work, np.zeros_like(phi))
     fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi))
     fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
-    fields.energy_terms(phi, origin, shape, pe, params, work.arrays, np.zeros((n, 4)))
 
 
 def compile_rest(cfg) -> None:
@@ -93,6 +93,23 @@ def compile_rest(cfg) -> None:
     sim.centres()
 
 
+def _compile_parent_share(cfg) -> None:
+    """The other half: the neighbour search, the energy terms, the box moves and the health checks,
+    on a 2 x 2 tissue, without taking a step (a step needs the child's kernels)."""
+    from ..errors import SimulationError
+    from .simulation import Simulation
+    sim = Simulation(tiny_config(cfg))
+    sim.free_energy()
+    sim.centres()
+    st, state = sim._stepper, sim._state
+    st.fit(state.phi.shape[1], state.phi.shape[2])
+    st.move_boxes(state)
+    try:
+        st.check_health(state, st.diag)
+    except SimulationError:
+        pass
+
+
 def compile_kernels(cfg, log=None) -> float:
     """Compile every kernel cfg's runs call, in two processes; returns the seconds it took.
 
@@ -103,7 +120,7 @@ def compile_kernels(cfg, log=None) -> float:
     if kernels_cached():
         return 0.0
     if log is not None:
-        log(f"compiling kernels for this machine (first run only, about {COLD_SECONDS} s)")
+        log(f"compiling kernels for this machine (first run only: about {COLD_SECONDS} s on a 2-core AMD EPYC)")
     child = None
     try:
         child = subprocess.Popen([sys.executable, "-m", "mpfield.engine.warmup"], stdin=subprocess.PIPE,
@@ -114,8 +131,7 @@ def compile_kernels(cfg, log=None) -> float:
     except OSError:
         child = None
     try:
-        from .simulation import Simulation
-        Simulation(tiny_config(cfg))             # neighbour search: compiled here while the child works
+        _compile_parent_share(cfg)               # while the child compiles the right-hand side
         if child is not None:
             child.wait(timeout=900)
     except subprocess.TimeoutExpired:
