@@ -128,7 +128,10 @@ def compile_kernels(cfg, log=None) -> float:
                                  cwd=str(Path(__file__).resolve().parents[2]))
         child.stdin.write(tiny_config(cfg).to_toml().encode())
         child.stdin.close()
-    except OSError:
+    except OSError:                               # no child, or one that died at once
+        if child is not None:
+            child.kill()
+            child.wait()
         child = None
     try:
         _compile_parent_share(cfg)               # while the child compiles the right-hand side

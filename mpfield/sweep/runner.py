@@ -91,9 +91,12 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
         segment = _Segment(on_progress)
         try:
             runner.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
-                       handle_signals=handle_signals, on_progress=segment)
+                       handle_signals=handle_signals, on_progress=segment, threads=threads)
         finally:
-            segment.append_to(rdir / TIMING)
+            try:
+                segment.append_to(rdir / TIMING)
+            except OSError as e:          # (a full disk): the run's own outcome matters more
+                logger.warning("%s: could not append to %s: %s", row.id, TIMING, e)
     except runner.RunInterrupted as e:
         return Outcome(row.id, INTERRUPTED, str(e))
     except SimulationError as e:
@@ -114,10 +117,13 @@ class _Segment:
     def __init__(self, on_progress=None):
         self.on_progress, self.first, self.last = on_progress, None, None
         self.started = _utc_now()
+        self.threads = None              # numba threads of the loop, read while it runs
 
     def __call__(self, p) -> None:
         if self.first is None:
+            import numba
             self.first = p
+            self.threads = numba.get_num_threads()
         self.last = p
         if self.on_progress is not None:
             self.on_progress(p)
@@ -130,7 +136,8 @@ class _Segment:
         from ..runner import cpu_model
         p = self.last
         line = {"started": self.started, "ended": _utc_now(), "start_step": int(p.start_step),
-                "end_step": int(p.step), "wall_seconds": round(float(p.wall), 3), "threads": numba.get_num_threads(),
+                "end_step": int(p.step), "wall_seconds": round(float(p.wall), 3),
+                "threads": self.threads if self.threads is not None else numba.get_num_threads(),
                 "cpu_model": cpu_model(), "host": os.uname().nodename}
         with open(path, "a") as fh:
             fh.write(json.dumps(line) + "\n")
