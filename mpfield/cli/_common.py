@@ -39,10 +39,13 @@ def cli_errors(fn):
             fail(e, e.exit_code)
         except WriteError as e:
             fail(e, 1)
-        except KeyboardInterrupt as e:        # SIGINT / SIGTERM before a run could checkpoint
+        except KeyboardInterrupt as e:        # SIGINT / SIGTERM before a run could checkpoint, or in another command
             import signal
+            from ..signals import StopRequested
             signum = getattr(e, "signum", signal.SIGINT)
-            fail(f"interrupted by {signal.Signals(signum).name} while starting; nothing was written", 128 + signum)
+            if isinstance(e, StopRequested):  # raised by raising_stop_signals while a run starts
+                fail(f"interrupted by {signal.Signals(signum).name} while starting; nothing was written", 128 + signum)
+            fail(f"interrupted by {signal.Signals(signum).name}", 128 + signum)
     return wrapper
 
 
