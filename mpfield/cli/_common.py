@@ -90,9 +90,20 @@ def output_path(cfg: Config, config_path: Path, out: Path | None) -> Path:
     if cfg.output.path:
         p = Path(cfg.output.path).expanduser()
         return p if p.is_absolute() else config_path.parent / p
-    if config_path.resolve().is_relative_to(SHIPPED_CONFIGS):
+    if _in_a_clone_configs(config_path):
         return Path(config_path.stem + ".h5")
     return config_path.parent / (config_path.stem + ".h5")
+
+
+def _in_a_clone_configs(config_path: Path) -> bool:
+    """A config in the ``configs/`` folder of an mpfield source tree: this package's own clone, or
+    any folder ``configs`` beside a ``pyproject.toml`` and an ``mpfield/`` package (the README's
+    ``pip install .`` runs the installed copy, whose own path says nothing about the clone)."""
+    p = Path(config_path).resolve()
+    if p.is_relative_to(SHIPPED_CONFIGS):
+        return True
+    return any(d.name == "configs" and (d.parent / "pyproject.toml").is_file()
+               and (d.parent / "mpfield" / "__init__.py").is_file() for d in p.parents)
 
 
 class _StderrHandler(logging.Handler):

@@ -201,3 +201,22 @@ def test_model_doc_is_self_contained():
         assert f"\n## {n}. " in text and f"(MODEL §{n})" in text, n
     for needle in ("Hexatic order", "Hexagonal lattice", "x-major", "5-point Laplacian", "white in time"):
         assert needle in text, needle
+
+
+def test_a_config_of_any_clone_writes_into_the_current_directory(tmp_path, monkeypatch):
+    """After `pip install .` the package runs from site-packages, so the clone is recognised by its
+    layout (configs/ beside pyproject.toml and mpfield/), not by the package's own path; a config
+    elsewhere still writes beside itself."""
+    clone = tmp_path / "clone"
+    (clone / "configs").mkdir(parents=True)
+    (clone / "mpfield").mkdir()
+    (clone / "mpfield" / "__init__.py").write_text("")
+    (clone / "pyproject.toml").write_text("[project]\nname = 'mpfield'\n")
+    cfg_path = clone / "configs" / "quickstart.toml"
+    cfg_path.write_text((SHIPPED_CONFIGS / "quickstart.toml").read_text())
+    cfg = Config.from_toml(cfg_path)
+    assert output_path(cfg, cfg_path, None) == Path("quickstart.h5")
+    other = tmp_path / "mine" / "q.toml"
+    other.parent.mkdir()
+    other.write_text(cfg_path.read_text())
+    assert output_path(cfg, other, None) == other.parent / "q.h5"
