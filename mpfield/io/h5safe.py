@@ -11,6 +11,7 @@ records (a file cut short by a full disk or a killed copy is smaller), then open
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import logging
@@ -200,3 +201,20 @@ def discard(f: h5py.File) -> None:
         f.close()
     except Exception as e:
         logger.debug("closing a file after a write failure: %s", " ".join(str(e).split())[:200])
+
+
+@contextlib.contextmanager
+def writing(path, mode: str = "w", **kwargs):
+    """``h5py.File(path, mode, **kwargs)`` as a context that, when its body fails with a write
+    failure (:func:`is_write_failure`: a full disk, a file-size limit), closes the file with
+    :func:`discard` instead of a normal close (which could crash); other errors close it normally."""
+    f = h5py.File(path, mode, **kwargs)
+    try:
+        yield f
+    except BaseException as e:
+        if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
+            discard(f)
+        else:
+            f.close()
+        raise
+    f.close()

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import SchemaError
 from . import schema as S
 from .compose import CellTable, cell_rows, neighbour_counts
-from .h5safe import discard, open_read
+from .h5safe import discard, is_write_failure, open_read, writing
 from .lock import holder as lock_holder
 
 logger = logging.getLogger(__name__)
@@ -166,8 +166,11 @@ class TrajectoryWriter:
             f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
             f.swmr_mode = True
             f.flush()
-        except BaseException:
-            f.close()
+        except BaseException as e:
+            if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
+                discard(f)                  # a normal close after a failed write could crash
+            else:
+                f.close()
             raise
         return cls(f, groups, _empty_counts(groups))
 
@@ -191,8 +194,15 @@ class TrajectoryWriter:
             raise
         os.replace(tmp, path)
         f = h5py.File(path, "a", libver="latest")
-        f.swmr_mode = True
-        f.flush()
+        try:
+            f.swmr_mode = True
+            f.flush()
+        except BaseException as e:
+            if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
+                discard(f)                  # a normal close after a failed write could crash
+            else:
+                f.close()
+            raise
         groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in f else (S.MAIN,)
         counts = dict(counts)
         for c in S.EVENT_COUNTERS:            # a checkpoint of schema 1 or 2: no extrusion yet
@@ -213,7 +223,7 @@ class TrajectoryWriter:
             if missing:
                 raise SchemaError(f"{path}: the checkpoint has no counts for {', '.join(missing)}; "
                                   "the output does not belong to this checkpoint")
-            with h5py.File(tmp, "w", libver="latest") as new:
+            with writing(tmp, "w", libver="latest") as new:     # discarded, not closed, after a full disk
                 cls._layout(new, groups, n_cells, chunk_side, attrs)
                 for g in groups:
                     shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, "fields/phi")

@@ -63,6 +63,36 @@ def test_file_size_limit_ends_in_one_line_exit_1_and_resume_is_bitwise(tmp_path)
     assert_same_datasets(out, ref)
 
 
+def _limit_file_size_small():
+    resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))   # below the file at frame 0 (~254 kB)
+
+
+@pytest.mark.xfail(strict=True, reason="known: HDF5 still crashes (SIGSEGV) tearing down the rebuild copy "
+                   "after a failed write; the trajectory and checkpoint are untouched (docs/reliability.md)")
+def test_resume_into_a_full_disk_answers_in_one_line_and_keeps_the_file(tmp_path):
+    """--resume into a full disk (the rebuild of the trajectory, or its reopening, hits the size
+    limit): the files are discarded, not closed normally (which crashed with a segmentation fault,
+    exit -11), the run stops in one line with exit 1, no temporary copy is left, and once the space
+    is back the run resumes and completes."""
+    cfg_path = write_toml(tmp_path / "c.toml", tiny(**LONG))
+    out = tmp_path / "run.h5"
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    r = subprocess.run(mpfield_cmd("run", cfg_path, "-o", out, "--quiet"), capture_output=True, text=True,
+                       preexec_fn=_limit_file_size, timeout=300, env=env)
+    assert r.returncode == 1, r.stderr
+    ck_path = C.checkpoint_path(out)
+    before = out.read_bytes(), ck_path.read_bytes()
+    r = subprocess.run(mpfield_cmd("run", cfg_path, "-o", out, "--resume", "--quiet"), capture_output=True,
+                       text=True, preexec_fn=_limit_file_size_small, timeout=300, env=env)
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    line = one_error_line(r.stderr)
+    assert "File too large" in line, line
+    assert ck_path.read_bytes() == before[1]
+    assert not out.with_name(out.name + ".resume.tmp").exists() and not lock_path(out).exists()
+    r = invoke("run", cfg_path, "-o", out, "--resume", "--quiet")
+    assert r.exit_code == 0, r.stderr
+
+
 @pytest.fixture
 def restore_handlers():
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
