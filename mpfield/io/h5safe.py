@@ -212,9 +212,15 @@ def writing(path, mode: str = "w", **kwargs):
     try:
         yield f
     except BaseException as e:
-        if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
-            discard(f)
-        else:
-            f.close()
+        close_after_error(f, e)
         raise
     f.close()
+
+
+def close_after_error(f: h5py.File, e: BaseException) -> None:
+    """Close ``f`` after ``e``: with :func:`discard` when ``e`` is a write failure (a normal close
+    could crash then), normally otherwise."""
+    if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
+        discard(f)
+    else:
+        f.close()

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import SchemaError
 from . import schema as S
 from .compose import CellTable, cell_rows, neighbour_counts
-from .h5safe import discard, is_write_failure, open_read, writing
+from .h5safe import close_after_error, discard, open_read, writing
 from .lock import holder as lock_holder
 
 logger = logging.getLogger(__name__)
@@ -167,10 +167,7 @@ class TrajectoryWriter:
             f.swmr_mode = True
             f.flush()
         except BaseException as e:
-            if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
-                discard(f)                  # a normal close after a failed write could crash
-            else:
-                f.close()
+            close_after_error(f, e)         # discarded after a failed write: a normal close could crash
             raise
         return cls(f, groups, _empty_counts(groups))
 
@@ -198,10 +195,7 @@ class TrajectoryWriter:
             f.swmr_mode = True
             f.flush()
         except BaseException as e:
-            if isinstance(e, (OSError, RuntimeError)) and is_write_failure(e):
-                discard(f)                  # a normal close after a failed write could crash
-            else:
-                f.close()
+            close_after_error(f, e)         # discarded after a failed write: a normal close could crash
             raise
         groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in f else (S.MAIN,)
         counts = dict(counts)
