@@ -79,20 +79,6 @@ def compile_stage_kernels(cfg) -> None:
     fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
 
 
-def compile_rest(cfg) -> None:
-    """Compile (or load) everything else a run calls, on a tiny tissue of cfg's kind (its steps
-    load the stage kernels from the cache when the child has written them, else compile them)."""
-    from ..errors import SimulationError
-    from .simulation import Simulation
-    sim = Simulation(tiny_config(cfg))
-    try:
-        sim.advance(1)
-    except SimulationError:
-        pass
-    sim.free_energy()
-    sim.centres()
-
-
 def _compile_parent_share(cfg) -> None:
     """The other half: the neighbour search, the energy terms, the box moves and the health checks,
     on a 2 x 2 tissue, without taking a step (a step needs the child's kernels)."""
@@ -111,7 +97,8 @@ def _compile_parent_share(cfg) -> None:
 
 
 def compile_kernels(cfg, log=None) -> float:
-    """Compile every kernel cfg's runs call, in two processes; returns the seconds it took.
+    """Compile cfg's kernels in two processes; returns the seconds it took. What is left (the step's
+    own small kernels) the run's warm-up step compiles, loading these from the cache.
 
     ``log(message)`` is called first when the cache is cold (nothing is compiled, and nothing said,
     when it is warm). The child is ``python -m mpfield.engine.warmup`` on cfg's TOML text; if it
@@ -143,7 +130,6 @@ def compile_kernels(cfg, log=None) -> float:
         if child is not None:
             child.kill()
         raise
-    compile_rest(cfg)
     return time.perf_counter() - t0
 
 
