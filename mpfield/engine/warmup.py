@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: What compiling a cold cache took for the quickstart on a 2-core AMD EPYC (2026-12-20: 46 s to the end
-#: of the run, against 62 s compiling in one process); slower CPUs take proportionally longer.
-COLD_SECONDS = 45
+#: What compiling a cold cache took for the quickstart on a 2-core AMD EPYC (2026-12-20: 42 s to the end
+#: of the run from a fresh virtual environment, against 62 s compiling in one process); slower CPUs take
+#: proportionally longer.
+COLD_SECONDS = 40
 
 
 def kernels_cached() -> bool:
@@ -68,24 +69,25 @@ def _stage_args(cfg):
 
 
 def compile_stage_kernels(cfg) -> None:
-    """Compile (or load) the right-hand side of cfg's velocity reading and the Heun updates: the
-    largest kernels of a run (about half its compile time)."""
+    """Compile (or load) the right-hand side of cfg's velocity reading, the energy terms (they share
+    its helpers) and the Heun updates: about half a run's compile time."""
     from . import energy
     from .kernels import fields
     params, work, phi, origin, shape, pe, w = _stage_args(cfg)
     n = phi.shape[0]
     out = energy.rhs(phi, origin, shape, pe, params, work, np.zeros_like(phi))
+    energy.free_energy(phi, origin, shape, pe, params, work)   # shares rhs's helpers
     fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi))
     fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
 
 
 def _compile_parent_share(cfg) -> None:
-    """The other half: the neighbour search, the energy terms, the box moves and the health checks,
-    on a 2 x 2 tissue, without taking a step (a step needs the child's kernels)."""
+    """The other half: the neighbour search, the box moves and the health checks, on a 2 x 2 tissue,
+    without taking a step (a step needs the child's kernels) and without the energy terms (the
+    child's too: the run loads them from the cache, or compiles them if the child failed)."""
     from ..errors import SimulationError
     from .simulation import Simulation
     sim = Simulation(tiny_config(cfg))
-    sim.free_energy()
     sim.centres()
     st, state = sim._stepper, sim._state
     st.fit(state.phi.shape[1], state.phi.shape[2])

@@ -142,9 +142,15 @@ def interaction_edges(origin, shape, h, Lx, Ly):
                         nc += 1
         for k in range(nc):
             flag[cand[k]] = False
-        cs = np.sort(cand[:nc])
+        for k in range(1, nc):      # insertion sort: a handful of candidates (np.sort: 4 s more compile)
+            j = cand[k]
+            m = k
+            while m > 0 and cand[m - 1] > j:
+                cand[m] = cand[m - 1]
+                m -= 1
+            cand[m] = j
         for k in range(nc):
-            j = cs[k]
+            j = cand[k]
             mx = axis_pieces(origin[i, 0] - h, shape[i, 0] + 2 * h, origin[j, 0], shape[j, 0], Lx, tmpx)
             if mx == 0:
                 continue

@@ -6,7 +6,9 @@ stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n
 extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box index ``a - h``.
 Every loop over cells is a ``prange``; each iteration writes only its own cell's slices and sums
 over its own window in a fixed serial order, so results depend neither on the number of threads
-nor on the size of the buffer.
+nor on the size of the buffer. The loop index is cast to int64 (``i = np.int64(ii)``) before any
+use: numba types a prange body with an int64 index and then again, after the parfor pass, with a
+uint64 one, so every helper called with the bare index was compiled twice.
 """
 
 import math
@@ -95,7 +97,8 @@ def prepare(phi, shape, params, u, area):
     n = phi.shape[0]
     form = params.form
     c = params.cap
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         s = 0.0
         f, ui = phi[i], u[i]
         for a in range(shape[i, 0]):
@@ -291,7 +294,8 @@ def rhs(phi, origin, shape, pe, params, work, out):
     inv_xi = 1.0 / params.xi
     cell_mode = params.velocity == 1
     pad, mu, vel = work.pad, work.mu, work.vel
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         sx, sy = shape[i, 0], shape[i, 1]
         need_y = _interactions(i, phi, origin, shape, pe, params, work)
         _mu_cell(i, shape, params, work, need_y)
@@ -334,7 +338,8 @@ def interaction_terms(phi, origin, shape, pe, params, work):
     form = params.form
     c = params.cap
     h = params.halo
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         need_y = _interactions(i, phi, origin, shape, pe, params, work)
         _mu_cell(i, shape, params, work, need_y)
         sx, sy = shape[i, 0], shape[i, 1]
@@ -397,7 +402,8 @@ def pressure_rhs(phi, origin, shape, params, work, out):
     J0v = params.J0
     inv_xi = 1.0 / params.xi
     P, vel = work.press, work.vel
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         pd, m_i, o_i = work.pad[i], work.mu[i], out[i]
         wx, wy = _pressure_velocity(i, origin, shape, P, pd)
         vx = wx * inv_xi
@@ -410,16 +416,17 @@ def pressure_rhs(phi, origin, shape, params, work, out):
                 o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def chemical_potential(phi, origin, shape, pe, params, work):
     """mu_i = dF/dphi_i on every box (MODEL §3) into ``work.mu``; arguments as in :func:`rhs`."""
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in range(n):
+        i = np.int64(ii)
         need_y = _interactions(i, phi, origin, shape, pe, params, work)
         _mu_cell(i, shape, params, work, need_y)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def energy_terms(phi, origin, shape, pe, params, work, out):
     """Per-cell free-energy terms (MODEL §2) into out (n_cells, 4): ch, area, rep, adh.
 
@@ -432,7 +439,8 @@ def energy_terms(phi, origin, shape, pe, params, work, out):
     lam = params.lam
     a0 = params.area0
     h = params.halo
-    for i in prange(n):
+    for ii in range(n):
+        i = np.int64(ii)
         sx, sy = shape[i, 0], shape[i, 1]
         if sx == 0:                  # a removed cell: no field, no term (not even mu (1 - 0)^2)
             for k in range(4):
@@ -476,7 +484,8 @@ def square_tables(phi, shape, out):
     out : (n_cells, Mx + 1, My + 1) float64 (written on [0, sx] x [0, sy]).
     """
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         sx, sy = shape[i, 0], shape[i, 1]
         for b in range(sy + 1):
             out[i, 0, b] = 0.0
@@ -513,7 +522,8 @@ def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
     """
     start, nbr, xp, nxp, yp, nyp = edges
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         sx, sy = shape[i, 0], shape[i, 1]
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
@@ -552,7 +562,8 @@ def heun_predict(phi, shape, k1, w, dt, out):
     """out = phi + dt k1 + w on every window (w may be an empty array: no noise)."""
     n = phi.shape[0]
     noise = w.shape[0] == n
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         f, k, o = phi[i], k1[i], out[i]
         for a in range(shape[i, 0]):
             for b in range(shape[i, 1]):
@@ -568,7 +579,8 @@ def heun_correct(phi, shape, k1, k2, w, dt):
     n = phi.shape[0]
     noise = w.shape[0] == n
     half = 0.5 * dt
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         f, ka, kb = phi[i], k1[i], k2[i]
         for a in range(shape[i, 0]):
             for b in range(shape[i, 1]):
@@ -585,7 +597,8 @@ def interface_noise(phi, shape, zeta, offset, amp, out):
     zeta : (sum of window sizes,) float64, cell i's window in x-major order at ``offset[i]``.
     """
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         sy = shape[i, 1]
         o = offset[i]
         for a in range(shape[i, 0]):
@@ -672,7 +685,8 @@ def recentre_plan(phi, shape, diag, plan):
     -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move.
     """
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         _box_stats(phi, shape, i, diag)
         sx = 0
         sy = 0
@@ -707,7 +721,8 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     smin, step = limits[0], limits[3]
     grow, shrink = thresholds[0], thresholds[1]
     need = np.zeros((n, 2), np.int64)
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         _box_stats(phi, shape, i, diag)
         if shape[i, 0] == 0:          # a removed cell: its box stays 0 x 0
             for k in range(4):
@@ -832,7 +847,8 @@ def apply_plan(phi, origin, shape, plan, diag):
     """
     n = phi.shape[0]
     moved = np.zeros(n, np.int64)
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         dxl, dxh, dyl, dyh = plan[i, 0], plan[i, 1], plan[i, 2], plan[i, 3]
         if dxl == 0 and dxh == 0 and dyl == 0 and dyh == 0:
             continue
@@ -862,7 +878,8 @@ def apply_plan(phi, origin, shape, plan, diag):
 def box_moments(phi, shape, out):
     """Per cell, over its window: out[i] = (sum phi, sum a phi, sum b phi, sum phi^2), in a fixed order."""
     n = phi.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = np.int64(ii)
         m0 = 0.0
         mx = 0.0
         my = 0.0
