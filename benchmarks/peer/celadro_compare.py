@@ -5,7 +5,7 @@ image), the areas A_i = sum phi_i^2, the pair overlaps n_ij = sum phi_i phi_j an
 A script, not a test: it needs celadro's build (``../shared/peer/celadro-bench.sh`` builds it into
 ``~/.cache/celadro/build/celadro``, the default binary here).
 
-    python benchmarks/celadro_compare.py [CELADRO_BIN] [--json PATH] [--setups NAME ...] [--keep DIR]
+    python benchmarks/peer/celadro_compare.py [CELADRO_BIN] [--json PATH] [--setups NAME ...] [--keep DIR]
 
 (one thread: NUMBA_NUM_THREADS defaults to 1 here, celadro runs without -t; about 30 s on an AMD EPYC).
 
@@ -79,7 +79,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_step import cpu_model  # noqa: E402
@@ -554,7 +554,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("celadro", nargs="?", default=str(DEFAULT_BIN),
                     help=f"celadro binary (default {DEFAULT_BIN}; build it with ../shared/peer/celadro-bench.sh)")
-    ap.add_argument("--json", default=None, help="write the numbers here (default benchmarks/celadro_compare-<date>.json)")
+    ap.add_argument("--json", default=None, help="write the numbers here (default benchmarks/peer/celadro_compare-<date>.json)")
     ap.add_argument("--setups", nargs="*", default=None, help=f"subset of {[s['name'] for s in SETUPS]}")
     ap.add_argument("--keep", default=None, help="keep celadro's runcards and frames in this directory")
     args = ap.parse_args(argv)
@@ -587,7 +587,7 @@ def main(argv=None) -> int:
            "model": MODEL, "R": R, "substeps": SUBSTEPS, "relax_time": RELAX, "start": START, "end": END,
            "every": EVERY, "seconds": time.perf_counter() - t0,
            "results": [{k: v for k, v in r.items()} for r in results]}
-    path = Path(args.json) if args.json else ROOT / "benchmarks" / f"celadro_compare-{date}.json"
+    path = Path(args.json) if args.json else ROOT / "benchmarks" / "peer" / f"celadro_compare-{date}.json"
     path.write_text(json.dumps(_jsonable(doc), indent=1) + "\n")
     print(f"\nwrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path} "
           f"({doc['seconds']:.0f} s, {doc['cpu']})")

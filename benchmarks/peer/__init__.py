@@ -1,0 +1,1 @@
+"""Physics comparisons with the peer code celadro (not speed benchmarks: those are in benchmarks/)."""
