@@ -211,29 +211,11 @@ def _rebox(phi, origin, shape, cfg: Config, key: str):
     nearest the source's, so unwrapped positions continue. ConfigError when a box cuts off phi
     above box.leak."""
     from .engine import boxes
-    d, bx = cfg.domain, cfg.box
+    d = cfg.domain
     full = boxes.to_lattice(phi, origin, d.Lx, d.Ly, shape)
     gone = np.all(shape == 0, axis=1)                 # removed cells stay removed: 0 x 0 at their origin
-    centres = boxes.box_centres(phi, origin, shape)
-    centres[gone] = origin[gone]
-    if bx.auto:
-        new_origin, new_shape = boxes.fit_boxes(full, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
-    else:
-        new_shape = boxes.uniform_shape(cfg.n_cells, bx.size)
-        new_origin = boxes.origin_for_centre(centres, bx.size)
-    new_origin[gone], new_shape[gone] = origin[gone], 0
-    cut = boxes.border_mass_outside(full, new_origin, new_shape)
-    if np.any(cut > bx.leak):
-        i = int(np.argmax(cut))
-        src = f"{shape[i, 0]} x {shape[i, 1]}"
-        new = f"{new_shape[i, 0]} x {new_shape[i, 1]}"
-        lim = f"{cfg.box_limits[0]} x {cfg.box_limits[1]}"
-        fix = ("use a larger box.size or box.size = 'auto'" if not bx.auto else
-               f"raise box.max (boxes reach at most {lim})" if bx.max is not None else
-               f"the domain allows boxes of at most {lim}")
-        raise ConfigError(f"{key} is invalid: cell {i}'s {new} box cuts off phi = {cut[i]:.3g} > box.leak = "
-                          f"{bx.leak:g} of its field (a {src} box in the source); {fix}")
-    return boxes.from_lattice(full, new_origin, new_shape), new_origin, new_shape
+    return boxes.rebox(full, boxes.box_centres(phi, origin, shape), origin, gone, cfg.box, cfg.box_limits,
+                       key=key, source_shape=shape)
 
 
 def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:

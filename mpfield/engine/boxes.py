@@ -1,4 +1,5 @@
-"""Cell boxes on the periodic lattice (MODEL §1): origins, sizes, centres, full-lattice <-> box maps.
+"""Cell boxes on the periodic lattice (MODEL §1): origins, sizes, centres, full-lattice <-> box maps,
+and the rule that fits boxes to full-lattice fields (:func:`rebox`).
 
 Cell i's field lives on a box of ``shape[i] = (sx, sy)`` sites at the unwrapped integer origin
 ``o_i``; box site ``(a, b)`` is global site ``((o_x + a) mod Lx, (o_y + b) mod Ly)``. The boxes of
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ConfigError
 from .kernels import fields
 
 
@@ -141,3 +143,57 @@ def fit_boxes(field: np.ndarray, centres: np.ndarray, level: float, smin: int, s
             shape[i, axis] = side
             origin[i, axis] = lo - 1 - (side - need) // 2
     return origin, shape
+
+
+def rebox(field: np.ndarray, centres: np.ndarray, origin: np.ndarray, removed: np.ndarray, box, limits,
+          nearest_image: bool = False, key: str | None = None,
+          source_shape: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Full-lattice fields cut into boxes for the box mode of ``box`` (the config's ``[box]``) around
+    ``centres``: fixed ``box.size`` boxes centred on each cell (:func:`origin_for_centre`), or the
+    adaptive boxes of :func:`fit_boxes` (level ``box.shrink``, grid ``box.min + k box.step``, at most
+    ``limits``, the config's ``box_limits``). Values move unchanged, nothing is interpolated.
+
+    field : (n_cells, Lx, Ly) float64; centres : (n_cells, 2) [sites]; origin : (n_cells, 2) int64,
+    the previous origins; removed : (n_cells,) bool. A removed cell keeps its origin and a 0 x 0 box
+    (its centre is not used). ``nearest_image``: each new origin is moved by whole periods to the
+    image nearest the previous one.
+
+    Raises, when a box would cut off |phi| above ``box.leak``: with ``key`` (the config key the
+    fields come from) a ConfigError naming it, the cell, its new box and its ``source_shape`` box;
+    without, a ValueError of ``Simulation.set_fields``.
+
+    Returns phi (n_cells, Mx, My) float64 (the zero-padded box buffer), origin and shape
+    (n_cells, 2) int64.
+    """
+    n, Lx, Ly = field.shape
+    centres = np.where(removed[:, None], origin, centres)
+    if box.auto:
+        new_origin, new_shape = fit_boxes(field, centres, box.shrink, box.min, box.step, limits)
+    else:
+        new_shape = uniform_shape(n, box.size)
+        new_origin = origin_for_centre(centres, box.size)
+    if nearest_image:
+        L = np.array([Lx, Ly])
+        new_origin = new_origin + L * np.round((origin - new_origin) / L).astype(np.int64)
+    new_origin[removed], new_shape[removed] = origin[removed], 0
+    cut = border_mass_outside(field, new_origin, new_shape)
+    if np.any(cut > box.leak):
+        raise _leak_error(int(np.argmax(cut)), cut, new_shape, box, limits, key, source_shape)
+    return from_lattice(field, new_origin, new_shape), new_origin, new_shape
+
+
+def _leak_error(i, cut, shape, box, limits, key, source_shape) -> ValueError:
+    """The error of :func:`rebox` for cell i, whose box cuts off |phi| = cut[i] > box.leak."""
+    if key is None:
+        return ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {shape[i, 0]} x "
+                          f"{shape[i, 1]} box (more than box.leak = {box.leak:g}); "
+                          + (("raise box.max" if box.max is not None else "the domain allows no larger box")
+                             if box.auto else "use a larger box.size or box.size = 'auto'"))
+    src = f"{source_shape[i, 0]} x {source_shape[i, 1]}"
+    new = f"{shape[i, 0]} x {shape[i, 1]}"
+    lim = f"{limits[0]} x {limits[1]}"
+    fix = ("use a larger box.size or box.size = 'auto'" if not box.auto else
+           f"raise box.max (boxes reach at most {lim})" if box.max is not None else
+           f"the domain allows boxes of at most {lim}")
+    return ConfigError(f"{key} is invalid: cell {i}'s {new} box cuts off phi = {cut[i]:.3g} > box.leak = "
+                       f"{box.leak:g} of its field (a {src} box in the source); {fix}")

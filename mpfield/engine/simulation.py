@@ -206,10 +206,11 @@ class Simulation:
 
         Fixed boxes are centred on each cell's circular-mean centre; adaptive boxes ("auto") are
         the smallest on the size grid that hold every site with |phi| > box.shrink plus one
-        (:func:`mpfield.engine.boxes.fit_boxes`). Each new origin is the periodic image nearest the
-        old one, so centres stay continuous. The neighbour set is recomputed from the new fields
-        (pairs kept keep their omega, new pairs start at the mean). Removed cells stay removed (their
-        fields must be 0). Raises ValueError if a box would cut off phi above ``box.leak``.
+        (:func:`mpfield.engine.boxes.rebox`, the rule ``[init] from`` uses too). Each new origin is
+        the periodic image nearest the old one, so centres stay continuous. The neighbour set is
+        recomputed from the new fields (pairs kept keep their omega, new pairs start at the mean).
+        Removed cells stay removed (their fields must be 0). Raises ValueError if a box would cut off
+        phi above ``box.leak``.
         """
         cfg = self.config
         d, bx, n = cfg.domain, cfg.box, cfg.n_cells
@@ -221,23 +222,9 @@ class Simulation:
         gone = ~self._state.alive
         if np.any(phi[gone]):
             raise ValueError(f"set_fields: cells {np.flatnonzero(gone).tolist()} were removed; their fields must be 0")
-        centres = boxes.circular_centres(phi)
-        if bx.auto:
-            origin, shape = boxes.fit_boxes(phi, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
-        else:
-            shape = boxes.uniform_shape(n, bx.size)
-            origin = boxes.origin_for_centre(centres, bx.size)
-        L = np.array([d.Lx, d.Ly])
-        origin = origin + L * np.round((self._state.origin - origin) / L).astype(np.int64)
-        origin[gone], shape[gone] = self._state.origin[gone], 0          # removed cells stay removed
-        cut = boxes.border_mass_outside(phi, origin, shape)
-        if np.any(cut > bx.leak):
-            i = int(np.argmax(cut))
-            raise ValueError(f"set_fields: cell {i} has |phi| = {cut[i]:.3g} outside its {shape[i, 0]} x "
-                             f"{shape[i, 1]} box (more than box.leak = {bx.leak:g}); "
-                             + (("raise box.max" if bx.max is not None else "the domain allows no larger box")
-                                if bx.auto else "use a larger box.size or box.size = 'auto'"))
-        self._state.phi = np.ascontiguousarray(boxes.from_lattice(phi, origin, shape))
+        phi_b, origin, shape = boxes.rebox(phi, boxes.circular_centres(phi), self._state.origin, gone, bx,
+                                           cfg.box_limits, nearest_image=True)
+        self._state.phi = np.ascontiguousarray(phi_b)
         self._state.origin = origin
         self._state.shape = shape
         self._reset_pairs()
