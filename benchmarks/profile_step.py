@@ -28,10 +28,10 @@ def _targets(pkg: str = "mpfield"):
     """(module, attribute, label) of every call worth timing in a step of package ``pkg``'s engine."""
     import importlib
     mods = {}
-    for name, mod in (("fields", "engine.kernels.fields"), ("heun", "engine.kernels.heun"),
-                      ("pairs", "engine.kernels.pairs"), ("energy", "engine.energy"),
-                      ("neighbours", "engine.neighbours"), ("adhesion", "engine.adhesion"),
-                      ("integrator", "engine.integrator")):
+    for name, mod in (("fields", "engine.kernels.fields"), ("boxmoves", "engine.kernels.boxmoves"),
+                      ("heun", "engine.kernels.heun"), ("pairs", "engine.kernels.pairs"),
+                      ("energy", "engine.energy"), ("neighbours", "engine.neighbours"),
+                      ("adhesion", "engine.adhesion"), ("integrator", "engine.integrator")):
         try:
             mods[name] = importlib.import_module(f"{pkg}.{mod}")
         except ImportError:                  # engines before the fused stages

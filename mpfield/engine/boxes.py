@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
-from .kernels import fields
+from .kernels import boxmoves
 
 
 def origin_for_centre(centre, size) -> np.ndarray:
@@ -31,7 +31,7 @@ def uniform_shape(n_cells: int, side: int) -> np.ndarray:
 def moments(phi: np.ndarray, shape: np.ndarray) -> np.ndarray:
     """(n_cells, 4): sum phi, sum a phi, sum b phi, sum phi^2 over each window (fixed order)."""
     out = np.empty((phi.shape[0], 4))
-    fields.box_moments(phi, np.ascontiguousarray(shape, dtype=np.int64), out)
+    boxmoves.box_moments(phi, np.ascontiguousarray(shape, dtype=np.int64), out)
     return out
 
 

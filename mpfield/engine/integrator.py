@@ -12,7 +12,7 @@ import numpy as np
 from . import adhesion, energy, neighbours
 from ..errors import SimulationError
 from . import kernels as K
-from .kernels import fields, pairs as pair_kernels
+from .kernels import boxmoves, fields, pairs as pair_kernels
 from .state import Extrusion, TissueState
 
 logger = logging.getLogger(__name__)
@@ -161,13 +161,13 @@ class Stepper:
     def move_boxes(self, st: TissueState) -> None:
         """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
         if self.cfg.box.auto:
-            mx, my = fields.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
+            mx, my = boxmoves.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
             if mx > st.phi.shape[1] or my > st.phi.shape[2]:
                 st.phi = grow_buffer(st.phi, mx, my, self.limits[1], self.limits[2])
                 self.fit(st.phi.shape[1], st.phi.shape[2])
         else:
-            fields.recentre_plan(st.phi, st.shape, self.diag, self.plan)
-        fields.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
+            boxmoves.recentre_plan(st.phi, st.shape, self.diag, self.plan)
+        boxmoves.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
 
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside
@@ -249,7 +249,7 @@ SIDES = ("-x", "+x", "-y", "+y")
 def boxes_area(phi: np.ndarray, shape: np.ndarray, cells) -> dict[int, float]:
     """A_i = sum over the window of phi_i^2 for the given cells, in the kernels' serial order."""
     m = np.empty((phi.shape[0], 4))
-    fields.box_moments(phi, shape, m)
+    boxmoves.box_moments(phi, shape, m)
     return {int(i): float(m[i, 3]) for i in cells}
 
 

@@ -47,6 +47,7 @@ VELOCITY_CODES = {"local": 0, "cell": 1, "pressure": 2}
 # Maximum number of periodic pieces of one box interval against another (boxes up to 2 L).
 MAX_PIECES = 4
 
-# Columns of the per-cell statistics written by fields.box_stats / fields.recentre / fields.adapt_plan
+# Columns of the per-cell statistics written by boxmoves._box_stats (in boxmoves.recentre_plan,
+# boxmoves.adapt_plan and boxmoves.apply_plan)
 D_BAD, D_MIN, D_MAX, D_AREA, D_EDGE, D_MASS, D_CX, D_CY, D_EDGE_SIDE = range(9)
 N_DIAG = 9
