@@ -110,7 +110,7 @@ def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray) ->
     The rigid velocities of the "cell" and "pressure" readings are left in ``work.vel``.
     """
     _prepare(phi, origin, shape, params, work)
-    if params.velocity == K.VELOCITY_CODES["pressure"]:
+    if params.velocity == K.VELOCITY_PRESSURE:
         fields.interaction_terms(phi, origin, shape, pedges, params, work.arrays)
         fields.scatter_sum(work.pm, origin, shape, False, work.press)
         fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)

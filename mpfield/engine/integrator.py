@@ -40,8 +40,8 @@ class Stepper:
         self.extrusions: list[Extrusion] = []     # every removal this stepper made, in order
         b = cfg.box
         lx, ly = cfg.box_limits
-        self.limits = np.array([b.min, lx, ly, b.step], np.int64)
-        self.thresholds = np.array([b.grow, b.shrink])
+        self.limits = K.BoxLimits(min_side=int(b.min), max_x=int(lx), max_y=int(ly), step=int(b.step))
+        self.thresholds = K.BoxThresholds(grow=float(b.grow), shrink=float(b.shrink))
         self._warned_squared = False
         self._edges_key = None
         self._edges = None
@@ -163,7 +163,7 @@ class Stepper:
         if self.cfg.box.auto:
             mx, my = boxmoves.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
             if mx > st.phi.shape[1] or my > st.phi.shape[2]:
-                st.phi = grow_buffer(st.phi, mx, my, self.limits[1], self.limits[2])
+                st.phi = grow_buffer(st.phi, mx, my, self.limits.max_x, self.limits.max_y)
                 self.fit(st.phi.shape[1], st.phi.shape[2])
         else:
             boxmoves.recentre_plan(st.phi, st.shape, self.diag, self.plan)
@@ -243,7 +243,7 @@ class Stepper:
                 f"{side} side of its box: {hint}", step=step, t=t, cell=i, cause="leak")
 
 
-SIDES = ("-x", "+x", "-y", "+y")
+SIDES = ("-x", "+x", "-y", "+y")        # names of the kernels' SIDE_* codes (D_EDGE_SIDE)
 
 
 def boxes_area(phi: np.ndarray, shape: np.ndarray, cells) -> dict[int, float]:

@@ -4,7 +4,7 @@ follow in a running tissue are tested in test_adaptive_boxes.py and test_boxes.p
 import numpy as np
 import pytest
 
-from mpfield.engine.kernels import N_DIAG, boxmoves
+from mpfield.engine.kernels import N_DIAG, BoxLimits, BoxThresholds, boxmoves
 
 
 def test_a_box_at_its_largest_size_moves_towards_the_side_that_must_grow():
@@ -16,8 +16,8 @@ def test_a_box_at_its_largest_size_moves_towards_the_side_that_must_grow():
     phi[0, 4:20, 4:16] = 0.5
     phi[0, 0, 5:15] = 5e-4                         # -x border above grow (2e-4)
     shape = np.array([[24, 20]], np.int64)
-    limits = np.array([16, smax, 40, step], np.int64)
-    thresholds = np.array([2e-4, 2e-5])
+    limits = BoxLimits(min_side=16, max_x=smax, max_y=40, step=step)
+    thresholds = BoxThresholds(grow=2e-4, shrink=2e-5)
     diag, plan = np.zeros((1, N_DIAG)), np.zeros((1, 4), np.int64)
     boxmoves.adapt_plan(phi, shape, limits, thresholds, diag, plan)
     assert plan[0, 0] == step and plan[0, 1] == -step     # moved towards -x, size kept

@@ -4,8 +4,10 @@ Every cell's field lives in a zero-padded buffer ``phi`` of shape ``(n_cells, Mx
 owns the window ``[0, shape[i, 0]) x [0, shape[i, 1])`` of its slice (its box, MODEL §1) and
 every value outside it is 0. Kernels visit only each cell's own window, so the buffer's size
 never changes a result. Small structures travel as namedtuples (numba compiles them to plain
-structs): :data:`Params` (scalar model parameters, ints typed as ints), :data:`Work` (work arrays)
-and :data:`Partners` (the directed adhesion-partner edges with their periodic site maps).
+structs): :data:`Params` (scalar model parameters, ints typed as ints), :data:`Work` (work arrays),
+:data:`Partners` (the directed adhesion-partner edges with their periodic site maps), and
+:data:`BoxLimits` and :data:`BoxThresholds` (the adaptive-box rule). Codes are module-level ints
+(compile-time constants in the kernels): FORM_*, VELOCITY_*, SIDE_* and the D_* statistics columns.
 """
 
 from collections import namedtuple
@@ -41,8 +43,27 @@ Work = namedtuple("Work", [
 
 Partners = namedtuple("Partners", ["start", "nbr", "omega", "xp", "nxp", "yp", "nyp"])
 
-FORM_CODES = {"regularised": 0, "squared": 1, "linear": 2}
-VELOCITY_CODES = {"local": 0, "cell": 1, "pressure": 2}
+BoxLimits = namedtuple("BoxLimits", [
+    "min_side",  # box.min, the smallest side [sites] (int)
+    "max_x",     # the largest side along x [sites] (int; box.max and the domain)
+    "max_y",     # the largest side along y [sites] (int)
+    "step",      # box.step: a side grows or shrinks by this many sites (int)
+])
+
+BoxThresholds = namedtuple("BoxThresholds", [
+    "grow",    # box.grow: a border row above it moves its side out (float)
+    "shrink",  # box.shrink: step + 1 outer rows at or below it move their side in (float)
+])
+
+# adhesion forms b(phi) (MODEL §2) and velocity readings (MODEL §3), as Params.form / Params.velocity
+FORM_REGULARISED, FORM_SQUARED, FORM_LINEAR = 0, 1, 2
+FORM_CODES = {"regularised": FORM_REGULARISED, "squared": FORM_SQUARED, "linear": FORM_LINEAR}
+VELOCITY_LOCAL, VELOCITY_CELL, VELOCITY_PRESSURE = 0, 1, 2
+VELOCITY_CODES = {"local": VELOCITY_LOCAL, "cell": VELOCITY_CELL, "pressure": VELOCITY_PRESSURE}
+
+# Sides of a box: the columns of a move plan and the values of D_EDGE_SIDE; axis ax has its low side
+# at 2 ax and its high side at 2 ax + 1.
+SIDE_MINUS_X, SIDE_PLUS_X, SIDE_MINUS_Y, SIDE_PLUS_Y = range(4)
 
 # Maximum number of periodic pieces of one box interval against another (boxes up to 2 L).
 MAX_PIECES = 4

@@ -3,7 +3,7 @@
 moments behind centres and areas.
 
 A move ``plan`` is (n_cells, 4) int64: sites added (> 0) or removed (< 0) on the -x, +x, -y, +y
-sides of each box, the side codes 0, 1, 2, 3 of ``_side_max`` and of the D_EDGE_SIDE column. The
+sides of each box, the SIDE_* codes 0, 1, 2, 3 (also those of the D_EDGE_SIDE column). The
 statistics go to ``diag`` (n_cells, N_DIAG) float64, one row per cell, columns D_* of
 :mod:`mpfield.engine.kernels`. Buffer and windows as in :mod:`mpfield.engine.kernels.fields`: every
 loop over cells is a ``prange`` whose iterations write only their own cell's rows and slices, summing
@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from . import D_AREA, D_BAD, D_CX, D_CY, D_EDGE, D_EDGE_SIDE, D_MASS, D_MAX, D_MIN
+from . import D_AREA, D_BAD, D_CX, D_CY, D_EDGE, D_EDGE_SIDE, D_MASS, D_MAX, D_MIN, SIDE_MINUS_X, SIDE_MINUS_Y
 
 
 # ---- box statistics, re-centring and resizing (MODEL §5 step 5) -------------------------------
@@ -70,10 +70,10 @@ def _side_max(phi, shape, i, side, rows, absolute):
     """Largest phi (or |phi|) over the ``rows`` outermost rows of one side of box i (0 -x, 1 +x, 2 -y, 3 +y)."""
     sx, sy = shape[i, 0], shape[i, 1]
     m = -np.inf
-    if side < 2:
+    if side < SIDE_MINUS_Y:             # -x or +x
         rows = min(rows, sx)
         for r in range(rows):
-            a = r if side == 0 else sx - 1 - r
+            a = r if side == SIDE_MINUS_X else sx - 1 - r
             for b in range(sy):
                 p = abs(phi[i, a, b]) if absolute else phi[i, a, b]
                 m = max(m, p)
@@ -81,7 +81,7 @@ def _side_max(phi, shape, i, side, rows, absolute):
         rows = min(rows, sy)
         for a in range(sx):
             for r in range(rows):
-                b = r if side == 2 else sy - 1 - r
+                b = r if side == SIDE_MINUS_Y else sy - 1 - r
                 p = abs(phi[i, a, b]) if absolute else phi[i, a, b]
                 m = max(m, p)
     return m
@@ -117,7 +117,7 @@ def recentre_plan(phi, shape, diag, plan):
 def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     """Adaptive boxes: per side, grow or shrink by ``step`` sites (MODEL §5 step 5), as a move ``plan``.
 
-    limits : (min, max_x, max_y, step) int64; thresholds : (grow, shrink) float64.
+    limits : BoxLimits (ints); thresholds : BoxThresholds (floats), both of :mod:`mpfield.engine.kernels`.
     A side whose border row has phi > grow moves out by step (new sites 0) unless the box would pass
     its max; a side whose step + 1 outermost rows all have |phi| <= shrink moves in by step (dropping
     only such values) unless the box would fall below min (then the side with the smaller band goes
@@ -129,8 +129,8 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     (to size the buffer).
     """
     n = phi.shape[0]
-    smin, step = limits[0], limits[3]
-    grow, shrink = thresholds[0], thresholds[1]
+    smin, step = limits.min_side, limits.step
+    grow, shrink = thresholds.grow, thresholds.shrink
     need = np.zeros((n, 2), np.int64)
     for ii in prange(n):
         i = np.int64(ii)
@@ -143,7 +143,7 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
         eside = 0
         for ax in range(2):
             s = shape[i, ax]
-            smax = limits[1 + ax]
+            smax = limits.max_x if ax == 0 else limits.max_y
             lo, hi = 2 * ax, 2 * ax + 1
             d_lo = 0
             d_hi = 0

@@ -1,4 +1,5 @@
-"""Per-cell field kernels: b(phi), lattice sums, chemical potential, RHS, energy, overlaps, Heun stages, noise.
+"""Per-cell field kernels: b(phi), lattice sums, chemical potential, RHS, energy, overlaps, and the
+Heun stages and interface noise of a step.
 
 The box statistics and box moves are in :mod:`mpfield.engine.kernels.boxmoves`.
 
@@ -18,12 +19,14 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from . import FORM_REGULARISED, FORM_SQUARED, VELOCITY_CELL
+
 
 # ---- adhesion field b(phi) ----------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def adhesion_b(p, form, c):
-    """b(phi) of MODEL §2: regularised (0), squared (1) or linear (2)."""
-    if form == 0:
+    """b(phi) of MODEL §2: regularised, squared or linear (``form``, a FORM_* code)."""
+    if form == FORM_REGULARISED:
         if p <= 0.0:
             return 0.0
         if p <= 1.0:
@@ -32,7 +35,7 @@ def adhesion_b(p, form, c):
         if e <= c:
             return 1.0 + 2.0 * e - e * e / c
         return 1.0 + c
-    if form == 1:
+    if form == FORM_SQUARED:
         return p * p
     return p
 
@@ -40,7 +43,7 @@ def adhesion_b(p, form, c):
 @njit(cache=True, inline="always")
 def adhesion_db(p, form, c):
     """b'(phi), continuous for every form."""
-    if form == 0:
+    if form == FORM_REGULARISED:
         if p <= 0.0:
             return 0.0
         if p <= 1.0:
@@ -49,7 +52,7 @@ def adhesion_db(p, form, c):
         if e <= c:
             return 2.0 - 2.0 * e / c
         return 0.0
-    if form == 1:
+    if form == FORM_SQUARED:
         return 2.0 * p
     return 1.0
 
@@ -292,7 +295,7 @@ def rhs(phi, origin, shape, pe, params, work, out):
     n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
-    cell_mode = params.velocity == 1
+    cell_mode = params.velocity == VELOCITY_CELL
     pad, mu, vel = work.pad, work.mu, work.vel
     for ii in prange(n):
         i = np.int64(ii)
