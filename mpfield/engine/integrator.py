@@ -20,7 +20,17 @@ logger = logging.getLogger(__name__)
 
 class Stepper:
     """Advances a :class:`TissueState` in place; holds only the config and preallocated work arrays
-    (sized for the state's box buffer and grown with it)."""
+    (sized for the state's box buffer and grown with it).
+
+    Work arrays, all float64 unless said otherwise, n = n_cells, (Mx, My) the box buffer's sides
+    (``dims``): ``work`` (:class:`~mpfield.engine.energy.Workspace`, the RHS's arrays); ``k1``,
+    ``k2`` (n, Mx, My) the two Heun stages' RHS; ``phi_star`` (n, Mx, My) the predictor; ``w``
+    (n, Mx, My) the field noise of the step, (0, Mx, My) without noise (model.D_phi = 0);
+    ``tables`` (n, Mx + 1, My + 1) the summed-area tables of phi^2 behind the overlaps;
+    ``plan`` (n, 4) int64 the box moves (sites added on the -x, +x, -y, +y sides); ``diag``
+    (n, N_DIAG) the per-box statistics the health checks read (columns ``kernels.D_*``). Their
+    contents never carry over from one step to the next.
+    """
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -28,10 +38,9 @@ class Stepper:
         self.n_cells, self.halo = n, cfg.halo
         self.params = energy.kernel_params(cfg)
         self.work = energy.Workspace(n, 1, 1, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
-        self.dims = (0, 0)
-        self.shift = np.zeros((n, 2), np.int64)
-        self.plan = np.zeros((n, 4), np.int64)
-        self.diag = np.zeros((n, K.N_DIAG))
+        self.dims = (0, 0)                         # (Mx, My) the per-box work arrays are sized for
+        self.plan = np.zeros((n, 4), np.int64)     # box moves: sites added on -x, +x, -y, +y
+        self.diag = np.zeros((n, K.N_DIAG))        # per-box statistics, columns kernels.D_*
         self.pins = adhesion.PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate,
                                                      cfg.time.substeps)
         self.area0 = math.pi * cfg.cells.R ** 2
@@ -53,11 +62,12 @@ class Stepper:
         Mx, My = max(Mx, self.dims[0]), max(My, self.dims[1])
         n = self.n_cells
         self.work.fit(Mx, My)
-        self.k1 = np.zeros((n, Mx, My))
-        self.k2 = np.zeros((n, Mx, My))
-        self.phi_star = np.zeros((n, Mx, My))
+        self.k1 = np.zeros((n, Mx, My))            # RHS(phi), the predictor's stage
+        self.k2 = np.zeros((n, Mx, My))            # RHS(phi*), the corrector's stage
+        self.phi_star = np.zeros((n, Mx, My))      # phi* = phi + dt k1 + w
+        # the step's noise w; (0, Mx, My) without it: the Heun kernels then add nothing
         self.w = np.zeros((n, Mx, My)) if self.cfg.model.D_phi > 0 else np.zeros((0, Mx, My))
-        self.tables = np.zeros((n, Mx + 1, My + 1))
+        self.tables = np.zeros((n, Mx + 1, My + 1))  # summed-area tables of phi^2 (the overlaps)
         self.dims = (Mx, My)
 
     # ---- pieces shared with Simulation's observers ------------------------------------------
@@ -90,6 +100,23 @@ class Stepper:
 
     # ---- the step ---------------------------------------------------------------------------
     def step(self, st: TissueState) -> None:
+        """Advance ``st`` by one time step dt (MODEL §5), in place, in this order:
+
+        1. neighbours: the pairs with overlap n_ij >= neighbours.overlap in phi(t) (MODEL §4); pairs
+           kept keep their OU value, lost pairs forget it, new pairs start at adhesion.mean;
+        2. OU update of omega for every current pair (one normal draw per pair when adhesion.sigma > 0);
+        3. pins overlaid on omega, giving the adhesion partners and omega_ij fixed for the whole step
+           (a warning, once, for the literal "squared" form above |omega| = 0.6);
+        4. Heun: with model.D_phi > 0 first the noise w = D_phi sqrt(dt) g(phi) zeta (one draw per
+           box site, cell by cell, x-major); then k1 = RHS(phi), phi* = phi + dt k1 + w,
+           k2 = RHS(phi*), phi <- phi + dt (k1 + k2)/2 + w;
+        5. box moves (:meth:`move_boxes`): fixed boxes re-centred, adaptive boxes grown or shrunk
+           per side (the buffer enlarged when a box outgrows it); then the step counter advances;
+        6. health checks (:meth:`check_health`) on the moved boxes, which raise SimulationError or,
+           with cells.on_collapse = "extrude", remove the collapsed cells.
+
+        The random draws come from ``st.rng`` in this order (OU, then field noise).
+        """
         cfg, n = self.cfg, self.n_cells
         a = cfg.adhesion
         dt = cfg.dt
