@@ -12,7 +12,7 @@ import numpy as np
 from . import adhesion, energy, neighbours
 from ..errors import SimulationError
 from . import kernels as K
-from .kernels import fields, pairs as pair_kernels
+from .kernels import boxmoves, fields, pairs as pair_kernels
 from .state import Extrusion, TissueState
 
 logger = logging.getLogger(__name__)
@@ -20,7 +20,17 @@ logger = logging.getLogger(__name__)
 
 class Stepper:
     """Advances a :class:`TissueState` in place; holds only the config and preallocated work arrays
-    (sized for the state's box buffer and grown with it)."""
+    (sized for the state's box buffer and grown with it).
+
+    Work arrays, all float64 unless said otherwise, n = n_cells, (Mx, My) the box buffer's sides
+    (``dims``): ``work`` (:class:`~mpfield.engine.energy.Workspace`, the RHS's arrays); ``k1``,
+    ``k2`` (n, Mx, My) the two Heun stages' RHS; ``phi_star`` (n, Mx, My) the predictor; ``w``
+    (n, Mx, My) the field noise of the step, (0, Mx, My) without noise (model.D_phi = 0);
+    ``tables`` (n, Mx + 1, My + 1) the summed-area tables of phi^2 behind the overlaps;
+    ``plan`` (n, 4) int64 the box moves (sites added on the -x, +x, -y, +y sides); ``diag``
+    (n, N_DIAG) the per-box statistics the health checks read (columns ``kernels.D_*``). Their
+    contents never carry over from one step to the next.
+    """
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -28,10 +38,9 @@ class Stepper:
         self.n_cells, self.halo = n, cfg.halo
         self.params = energy.kernel_params(cfg)
         self.work = energy.Workspace(n, 1, 1, cfg.halo, cfg.domain.Lx, cfg.domain.Ly)
-        self.dims = (0, 0)
-        self.shift = np.zeros((n, 2), np.int64)
-        self.plan = np.zeros((n, 4), np.int64)
-        self.diag = np.zeros((n, K.N_DIAG))
+        self.dims = (0, 0)                         # (Mx, My) the per-box work arrays are sized for
+        self.plan = np.zeros((n, 4), np.int64)     # box moves: sites added on -x, +x, -y, +y
+        self.diag = np.zeros((n, K.N_DIAG))        # per-box statistics, columns kernels.D_*
         self.pins = adhesion.PinSchedule.from_config(cfg.adhesion.pins, cfg.time.equilibrate,
                                                      cfg.time.substeps)
         self.area0 = math.pi * cfg.cells.R ** 2
@@ -40,8 +49,8 @@ class Stepper:
         self.extrusions: list[Extrusion] = []     # every removal this stepper made, in order
         b = cfg.box
         lx, ly = cfg.box_limits
-        self.limits = np.array([b.min, lx, ly, b.step], np.int64)
-        self.thresholds = np.array([b.grow, b.shrink])
+        self.limits = K.BoxLimits(min_side=int(b.min), max_x=int(lx), max_y=int(ly), step=int(b.step))
+        self.thresholds = K.BoxThresholds(grow=float(b.grow), shrink=float(b.shrink))
         self._warned_squared = False
         self._edges_key = None
         self._edges = None
@@ -53,11 +62,12 @@ class Stepper:
         Mx, My = max(Mx, self.dims[0]), max(My, self.dims[1])
         n = self.n_cells
         self.work.fit(Mx, My)
-        self.k1 = np.zeros((n, Mx, My))
-        self.k2 = np.zeros((n, Mx, My))
-        self.phi_star = np.zeros((n, Mx, My))
+        self.k1 = np.zeros((n, Mx, My))            # RHS(phi), the predictor's stage
+        self.k2 = np.zeros((n, Mx, My))            # RHS(phi*), the corrector's stage
+        self.phi_star = np.zeros((n, Mx, My))      # phi* = phi + dt k1 + w
+        # the step's noise w; (0, Mx, My) without it: the Heun kernels then add nothing
         self.w = np.zeros((n, Mx, My)) if self.cfg.model.D_phi > 0 else np.zeros((0, Mx, My))
-        self.tables = np.zeros((n, Mx + 1, My + 1))
+        self.tables = np.zeros((n, Mx + 1, My + 1))  # summed-area tables of phi^2 (the overlaps)
         self.dims = (Mx, My)
 
     # ---- pieces shared with Simulation's observers ------------------------------------------
@@ -90,6 +100,23 @@ class Stepper:
 
     # ---- the step ---------------------------------------------------------------------------
     def step(self, st: TissueState) -> None:
+        """Advance ``st`` by one time step dt (MODEL §5), in place, in this order:
+
+        1. neighbours: the pairs with overlap n_ij >= neighbours.overlap in phi(t) (MODEL §4); pairs
+           kept keep their OU value, lost pairs forget it, new pairs start at adhesion.mean;
+        2. OU update of omega for every current pair (one normal draw per pair when adhesion.sigma > 0);
+        3. pins overlaid on omega, giving the adhesion partners and omega_ij fixed for the whole step
+           (a warning, once, for the literal "squared" form above |omega| = 0.6);
+        4. Heun: with model.D_phi > 0 first the noise w = D_phi sqrt(dt) g(phi) zeta (one draw per
+           box site, cell by cell, x-major); then k1 = RHS(phi), phi* = phi + dt k1 + w,
+           k2 = RHS(phi*), phi <- phi + dt (k1 + k2)/2 + w;
+        5. box moves (:meth:`move_boxes`): fixed boxes re-centred, adaptive boxes grown or shrunk
+           per side (the buffer enlarged when a box outgrows it); then the step counter advances;
+        6. health checks (:meth:`check_health`) on the moved boxes, which raise SimulationError or,
+           with cells.on_collapse = "extrude", remove the collapsed cells.
+
+        The random draws come from ``st.rng`` in this order (OU, then field noise).
+        """
         cfg, n = self.cfg, self.n_cells
         a = cfg.adhesion
         dt = cfg.dt
@@ -161,13 +188,13 @@ class Stepper:
     def move_boxes(self, st: TissueState) -> None:
         """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
         if self.cfg.box.auto:
-            mx, my = fields.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
+            mx, my = boxmoves.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
             if mx > st.phi.shape[1] or my > st.phi.shape[2]:
-                st.phi = grow_buffer(st.phi, mx, my, self.limits[1], self.limits[2])
+                st.phi = grow_buffer(st.phi, mx, my, self.limits.max_x, self.limits.max_y)
                 self.fit(st.phi.shape[1], st.phi.shape[2])
         else:
-            fields.recentre_plan(st.phi, st.shape, self.diag, self.plan)
-        fields.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
+            boxmoves.recentre_plan(st.phi, st.shape, self.diag, self.plan)
+        boxmoves.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
 
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:
         """Raise SimulationError on NaN/Inf, phi outside [-0.5, 1.5], area outside
@@ -243,13 +270,13 @@ class Stepper:
                 f"{side} side of its box: {hint}", step=step, t=t, cell=i, cause="leak")
 
 
-SIDES = ("-x", "+x", "-y", "+y")
+SIDES = ("-x", "+x", "-y", "+y")        # names of the kernels' SIDE_* codes (D_EDGE_SIDE)
 
 
 def boxes_area(phi: np.ndarray, shape: np.ndarray, cells) -> dict[int, float]:
     """A_i = sum over the window of phi_i^2 for the given cells, in the kernels' serial order."""
     m = np.empty((phi.shape[0], 4))
-    fields.box_moments(phi, shape, m)
+    boxmoves.box_moments(phi, shape, m)
     return {int(i): float(m[i, 3]) for i in cells}
 
 
