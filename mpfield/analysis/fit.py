@@ -33,7 +33,7 @@ class PowerLawFit:
     Attributes
     ----------
     alpha : float
-        Prefactor α [lattice units² / time**β] (``exp`` of the fitted log intercept).
+        Prefactor α [sites² / time**β] (``exp`` of the fitted log intercept).
     beta : float
         Exponent β [dimensionless]: 1 diffusive, 2 ballistic, < 1 sub-diffusive.
     beta_stderr_lsq : float
@@ -120,7 +120,7 @@ def power_law_fit(t, msd, t_min=None, t_max=None, *, n_boot=0, block=None, rng=N
     t : (n_frames,) array_like of float
         Measurement times [time], increasing; normally ``t[0] = 0``.
     msd : (n_frames,) array_like of float
-        ``MSD(t)`` [lattice units²], e.g. from :func:`mpfield.analysis.msd`.
+        ``MSD(t)`` [sites²], e.g. from :func:`mpfield.analysis.msd`.
     t_min, t_max : float, optional
         Fit range, inclusive (with a relative slack of 1e-9 so that stored float times match).
         Default ``t_min = t[1]``: **the first frame is excluded**, because at ``t = 0`` the MSD
@@ -194,7 +194,7 @@ class PowerLawFitRuns:
     beta : (n_runs,) ndarray of float64
         β of each run [dimensionless].
     alpha : (n_runs,) ndarray of float64
-        α of each run [lattice units² / time**β].
+        α of each run [sites² / time**β].
     beta_mean : float
         Mean of ``beta`` over runs.
     beta_std_seeds : float
@@ -224,7 +224,7 @@ def power_law_fit_runs(t, msds, t_min=None, t_max=None, **kwargs):
     t : (n_frames,) array_like of float
         Measurement times [time], shared by all runs.
     msds : (n_runs, n_frames) array_like of float
-        One MSD curve per run [lattice units²]; ``n_runs >= 2``.
+        One MSD curve per run [sites²]; ``n_runs >= 2``.
     t_min, t_max : float, optional
         Fit range, as in :func:`power_law_fit`.
     **kwargs

@@ -35,9 +35,9 @@ def minimum_image(d, Lx, Ly):
     Parameters
     ----------
     d : (..., 2) array_like of float
-        Separations ``(dx, dy)`` [lattice units], any number of periods apart.
+        Separations ``(dx, dy)`` [sites], any number of periods apart.
     Lx, Ly : float
-        Domain size [lattice units].
+        Domain size [sites].
 
     Returns
     -------
@@ -56,7 +56,7 @@ def hexatic(com, offsets, pairs, Lx, Ly, alive=None):
     Parameters
     ----------
     com : (n_frames, n_cells, 2) array_like of float
-        Centres of mass ``r_i(t)`` [lattice units], wrapped or unwrapped (only minimum-image
+        Centres of mass ``r_i(t)`` [sites], wrapped or unwrapped (only minimum-image
         separations are used).
     offsets : (n_frames + 1,) array_like of int
         CSR frame boundaries of the neighbour graph: frame ``f``'s pairs are
@@ -64,7 +64,7 @@ def hexatic(com, offsets, pairs, Lx, Ly, alive=None):
     pairs : (n_pairs, 2) array_like of int
         Neighbouring cells ``(i, j)``, ``i < j``; each pair contributes a bond to both cells.
     Lx, Ly : float
-        Periodic domain size [lattice units].
+        Periodic domain size [sites].
     alive : (n_frames, n_cells) array_like of bool, optional
         Cells in the tissue per frame (False from a cell's removal on; its ``com`` may then be NaN
         and it must be in no pair). The mean is then over the living cells of each frame, and a
@@ -126,7 +126,7 @@ class Hexatic:
     Parameters
     ----------
     Lx, Ly : float
-        Periodic domain size [lattice units].
+        Periodic domain size [sites].
     """
 
     def __init__(self, Lx, Ly):
@@ -137,7 +137,7 @@ class Hexatic:
         self._result = None
 
     def compute(self, com, offsets, pairs, alive=None):
-        """com: (n_frames, n_cells, 2) float [lattice units]; offsets, pairs: CSR graph; alive:
+        """com: (n_frames, n_cells, 2) float [sites]; offsets, pairs: CSR graph; alive:
         (n_frames, n_cells) bool, optional (see :func:`hexatic`). Returns self."""
         self._result = hexatic(com, offsets, pairs, self.Lx, self.Ly, alive)
         return self

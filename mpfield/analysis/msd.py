@@ -30,7 +30,7 @@ def msd(com, origin="first", drift=False):
     Parameters
     ----------
     com : (n_frames, n_cells, 2) array_like of float
-        Unwrapped centres of mass ``r_i(t)`` [lattice units], frames equally spaced in time
+        Unwrapped centres of mass ``r_i(t)`` [sites], frames equally spaced in time
         (``dt_out`` apart) for ``origin="window"``.
     origin : {"first", "window"}
         ``"first"``: MSD from the first frame, the paper's ``MSD(t)`` (MODEL §7).
@@ -44,7 +44,7 @@ def msd(com, origin="first", drift=False):
     -------
     msd : (n_frames,) ndarray of float64
         ``MSD`` at lag ``t_m − t_0`` (``origin="first"``) or at lag ``m`` frames (``"window"``)
-        [lattice units²]; ``msd[0] = 0`` exactly in both modes.
+        [sites²]; ``msd[0] = 0`` exactly in both modes.
 
     Notes
     -----
@@ -99,12 +99,12 @@ def d_diff(t, msd):
     t : (n_frames,) array_like of float
         Measurement times [time], increasing, ``t[0] = 0`` (the frame the MSD is measured from).
     msd : (n_frames,) array_like of float
-        ``MSD(t)`` from :func:`msd` with ``origin="first"`` [lattice units²].
+        ``MSD(t)`` from :func:`msd` with ``origin="first"`` [sites²].
 
     Returns
     -------
     D : float
-        ``msd[-1] / (4 (t[-1] − t[0]))`` [lattice units² / time]. ``T`` is the elapsed time since
+        ``msd[-1] / (4 (t[-1] − t[0]))`` [sites² / time]. ``T`` is the elapsed time since
         the first frame, which equals ``t[-1]`` when ``t[0] = 0``.
 
     Raises
@@ -144,13 +144,13 @@ class MSD:
         self._msd = None
 
     def compute(self, com):
-        """com: (n_frames, n_cells, 2) float, unwrapped centres [lattice units]. Returns self."""
+        """com: (n_frames, n_cells, 2) float, unwrapped centres [sites]. Returns self."""
         self._msd = msd(com, origin=self.origin, drift=self.drift)
         return self
 
     @property
     def msd(self):
-        """(n_frames,) float64: the mean squared displacement [lattice units²]."""
+        """(n_frames,) float64: the mean squared displacement [sites²]."""
         return check_compute_done(self._msd, "MSD", "msd")
 
     def __repr__(self):

@@ -82,9 +82,9 @@ class Analysis:
     t : (n_frames,) float64
         Frame times [time].
     msd : (n_frames,) float64
-        MSD from the first frame [lattice units²] (drift removed if ``drift``).
+        MSD from the first frame [sites²] (drift removed if ``drift``).
     msd_window : (n_frames,) float64
-        Time-averaged MSD at lag ``t − t[0]`` [lattice units²] (drift removed if ``drift``).
+        Time-averaged MSD at lag ``t − t[0]`` [sites²] (drift removed if ``drift``).
     mean_dn : (n_frames,) float64
         ``⟨ΔN_i⟩(t)`` over the cells alive in each frame [events], removals' losses excluded.
     psi6 : (n_frames,) float64
@@ -92,7 +92,7 @@ class Analysis:
     fit : PowerLawFit or None
         Fit of the MSD named by ``msd_origin``; None when it cannot be made (``fit_error`` says why).
     D_diff : float or None
-        ``MSD(T) / (4 T)`` [lattice units² / time]; None with fewer than two frames.
+        ``MSD(T) / (4 T)`` [sites² / time]; None with fewer than two frames.
     meta : dict
         n_cells, n_frames, T, run_state, complete, note, schema_version, config_sha256, Lx, Ly,
         msd_origin, drift_subtracted, fit_range_requested, fit_error, warnings, input,
