@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ConfigError
+from .geometry import (disc_area, disc_box_side, disc_profile, grid_ceil, grid_floor, halo_width,
+                       largest_box_side)
 
 ADHESION_FORMS = ("regularised", "squared", "linear")
 VELOCITY_MODES = ("local", "cell", "pressure")
@@ -404,7 +406,7 @@ class Config:
             n = max(1, round((self.model.lam / 2) ** 2))
             object.__setattr__(self, "adhesion", dataclasses.replace(self.adhesion, smoothing=n))
         d, R, lam, bx = self.domain, self.cells.R, self.model.lam, self.box
-        halo = 2 * self.adhesion.n_smooth + 1
+        halo = self.halo
         r0 = self.cells.init_radius
         if bx.auto:
             lim = self.box_limits
@@ -432,7 +434,7 @@ class Config:
                 _fail("box", "size", B, f"too small for R = {R} and lam = {lam}: need at least 2R + 4 lam = {need}")
             if B + 2 * halo > 2 * min(d.Lx, d.Ly):
                 _fail("box", "size", B, f"box plus adhesion halo ({B + 2 * halo}) must not exceed twice the domain")
-            edge = 0.5 * (1.0 - math.tanh((B / 2 - 1 - r0) / lam))
+            edge = disc_profile(B / 2 - 1, r0, lam)
             if edge > bx.leak:
                 _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
                       f"phi = {edge:.2g} > box.leak on the box border")
@@ -520,17 +522,17 @@ class Config:
 
     @property
     def halo(self) -> int:
-        """Halo width 2n+1 of the adhesion stencil S^n L S^n (MODEL §3)."""
-        return 2 * self.adhesion.n_smooth + 1
+        """Halo width 2n+1 [sites] of the adhesion stencil S^n L S^n (MODEL §3)."""
+        return halo_width(self.adhesion.n_smooth)
 
     def _grid_limits(self, cap: int | None) -> tuple[int, int]:
         bx, d, h = self.box, self.domain, self.halo
         out = []
         for L in (d.Lx, d.Ly):
-            top = min(L - 1, 2 * L - 2 * h)
+            top = largest_box_side(L, h)
             if cap is not None:
                 top = min(top, cap)
-            out.append(bx.min + max(0, (top - bx.min)) // bx.step * bx.step if top >= bx.min else top)
+            out.append(grid_floor(top, bx.min, bx.step))
         return out[0], out[1]
 
     @property
@@ -548,34 +550,14 @@ class Config:
     @property
     def initial_box_side(self) -> int:
         """Side of every cell's box at the start: the fixed box.size, or (auto) the smallest size on
-        the grid whose border holds the initial disc phi = 1/2 [1 - tanh((r - r0)/lam)] at or below
-        box.shrink (the disc of radius r0 = cells.init_radius)."""
+        the grid whose border holds the initial disc (:func:`~mpfield.geometry.disc_profile` of radius
+        r0 = cells.init_radius) at or below box.shrink."""
         bx = self.box
         if not bx.auto:
             return bx.size
-        r0, lam = self.cells.init_radius, self.model.lam
-        # phi(r) <= shrink  <=>  r >= r0 + lam atanh(1 - 2 shrink); the border row is about side/2 - 1
-        # from the centre (side/2 - 3/2 at worst, as origin_for_centre rounds: then the border holds
-        # slightly more than shrink, e.g. 1.7e-5 against 2e-5 for R = 8, r0 = 4 -- the box then just
-        # does not shrink at once)
-        r = r0 + lam * math.atanh(1.0 - 2.0 * bx.shrink)
-        need = 2 * math.ceil(r + 1)
-        k = max(0, math.ceil((need - bx.min) / bx.step))
-        return bx.min + k * bx.step
-
-
-def disc_area(r0: float, lam: float) -> float:
-    """Area sum phi^2 [sites^2] of the initial disc phi = 1/2 [1 - tanh((r - r0)/lam)] (MODEL §6), as
-    the integral of 2 pi r phi^2 (within 1e-5 of the lattice sum for r0 = R/2 = 4, lam = 2)."""
-    top = r0 + 20.0 * lam
-    n = 4000
-    h = top / n
-    s = 0.0
-    for k in range(n + 1):
-        r = k * h
-        p = 0.5 * (1.0 - math.tanh((r - r0) / lam))
-        s += (0.5 if k in (0, n) else 1.0) * r * p * p
-    return 2.0 * math.pi * h * s
+        # a border a little above shrink (origin_for_centre rounds) just means the box does not shrink at once
+        need = disc_box_side(self.cells.init_radius, self.model.lam, bx.shrink)
+        return grid_ceil(need, bx.min, bx.step)
 
 
 def parse_value(raw: str) -> Any:

@@ -131,7 +131,7 @@ def test_collapse_keys_defaults_threshold_and_old_config_texts():
     threshold must lie in (0, 1) and below the area of the initial discs (0.175 pi R^2 for r0 = R/2,
     lam = 2; checked only for the hexagonal start, not for [init] from); a resolved config written
     before the keys existed loads with the defaults."""
-    from mpfield.config import disc_area
+    from mpfield.geometry import disc_area
     c = Config.from_dict({})
     assert (c.cells.on_collapse, c.cells.extrude_area) == ("stop", 0.05)
     assert disc_area(4.0, 2.0) / (math.pi * 64) == pytest.approx(0.17527, abs=1e-5)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import disc_profile_array
 from .boxes import origin_for_centre
 
 
@@ -19,7 +20,8 @@ def hexagonal_centres(nx: int, ny: int, Lx: float, Ly: float) -> np.ndarray:
 
 
 def disc_boxes(centres: np.ndarray, B: int, r0: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Square B x B boxes holding discs phi = 1/2 [1 - tanh((r - r0)/lam)] centred on ``centres``.
+    """Square B x B boxes holding the discs :func:`~mpfield.geometry.disc_profile_array` of radius ``r0``
+    and interface width ``lam`` [sites] centred on ``centres``.
 
     Returns phi (n_cells, B, B) float64 and origin (n_cells, 2) int64.
     """
@@ -30,7 +32,7 @@ def disc_boxes(centres: np.ndarray, B: int, r0: float, lam: float) -> tuple[np.n
         dx = origin[i, 0] + a - cx
         dy = origin[i, 1] + a - cy
         r = np.sqrt(dx[:, None] ** 2 + dy[None, :] ** 2)
-        phi[i] = 0.5 * (1.0 - np.tanh((r - r0) / lam))
+        phi[i] = disc_profile_array(r, r0, lam)
     return phi, origin
 
 
