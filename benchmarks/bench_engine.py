@@ -36,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_step import cpu_model  # noqa: E402
+from mpfield.machine import cpu_model  # noqa: E402
 
 PAPER = {"adhesion": {"tau": 1000.0}, "time": {"equilibrate": 0.0, "duration": 1.0e4},
          "output": {"fields_every": 1}}

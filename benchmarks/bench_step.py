@@ -19,15 +19,7 @@ import subprocess
 import sys
 import time
 
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
+from mpfield.machine import cpu_model
 
 
 def warmup_time(cache_dir: str | None) -> float:

@@ -82,7 +82,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_step import cpu_model  # noqa: E402
+from mpfield.machine import cpu_model  # noqa: E402
 
 DEFAULT_BIN = Path(os.environ.get("CELADRO_CACHE", Path.home() / ".cache/celadro")) / "build/celadro"
 PEER_COMMIT = "4907f7d"                     # ../shared/peer/README.md

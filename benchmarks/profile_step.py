@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_step import cpu_model  # noqa: E402
+from mpfield.machine import cpu_model  # noqa: E402
 
 
 def _targets(pkg: str = "mpfield"):

@@ -1,5 +1,6 @@
 """The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.engine.simulation.Simulation` +
 :class:`~mpfield.io.TrajectoryWriter` + checkpoints. Used by ``mpfield run`` and the sweep layer.
+The machine's cores, threads and memory: :mod:`mpfield.machine`.
 
 Schedule (all integer step indices, MODEL §5): with ``n_eq = time.n_equilibrate`` and
 ``n_out = steps(output_every)``, measurement frame k is written at step ``n_eq + k n_out`` for
@@ -23,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import datetime
 import logging
-import os
 import platform
 import re
 import signal
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, machine
 from .engine.adhesion import PinSchedule
 from .config import Config
 from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError, WriteError
@@ -132,22 +132,11 @@ class RunResult:
 
 
 # ---- provenance --------------------------------------------------------------------------------
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def stack_attrs() -> dict[str, str]:
     """mpfield version, CPU model and library versions (a resume on a different stack warns)."""
     import h5py
     import numba
-    return {S.A_VERSION: __version__, S.A_CPU: cpu_model(), "python_version": platform.python_version(),
+    return {S.A_VERSION: __version__, S.A_CPU: machine.cpu_model(), "python_version": platform.python_version(),
             "numpy_version": np.__version__, "numba_version": numba.__version__,
             "h5py_version": h5py.__version__, "hdf5_version": h5py.version.hdf5_version}
 
@@ -345,49 +334,6 @@ def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> No
                     e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
 
 
-def _runnable_others() -> int | None:
-    """Threads runnable right now besides the caller (``/proc/loadavg``), or None where unknown."""
-    try:
-        with open("/proc/loadavg") as fh:
-            return max(0, int(fh.read().split()[3].split("/")[0]) - 1)
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def default_threads() -> int:
-    """Threads a run takes when none are asked for: the cores this process may run on
-    (``os.sched_getaffinity``) less the busy ones, at least 1 and at most ``NUMBA_NUM_THREADS``.
-
-    Busy: the 1-minute load average, but no more than the threads runnable right now besides this
-    process, so the load left by a run that just ended in this process does not count. On an idle
-    2-core machine 2; beside another run 1 (with every core in use, a run's threads wait on each
-    other: 18x slower was measured, 68.7 s against 3.8 s)."""
-    import numba
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):          # not on Linux
-        cores = os.cpu_count() or 1
-    try:
-        busy = int(os.getloadavg()[0] + 0.5)
-    except (AttributeError, OSError):
-        busy = 0
-    now = _runnable_others()
-    if now is not None:
-        busy = min(busy, now)
-    return max(1, min(cores - busy, numba.config.NUMBA_NUM_THREADS))
-
-
-def set_threads(n: int | None) -> None:
-    """Set numba's thread count for this process (at call time, never at import); None keeps it."""
-    if n is None:
-        return
-    import numba
-    top = numba.config.NUMBA_NUM_THREADS
-    if not 1 <= n <= top:
-        raise ConfigError(f"--threads = {n} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
-    numba.set_num_threads(n)
-
-
 @contextlib.contextmanager
 def _engine_quiet():
     """The engine's log (an extrusion's ended pins) off while a copy replays steps the run logs itself."""
@@ -450,9 +396,9 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         (only in the main thread); during start-up, before the output is touched, into
         :class:`StartupInterrupted` (nothing written).
     threads : numba threads for this run (results are bitwise the same for any count); the count the
-        process had is restored afterwards. None: :func:`default_threads` (the free cores, by affinity
-        and load), and never more than the count set before with :func:`set_threads` (as ``mpfield
-        sweep`` does per run) or NUMBA_NUM_THREADS.
+        process had is restored afterwards. None: :func:`~mpfield.machine.default_threads` (the free
+        cores, by affinity and load), and never more than the count set before with
+        :func:`~mpfield.machine.set_threads` (as ``mpfield sweep`` does per run) or NUMBA_NUM_THREADS.
 
     Raises ConfigError before anything is written (also when ``--resume`` / ``--force`` would
     overwrite a file that is not an mpfield trajectory); SimulationError after writing status
@@ -476,8 +422,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     check_resources(cfg)
     import numba
     threads_before = numba.get_num_threads()
-    set_threads(threads)                   # checked here, before anything is written
-    numba.set_num_threads(threads or min(threads_before, default_threads()))
+    machine.set_threads(threads)           # checked here, before anything is written
+    numba.set_num_threads(threads or min(threads_before, machine.default_threads()))
     try:
         with StopSignals(handle_signals, immediate=True) as sig:
             try:
@@ -510,17 +456,6 @@ class StartupInterrupted(RunInterrupted):
 LATTICE_BYTES, BOX_BYTES, EVENT_BYTES = 3 * 8, 30 * 8, 200
 
 
-def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def _gb(n: float) -> str:
     return f"{n / 1e9:.3g} GB"
 
@@ -539,7 +474,7 @@ def check_resources(cfg: Config, available: int | None = None) -> None:
              f"{n} boxes of {side} x {side} sites": BOX_BYTES * n * side * side,
              f"a schedule of {n_frames} frames (time.duration / time.output_every)": EVENT_BYTES * n_frames}
     need = sum(parts.values())
-    avail = _available_memory() if available is None else available
+    avail = machine.available_memory() if available is None else available
     if avail is not None and need > avail:
         big = max(parts, key=parts.get)
         raise ConfigError(f"the run needs at least {_gb(need)} of memory, this machine has {_gb(avail)} available; "

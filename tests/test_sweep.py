@@ -642,7 +642,8 @@ def test_set_changes_the_runs_not_started_and_never_a_started_one(tmp_path, capl
 
 
 def test_local_jobs_and_threads_fit_the_cores():
-    n = sweep.cores()
+    from mpfield.machine import cores
+    n = cores()
     assert sweep.local_threads(1, None) == n
     assert sweep.local_threads(n, None) == 1
     with pytest.raises(sweep.ConfigError, match="--jobs"):

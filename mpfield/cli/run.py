@@ -27,12 +27,12 @@ from ._common import ProgressReporter, check_writable, cli_errors, load_config, 
 @raising_stop_signals()                  # SIGINT / SIGTERM while starting: one line, 130 / 143
 def run(config_path, overrides, out, resume, force, threads, quiet):
     """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
-    from .. import runner
+    from .. import machine, runner
     from ..errors import Interrupted
     cfg = load_config(config_path, overrides)
     out = output_path(cfg, config_path, out)
     check_writable(out, "-o")
-    runner.set_threads(threads)           # checked before anything is written
+    machine.set_threads(threads)          # checked before anything is written
     bar = not quiet and sys.stderr.isatty()
     setup_logging(bar)
     reporter = ProgressReporter(bar)

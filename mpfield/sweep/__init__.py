@@ -30,7 +30,7 @@ curve), :mod:`~mpfield.cli.sweep` (``mpfield sweep``).
 """
 
 from ..errors import ConfigError
-from .runner import (NUMERICAL_KEYS, Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads,
+from .runner import (NUMERICAL_KEYS, Outcome, Summary, SweepInterrupted, SweepReport, analyse, local_threads,
                      override_runs, run, run_one, select, status, summarise_run, write_sbatch)
 from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
                    Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
@@ -40,6 +40,6 @@ from .peak import PEAK, Peak, locate_peak, peaks
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",
            "override_runs", "NUMERICAL_KEYS",
            "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
-           "failure_reason", "summarise_run", "cores", "local_threads", "Spec", "Point", "Row",
+           "failure_reason", "summarise_run", "local_threads", "Spec", "Point", "Row",
            "PlanResult", "Outcome", "SweepReport", "SweepInterrupted", "Summary", "ConfigError",
            "SIG_DIGITS", "STATUSES", "EXECUTORS", "PENDING", "RUNNING", "INTERRUPTED", "FAILED", "COMPLETE"]

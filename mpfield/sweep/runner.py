@@ -23,6 +23,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
+from ..machine import cores
 from ..io.checkpoint import checkpoint_path
 from ..signals import StopSignals
 from .spec import (COMPLETE, CONFIG, ERROR, EXECUTORS, FAILED, INTERRUPTED, LEGACY_METRICS, MANIFEST, METRICS, OUT,
@@ -64,7 +65,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     Complete runs are skipped, interrupted ones resumed from their checkpoint, failed ones left
     alone unless ``retry_failed`` (then started afresh). A run held by a live process is skipped.
     """
-    from .. import runner
+    from .. import machine, runner
     from ..io.lock import acquire, holder, release
     directory = Path(directory)
     row = _row(directory, index_or_id)
@@ -72,7 +73,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     out = rdir / OUT
     if run_status(rdir) == RUNNING:
         return Outcome(row.id, RUNNING, f"being written by process {holder(out)}")
-    runner.set_threads(threads)
+    machine.set_threads(threads)
     try:
         acquire(out)                 # before reading the config: sweep run --set rewrites it under this lock
     except ConfigError as e:
@@ -133,7 +134,7 @@ class _Segment:
             return
         import numba
 
-        from ..runner import cpu_model
+        from ..machine import cpu_model
         p = self.last
         line = {"started": self.started, "ended": _utc_now(), "start_step": int(p.start_step),
                 "end_step": int(p.step), "wall_seconds": round(float(p.wall), 3),
@@ -172,13 +173,6 @@ class SweepReport:
     def summary(self) -> str:
         parts = [f"{self.count(s)} {s}" for s in STATUSES if self.count(s)]
         return f"{len(self.statuses)} runs: " + ", ".join(parts)
-
-
-def cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:   # pragma: no cover (not Linux)
-        return os.cpu_count() or 1
 
 
 def local_threads(jobs: int, threads: int | None) -> int:

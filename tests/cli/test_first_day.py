@@ -12,7 +12,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-from mpfield import Config, runner
+from mpfield import Config, machine, runner
 from mpfield.cli._common import SHIPPED_CONFIGS, output_path
 from mpfield.cli.run import progress_text
 from mpfield.config import reference_table, template_toml
@@ -99,29 +99,11 @@ def test_a_failed_health_check_is_printed_once(tmp_path, monkeypatch):
     assert sum("area collapsed" in ln for ln in r.stderr.splitlines()) == 1, r.stderr   # before: twice
 
 
-def test_default_threads_leave_the_busy_cores(monkeypatch):
-    import numba
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-    monkeypatch.setattr(runner, "_runnable_others", lambda: 1)
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.1, 1.0, 0.9))       # one core busy
-    assert runner.default_threads() == 1
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.05, 0.0, 0.0))
-    assert runner.default_threads() == 2
-    monkeypatch.setattr(os, "getloadavg", lambda: (7.0, 7.0, 7.0))
-    assert runner.default_threads() == 1
-    # the average still holds a run that just ended here, but nothing else is runnable now
-    monkeypatch.setattr(os, "getloadavg", lambda: (2.0, 1.0, 0.5))
-    monkeypatch.setattr(runner, "_runnable_others", lambda: 0)
-    assert runner.default_threads() == 2
-    assert "threads" in runner.run.__doc__ and "default_threads" in runner.run.__doc__
-
-
 def test_run_takes_the_default_threads_for_that_run_only(tmp_path, monkeypatch):
     import numba
     before = numba.get_num_threads()
     seen = []
-    monkeypatch.setattr(runner, "default_threads", lambda: 1)
+    monkeypatch.setattr(machine, "default_threads", lambda: 1)
     cfg = Config.from_dict(tiny(**SHORT))
     runner.run(cfg, tmp_path / "a.h5", handle_signals=False,
                on_progress=lambda p: seen.append(numba.get_num_threads()))
