@@ -1,4 +1,5 @@
-"""The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.engine.simulation.Simulation` +
+"""The run loop: ``run(cfg, out)`` = initial tissue (the engine's, or :mod:`mpfield.initial_state` for
+``[init] from``) + :class:`~mpfield.engine.simulation.Simulation` +
 :class:`~mpfield.io.TrajectoryWriter` + checkpoints. Used by ``mpfield run`` and the sweep layer.
 The machine's cores, threads and memory: :mod:`mpfield.machine`.
 
@@ -37,14 +38,14 @@ from . import __version__, machine
 from .engine.adhesion import PinSchedule
 from .config import Config
 from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError, WriteError
+from .initial_state import initial_state
 from .io import schema as S
-from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
+from .io.checkpoint import latest_checkpoint, remove_checkpoints, write_checkpoint
 from .io.h5safe import is_write_failure
 from .io.lock import acquire, release
 from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
 from .signals import StopRequested, StopSignals
 from .engine.simulation import Simulation
-from .engine.state import rng_to_array
 
 logger = logging.getLogger(__name__)
 
@@ -180,136 +181,6 @@ def check_resumable(old: Config, new: Config, out) -> None:
         detail = "; ".join(f"{k}: {fa.get(k)!r} -> {fb.get(k)!r}" for k in sorted(bad))
         raise ConfigError(f"--resume of '{out}' refused: the config differs from the run's in "
                           f"{', '.join(sorted(bad))} ({detail}); only time.duration may be extended")
-
-
-# ---- [init] from -------------------------------------------------------------------------------
-def _keeps_boxes(cfg: Config, src_cfg: Config | None, shape: np.ndarray) -> bool:
-    """Whether the source's boxes are used as they are: every box B x B for a fixed box.size = B;
-    for adaptive boxes, a source run with adaptive boxes and the same [box] settings."""
-    live = ~np.all(shape == 0, axis=1)                # removed cells (0 x 0) stay as they are
-    if not cfg.box.auto:
-        return bool(np.all(shape[live] == cfg.box.size))
-    return src_cfg is not None and src_cfg.box == cfg.box and bool(np.all(shape <= np.array(cfg.box_limits)))
-
-
-def _rebox(phi, origin, shape, cfg: Config, key: str):
-    """The source's fields on the lattice, cut into boxes for ``cfg``'s box mode around the same
-    centres of mass (values move unchanged, nothing is interpolated): fixed ``box.size`` boxes
-    centred on each cell, or adaptive boxes fitted to each cell as
-    :meth:`~mpfield.engine.simulation.Simulation.set_fields` fits them. Origins stay the images
-    nearest the source's, so unwrapped positions continue. ConfigError when a box cuts off phi
-    above box.leak."""
-    from .engine import boxes
-    d, bx = cfg.domain, cfg.box
-    full = boxes.to_lattice(phi, origin, d.Lx, d.Ly, shape)
-    gone = np.all(shape == 0, axis=1)                 # removed cells stay removed: 0 x 0 at their origin
-    centres = boxes.box_centres(phi, origin, shape)
-    centres[gone] = origin[gone]
-    if bx.auto:
-        new_origin, new_shape = boxes.fit_boxes(full, centres, bx.shrink, bx.min, bx.step, cfg.box_limits)
-    else:
-        new_shape = boxes.uniform_shape(cfg.n_cells, bx.size)
-        new_origin = boxes.origin_for_centre(centres, bx.size)
-    new_origin[gone], new_shape[gone] = origin[gone], 0
-    cut = boxes.border_mass_outside(full, new_origin, new_shape)
-    if np.any(cut > bx.leak):
-        i = int(np.argmax(cut))
-        src = f"{shape[i, 0]} x {shape[i, 1]}"
-        new = f"{new_shape[i, 0]} x {new_shape[i, 1]}"
-        lim = f"{cfg.box_limits[0]} x {cfg.box_limits[1]}"
-        fix = ("use a larger box.size or box.size = 'auto'" if not bx.auto else
-               f"raise box.max (boxes reach at most {lim})" if bx.max is not None else
-               f"the domain allows boxes of at most {lim}")
-        raise ConfigError(f"{key} is invalid: cell {i}'s {new} box cuts off phi = {cut[i]:.3g} > box.leak = "
-                          f"{bx.leak:g} of its field (a {src} box in the source); {fix}")
-    return boxes.from_lattice(full, new_origin, new_shape), new_origin, new_shape
-
-
-def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
-    """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
-
-    From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
-    stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
-    The clock restarts at step 0 and the generator at ``run.seed``. The boxes are kept when they
-    suit the config's box mode (:func:`_keeps_boxes`), else the fields are re-boxed for it
-    (:func:`_rebox`): fixed into adaptive boxes and back, or between box sizes.
-    """
-    src = Path(cfg.init.from_).expanduser()
-    if not src.is_absolute():
-        src = base_dir / src
-    src = src.resolve()
-    key = f"[init] from = {cfg.init.from_!r}"
-    if not src.exists():
-        raise ConfigError(f"{key} is invalid: file not found ({src})")
-    from .io.h5safe import classify
-    kind, why = classify(src)             # bounded: a truncated source is answered, not waited on
-    if kind in ("damaged", "foreign"):
-        raise ConfigError(f"{key} is invalid: {why}")
-    fmt = {"checkpoint": S.CHECKPOINT_FORMAT, "trajectory": S.TRAJECTORY_FORMAT}.get(kind)
-    n, d = cfg.n_cells, cfg.domain
-    if fmt == S.CHECKPOINT_FORMAT:
-        if cfg.init.frame is not None:
-            raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} is a checkpoint "
-                              "(one state, no frames); remove [init] frame")
-        ck = read_checkpoint(src)
-        st = ck.state
-        phi, origin, pairs, omega = st["phi"], st["origin"], st["pairs"], st["omega"]
-        shape = st.get("shape")
-        if shape is None:                    # schema 1: every box the size of its slice
-            shape = np.tile(np.array(np.shape(phi)[1:], np.int64), (np.shape(phi)[0], 1))
-        src_text, frame, kind = ck.config_text, -1, "checkpoint"
-        src_cfg = Config.from_toml_text(src_text, source=str(src))
-        L = (src_cfg.domain.Lx, src_cfg.domain.Ly)
-    elif fmt == S.TRAJECTORY_FORMAT:
-        try:
-            tr = open_trajectory(src)
-        except SchemaError as e:
-            raise ConfigError(f"{key} is invalid: {e}") from None
-        with tr:
-            ff = tr.field_frames
-            if not len(ff):
-                raise ConfigError(f"{key} is invalid: {src.name} stores no fields (output.fields_every = 0)")
-            frame = int(ff[-1]) if cfg.init.frame is None else int(cfg.init.frame)
-            if frame < 0:
-                frame += tr.n_frames
-            if frame not in set(ff.tolist()):
-                raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} has fields at "
-                                  f"frames {ff.tolist()[:12]}{' ...' if len(ff) > 12 else ''}")
-            phi, origin, shape = tr.box_fields(frame)
-            pairs, omega = tr.neighbours(frame)
-            pin_pairs, _ = tr.pins_at(frame)
-            if len(pin_pairs):
-                logger.warning("[init] from %s frame %d: %d pins were active there; their pairs carry the "
-                               "pinned omega as their starting value", src.name, frame, len(pin_pairs))
-            src_text, kind = tr.config_text, "trajectory"
-            L = (tr.Lx, tr.Ly)
-            try:
-                src_cfg = tr.config
-            except ConfigError:
-                src_cfg = None
-    else:
-        raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
-    if phi.shape[0] != n or L != (d.Lx, d.Ly):
-        raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells on {L[0]} x {L[1]}; "
-                          f"this config needs {n} cells on {d.Lx} x {d.Ly}")
-    shape = np.asarray(shape, np.int64).reshape(n, 2)
-    if not _keeps_boxes(cfg, src_cfg, shape):
-        phi, origin, shape = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), shape, cfg, key)
-    elif not cfg.box.auto:
-        phi = np.asarray(phi)[:, :cfg.box.size, :cfg.box.size]     # an adaptive buffer's headroom (zeros)
-    removed = set(np.flatnonzero(np.all(shape == 0, axis=1)).tolist())
-    for pin in cfg.adhesion.pins:          # pins of this config on a cell the source had already extruded
-        gone = [i for i in pin.cells if i in removed]
-        if gone:
-            logger.warning("%s: the pin on cells %s has no effect: cell %d was extruded in %s",
-                           key, list(pin.cells), gone[0], src.name)
-    state = {"phi": np.asarray(phi, np.float64), "shape": shape, "origin": np.asarray(origin, np.int64),
-             "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
-             "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
-             "rng": rng_to_array(np.random.default_rng(cfg.run.seed))}
-    attrs = {S.A_INIT_FROM: str(src), S.A_INIT_KIND: kind, S.A_INIT_FRAME: frame,
-             S.A_INIT_SHA: sha256(src_text)}
-    return state, attrs
 
 
 # ---- frames ------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The downward rule (STYLE §1), checked on every module's AST, at two levels.
 
 Top level: a module or package of mpfield imports only from strictly lower layers
-(errors, signals, geometry < config, machine < engine < io < runner, analysis < plotting, sweep < cli < __init__).
+(errors, signals, geometry < config, machine < engine < io < initial_state, analysis < runner, plotting
+< sweep < cli < __init__).
 Inside a sub-package the same rule holds between its own modules (``SUBLAYERS``): the engine's
 kernels import nothing from mpfield but their own constants, and so on. The engine (everything
 ``Simulation`` needs) must not import h5py, click, tqdm or matplotlib.
@@ -16,8 +17,9 @@ PKG = Path(__file__).resolve().parents[1] / "mpfield"
 
 # lower number = lower layer; a module may import only strictly lower layers
 LAYERS = {
-    "errors": 0, "signals": 0, "geometry": 0, "config": 1, "machine": 1, "engine": 2, "io": 3, "runner": 4, "analysis": 4,
-    "plotting": 5, "sweep": 5, "cli": 6, "__init__": 7, "__main__": 7,
+    "errors": 0, "signals": 0, "geometry": 0, "config": 1, "machine": 1, "engine": 2, "io": 3,
+    "initial_state": 4, "analysis": 4, "runner": 5, "plotting": 5, "sweep": 6, "cli": 7, "__init__": 8,
+    "__main__": 8,
 }
 # the same rule between the modules of one sub-package (missing packages: any order inside)
 SUBLAYERS = {

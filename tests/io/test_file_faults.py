@@ -201,7 +201,7 @@ def test_memory_estimate_refuses_what_cannot_fit():
 
 def test_init_from_a_truncated_source_is_refused_in_seconds(done, tmp_path):
     """[init] from opened its source with an SWMR read that waits on a truncated file."""
-    from mpfield.runner import initial_state
+    from mpfield.initial_state import initial_state
     src = copy_run(done, tmp_path, "src.h5")
     os.truncate(src, 2000)
     cfg = Config.from_dict(tiny(**SHORT, init={"from": str(src)}))
