@@ -1,5 +1,7 @@
-"""The run loop: ``run(cfg, out)`` = initial tissue + :class:`~mpfield.engine.simulation.Simulation` +
+"""The run loop: ``run(cfg, out)`` = initial tissue (the engine's, or :mod:`mpfield.initial_state` for
+``[init] from``) + :class:`~mpfield.engine.simulation.Simulation` +
 :class:`~mpfield.io.TrajectoryWriter` + checkpoints. Used by ``mpfield run`` and the sweep layer.
+The machine's cores, threads and memory: :mod:`mpfield.machine`.
 
 Schedule (all integer step indices, MODEL §5): with ``n_eq = time.n_equilibrate`` and
 ``n_out = steps(output_every)``, measurement frame k is written at step ``n_eq + k n_out`` for
@@ -23,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import datetime
 import logging
-import os
 import platform
 import re
 import signal
@@ -33,18 +34,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, machine
 from .engine.adhesion import PinSchedule
 from .config import Config
 from .errors import ConfigError, Interrupted, MpfieldError, SchemaError, SimulationError, WriteError
+from .initial_state import initial_state
 from .io import schema as S
-from .io.checkpoint import latest_checkpoint, read_checkpoint, remove_checkpoints, write_checkpoint
+from .io.checkpoint import latest_checkpoint, remove_checkpoints, write_checkpoint
 from .io.h5safe import is_write_failure
 from .io.lock import acquire, release
 from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
 from .signals import StopRequested, StopSignals
 from .engine.simulation import Simulation
-from .engine.state import rng_to_array
 
 logger = logging.getLogger(__name__)
 
@@ -132,22 +133,11 @@ class RunResult:
 
 
 # ---- provenance --------------------------------------------------------------------------------
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def stack_attrs() -> dict[str, str]:
     """mpfield version, CPU model and library versions (a resume on a different stack warns)."""
     import h5py
     import numba
-    return {S.A_VERSION: __version__, S.A_CPU: cpu_model(), "python_version": platform.python_version(),
+    return {S.A_VERSION: __version__, S.A_CPU: machine.cpu_model(), "python_version": platform.python_version(),
             "numpy_version": np.__version__, "numba_version": numba.__version__,
             "h5py_version": h5py.__version__, "hdf5_version": h5py.version.hdf5_version}
 
@@ -193,118 +183,6 @@ def check_resumable(old: Config, new: Config, out) -> None:
                           f"{', '.join(sorted(bad))} ({detail}); only time.duration may be extended")
 
 
-# ---- [init] from -------------------------------------------------------------------------------
-def _keeps_boxes(cfg: Config, src_cfg: Config | None, shape: np.ndarray) -> bool:
-    """Whether the source's boxes are used as they are: every box B x B for a fixed box.size = B;
-    for adaptive boxes, a source run with adaptive boxes and the same [box] settings."""
-    live = ~np.all(shape == 0, axis=1)                # removed cells (0 x 0) stay as they are
-    if not cfg.box.auto:
-        return bool(np.all(shape[live] == cfg.box.size))
-    return src_cfg is not None and src_cfg.box == cfg.box and bool(np.all(shape <= np.array(cfg.box_limits)))
-
-
-def _rebox(phi, origin, shape, cfg: Config, key: str):
-    """The source's fields on the lattice, cut into boxes for ``cfg``'s box mode around the same
-    centres of mass (values move unchanged, nothing is interpolated): fixed ``box.size`` boxes
-    centred on each cell, or adaptive boxes fitted to each cell as
-    :meth:`~mpfield.engine.simulation.Simulation.set_fields` fits them. Origins stay the images
-    nearest the source's, so unwrapped positions continue. ConfigError when a box cuts off phi
-    above box.leak."""
-    from .engine import boxes
-    d = cfg.domain
-    full = boxes.to_lattice(phi, origin, d.Lx, d.Ly, shape)
-    gone = np.all(shape == 0, axis=1)                 # removed cells stay removed: 0 x 0 at their origin
-    return boxes.rebox(full, boxes.box_centres(phi, origin, shape), origin, gone, cfg.box, cfg.box_limits,
-                       key=key, source_shape=shape)
-
-
-def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
-    """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
-
-    From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
-    stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
-    The clock restarts at step 0 and the generator at ``run.seed``. The boxes are kept when they
-    suit the config's box mode (:func:`_keeps_boxes`), else the fields are re-boxed for it
-    (:func:`_rebox`): fixed into adaptive boxes and back, or between box sizes.
-    """
-    src = Path(cfg.init.from_).expanduser()
-    if not src.is_absolute():
-        src = base_dir / src
-    src = src.resolve()
-    key = f"[init] from = {cfg.init.from_!r}"
-    if not src.exists():
-        raise ConfigError(f"{key} is invalid: file not found ({src})")
-    from .io.h5safe import classify
-    kind, why = classify(src)             # bounded: a truncated source is answered, not waited on
-    if kind in ("damaged", "foreign"):
-        raise ConfigError(f"{key} is invalid: {why}")
-    fmt = {"checkpoint": S.CHECKPOINT_FORMAT, "trajectory": S.TRAJECTORY_FORMAT}.get(kind)
-    n, d = cfg.n_cells, cfg.domain
-    if fmt == S.CHECKPOINT_FORMAT:
-        if cfg.init.frame is not None:
-            raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} is a checkpoint "
-                              "(one state, no frames); remove [init] frame")
-        ck = read_checkpoint(src)
-        st = ck.state
-        phi, origin, pairs, omega = st["phi"], st["origin"], st["pairs"], st["omega"]
-        shape = st.get("shape")
-        if shape is None:                    # schema 1: every box the size of its slice
-            shape = np.tile(np.array(np.shape(phi)[1:], np.int64), (np.shape(phi)[0], 1))
-        src_text, frame, kind = ck.config_text, -1, "checkpoint"
-        src_cfg = Config.from_toml_text(src_text, source=str(src))
-        L = (src_cfg.domain.Lx, src_cfg.domain.Ly)
-    elif fmt == S.TRAJECTORY_FORMAT:
-        try:
-            tr = open_trajectory(src)
-        except SchemaError as e:
-            raise ConfigError(f"{key} is invalid: {e}") from None
-        with tr:
-            ff = tr.field_frames
-            if not len(ff):
-                raise ConfigError(f"{key} is invalid: {src.name} stores no fields (output.fields_every = 0)")
-            frame = int(ff[-1]) if cfg.init.frame is None else int(cfg.init.frame)
-            if frame < 0:
-                frame += tr.n_frames
-            if frame not in set(ff.tolist()):
-                raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} has fields at "
-                                  f"frames {ff.tolist()[:12]}{' ...' if len(ff) > 12 else ''}")
-            phi, origin, shape = tr.box_fields(frame)
-            pairs, omega = tr.neighbours(frame)
-            pin_pairs, _ = tr.pins_at(frame)
-            if len(pin_pairs):
-                logger.warning("[init] from %s frame %d: %d pins were active there; their pairs carry the "
-                               "pinned omega as their starting value", src.name, frame, len(pin_pairs))
-            src_text, kind = tr.config_text, "trajectory"
-            L = (tr.Lx, tr.Ly)
-            try:
-                src_cfg = tr.config
-            except ConfigError:
-                src_cfg = None
-    else:
-        raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
-    if phi.shape[0] != n or L != (d.Lx, d.Ly):
-        raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells on {L[0]} x {L[1]}; "
-                          f"this config needs {n} cells on {d.Lx} x {d.Ly}")
-    shape = np.asarray(shape, np.int64).reshape(n, 2)
-    if not _keeps_boxes(cfg, src_cfg, shape):
-        phi, origin, shape = _rebox(np.asarray(phi, np.float64), np.asarray(origin, np.int64), shape, cfg, key)
-    elif not cfg.box.auto:
-        phi = np.asarray(phi)[:, :cfg.box.size, :cfg.box.size]     # an adaptive buffer's headroom (zeros)
-    removed = set(np.flatnonzero(np.all(shape == 0, axis=1)).tolist())
-    for pin in cfg.adhesion.pins:          # pins of this config on a cell the source had already extruded
-        gone = [i for i in pin.cells if i in removed]
-        if gone:
-            logger.warning("%s: the pin on cells %s has no effect: cell %d was extruded in %s",
-                           key, list(pin.cells), gone[0], src.name)
-    state = {"phi": np.asarray(phi, np.float64), "shape": shape, "origin": np.asarray(origin, np.int64),
-             "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
-             "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
-             "rng": rng_to_array(np.random.default_rng(cfg.run.seed))}
-    attrs = {S.A_INIT_FROM: str(src), S.A_INIT_KIND: kind, S.A_INIT_FRAME: frame,
-             S.A_INIT_SHA: sha256(src_text)}
-    return state, attrs
-
-
 # ---- frames ------------------------------------------------------------------------------------
 def capture(sim: Simulation, pins: PinSchedule | None, with_fields: bool) -> Frame:
     """The output frame of the current state (neighbours, omega and pins of the last step; a pin that
@@ -325,49 +203,6 @@ def write_extrusions(writer: TrajectoryWriter, events, n_cells_alive: int) -> No
         writer.write_extrusion(e.step, e.t, e.cell, e.area, e.neighbours)
         logger.info("step %d (t = %.6g): cell %d extruded (area %.3g pi R^2; neighbours %s); %d cells left",
                     e.step, e.t, e.cell, e.area_ratio, list(e.neighbours), n_cells_alive + len(events) - 1 - k)
-
-
-def _runnable_others() -> int | None:
-    """Threads runnable right now besides the caller (``/proc/loadavg``), or None where unknown."""
-    try:
-        with open("/proc/loadavg") as fh:
-            return max(0, int(fh.read().split()[3].split("/")[0]) - 1)
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def default_threads() -> int:
-    """Threads a run takes when none are asked for: the cores this process may run on
-    (``os.sched_getaffinity``) less the busy ones, at least 1 and at most ``NUMBA_NUM_THREADS``.
-
-    Busy: the 1-minute load average, but no more than the threads runnable right now besides this
-    process, so the load left by a run that just ended in this process does not count. On an idle
-    2-core machine 2; beside another run 1 (with every core in use, a run's threads wait on each
-    other: 18x slower was measured, 68.7 s against 3.8 s)."""
-    import numba
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):          # not on Linux
-        cores = os.cpu_count() or 1
-    try:
-        busy = int(os.getloadavg()[0] + 0.5)
-    except (AttributeError, OSError):
-        busy = 0
-    now = _runnable_others()
-    if now is not None:
-        busy = min(busy, now)
-    return max(1, min(cores - busy, numba.config.NUMBA_NUM_THREADS))
-
-
-def set_threads(n: int | None) -> None:
-    """Set numba's thread count for this process (at call time, never at import); None keeps it."""
-    if n is None:
-        return
-    import numba
-    top = numba.config.NUMBA_NUM_THREADS
-    if not 1 <= n <= top:
-        raise ConfigError(f"--threads = {n} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
-    numba.set_num_threads(n)
 
 
 @contextlib.contextmanager
@@ -432,9 +267,9 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         (only in the main thread); during start-up, before the output is touched, into
         :class:`StartupInterrupted` (nothing written).
     threads : numba threads for this run (results are bitwise the same for any count); the count the
-        process had is restored afterwards. None: :func:`default_threads` (the free cores, by affinity
-        and load), and never more than the count set before with :func:`set_threads` (as ``mpfield
-        sweep`` does per run) or NUMBA_NUM_THREADS.
+        process had is restored afterwards. None: :func:`~mpfield.machine.default_threads` (the free
+        cores, by affinity and load), and never more than the count set before with
+        :func:`~mpfield.machine.set_threads` (as ``mpfield sweep`` does per run) or NUMBA_NUM_THREADS.
 
     Raises ConfigError before anything is written (also when ``--resume`` / ``--force`` would
     overwrite a file that is not an mpfield trajectory); SimulationError after writing status
@@ -458,8 +293,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     check_resources(cfg)
     import numba
     threads_before = numba.get_num_threads()
-    set_threads(threads)                   # checked here, before anything is written
-    numba.set_num_threads(threads or min(threads_before, default_threads()))
+    machine.set_threads(threads)           # checked here, before anything is written
+    numba.set_num_threads(threads or min(threads_before, machine.default_threads()))
     try:
         with StopSignals(handle_signals, immediate=True) as sig:
             try:
@@ -492,17 +327,6 @@ class StartupInterrupted(RunInterrupted):
 LATTICE_BYTES, BOX_BYTES, EVENT_BYTES = 3 * 8, 30 * 8, 200
 
 
-def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def _gb(n: float) -> str:
     return f"{n / 1e9:.3g} GB"
 
@@ -521,7 +345,7 @@ def check_resources(cfg: Config, available: int | None = None) -> None:
              f"{n} boxes of {side} x {side} sites": BOX_BYTES * n * side * side,
              f"a schedule of {n_frames} frames (time.duration / time.output_every)": EVENT_BYTES * n_frames}
     need = sum(parts.values())
-    avail = _available_memory() if available is None else available
+    avail = machine.available_memory() if available is None else available
     if avail is not None and need > avail:
         big = max(parts, key=parts.get)
         raise ConfigError(f"the run needs at least {_gb(need)} of memory, this machine has {_gb(avail)} available; "
