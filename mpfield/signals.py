@@ -1,7 +1,7 @@
 """SIGTERM / SIGINT turned into a flag that long loops check between units of work.
 
 One class for the two places that need it: the run loop (:mod:`mpfield.runner`, which checkpoints
-and stops at the next step) and the sweep coordinator (:mod:`mpfield.sweep.runner`, which also
+and stops at the next step) and the sweep coordinator (:mod:`mpfield.sweep.execute`, which also
 forwards the signal to its worker processes). Handlers are installed only in the main thread
 (Python allows no other) and restored on exit.
 """

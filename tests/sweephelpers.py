@@ -1,7 +1,7 @@
 """A hand-built sweep directory for the sweep-figure tests (well under a second, no simulation).
 
 ``synthetic_sweep(d, taus, sigmas, seeds)`` writes ``d/manifest.csv`` (the layout of
-:func:`mpfield.sweep.spec.write_manifest`), one synthetic trajectory per run under
+:func:`mpfield.sweep.spec.write_manifest`, read by :mod:`mpfield.io.sweep_layout`), one synthetic trajectory per run under
 ``d/runs/<id>/out.h5`` (tests/trajhelpers.py; random walks whose step grows with sigma, so every
 line differs) and ``d/summary_mean.csv`` with made-up means (D_diff grows with sigma and tau,
 dN_final and n_extruded 0 unless given).

@@ -10,10 +10,11 @@ import click
 
 from ..config import parse_override
 from ..errors import ConfigError
-from ..sweep.peak import PEAK, PEAK_COLUMNS, peaks
-from ..sweep.runner import analyse, run, run_one, select, status
-from ..sweep.spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, METRICS, SUMMARY, SUMMARY_MEAN, plan, run_dir,
-                   run_status)
+from ..io.sweep_layout import COMPLETE, FAILED, INTERRUPTED, METRICS, PEAK, SUMMARY, SUMMARY_MEAN, run_dir
+from ..sweep.execute import run, run_one, select, status
+from ..sweep.peak import PEAK_COLUMNS, peaks
+from ..sweep.spec import EXECUTORS, plan, run_status
+from ..sweep.summary import analyse
 from ._common import cli_errors, setup_logging
 
 

@@ -24,17 +24,21 @@ A run's status is derived from its own files only: ``complete`` / ``failed`` / `
 Ids are derived from the swept values (rounded to 12 significant digits) and the seed, never from
 the position in the grid, so re-planning an extended grid keeps every existing run.
 
-Modules: :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status), :mod:`~mpfield.sweep.runner`
-(run_one, executors, SLURM script, analysis), :mod:`~mpfield.sweep.peak` (τ* of a
-curve), :mod:`~mpfield.cli.sweep` (``mpfield sweep``).
+Modules: :mod:`~mpfield.io.sweep_layout` (the file names and tables above, id rounding: what the
+figures read too), :mod:`~mpfield.sweep.spec` (spec, plan, manifest, status),
+:mod:`~mpfield.sweep.execute` (run_one, executors, SLURM script), :mod:`~mpfield.sweep.summary`
+(the analysis of every run), :mod:`~mpfield.sweep.peak` (τ* of a curve), :mod:`~mpfield.cli.sweep`
+(``mpfield sweep``).
 """
 
 from ..errors import ConfigError
-from .runner import (NUMERICAL_KEYS, Outcome, Summary, SweepInterrupted, SweepReport, analyse, cores, local_threads,
-                     override_runs, run, run_one, select, status, summarise_run, write_sbatch)
-from .spec import (COMPLETE, EXECUTORS, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, PlanResult,
-                   Point, Row, Spec, expand, failure_reason, parse_spec, plan, point_id, read_manifest,
-                   refresh_manifest, round_sig, run_dir, run_status, write_manifest)
+from ..io.sweep_layout import (COMPLETE, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, Row,
+                               read_manifest, round_sig, run_dir)
+from .execute import (NUMERICAL_KEYS, Outcome, SweepInterrupted, SweepReport, cores, local_threads, override_runs, run,
+                      run_one, select, status, write_sbatch)
+from .spec import (EXECUTORS, PlanResult, Point, Spec, expand, failure_reason, parse_spec, plan, point_id,
+                   refresh_manifest, run_status, write_manifest)
+from .summary import Summary, analyse, summarise_run
 from .peak import PEAK, Peak, locate_peak, peaks
 
 __all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",

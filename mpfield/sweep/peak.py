@@ -22,7 +22,6 @@ with a warning. ``mpfield.sweep.analyse`` removes a ``peak.csv`` it has made sta
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 import logging
@@ -30,9 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import parse_value
 from ..errors import ConfigError
-from .spec import METRICS, PEAK, SUMMARY, _atomic_write, _canon, _csv_text, read_manifest
+from ..io.sweep_layout import METRICS, PEAK, SUMMARY, atomic_write, canonical, csv_text, read_manifest, read_table
 
 PEAK_COLUMNS = ("n_values", "n_runs", "x_max", "interior", "estimate", "bracket_lo", "bracket_hi", "lo", "hi",
                 "p_interior")
@@ -129,15 +127,6 @@ def locate_peak(x, values, *, log: bool = True, n_boot: int = 2000, seed: int = 
                 n, sum(len(v) for v in vals), dropped)
 
 
-def _read_summary(directory: Path) -> list[dict]:
-    path = directory / SUMMARY
-    try:
-        with open(path, newline="") as fh:
-            return [{k: parse_value(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path} not found; run 'mpfield sweep analyse {directory}' first") from None
-
-
 def peaks(directory, along: str = "adhesion.tau", metric: str = "D_diff", *, log: bool = True,
           n_boot: int = 2000, seed: int = 0) -> list[dict]:
     """Locate the peak of ``metric`` along the swept key ``along`` for every combination of the
@@ -150,13 +139,13 @@ def peaks(directory, along: str = "adhesion.tau", metric: str = "D_diff", *, log
         raise ConfigError(f"{directory} does not sweep {along!r}; its swept keys are {', '.join(keys)}")
     if metric not in METRICS:
         raise ConfigError(f"metric {metric!r} is not one of {', '.join(METRICS)}")
-    rows = _read_summary(directory)
+    rows = read_table(directory / SUMMARY)
     others = [k for k in keys if k != along]
     groups: dict = {}               # canonical other values -> (their values, {x: [metric of each seed]})
     for r in rows:
         if not isinstance(r[along], (int, float)) or isinstance(r[along], bool):
             raise ConfigError(f"{along} = {r[along]!r} is not a number: a peak needs a numeric swept key")
-        _, curve = groups.setdefault(tuple(_canon(r[k]) for k in others), ({k: r[k] for k in others}, {}))
+        _, curve = groups.setdefault(tuple(canonical(r[k]) for k in others), ({k: r[k] for k in others}, {}))
         curve.setdefault(float(r[along]), []).append(float(r[metric]))
     if not groups:
         raise ConfigError(f"{directory}/{SUMMARY} lists no complete runs")
@@ -182,5 +171,5 @@ def peaks(directory, along: str = "adhesion.tau", metric: str = "D_diff", *, log
     if not out:
         raise ConfigError(f"{directory}: no curve along {along} can be located: {reasons}")
     header = ["along", "metric", "axes", *others, *PEAK_COLUMNS]
-    _atomic_write(directory / PEAK, _csv_text(header, [[d[h] for h in header] for d in out]))
+    atomic_write(directory / PEAK, csv_text(header, [[d[h] for h in header] for d in out]))
     return out

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import itertools
 import json
@@ -16,36 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, apply_overrides, dump_toml, parse_override, parse_toml, read_text, read_toml
+from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
+from ..io.sweep_layout import (CONFIG, ERROR, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
+                               SIG_DIGITS, SPEC_COPY, Row, atomic_write, canonical, csv_text, format_value,
+                               manifest_header, read_manifest, round_sig, run_dir)
 
 logger = logging.getLogger(__name__)
 
-SIG_DIGITS = 12
 SEED_KEY = "seeds"
-MANIFEST, SUMMARY, SUMMARY_MEAN = "manifest.csv", "summary.csv", "summary_mean.csv"
-PEAK = "peak.csv"                  # mpfield.sweep.peak.peaks
-SPEC_COPY, SBATCH, RUNS, OUT, CONFIG, ERROR = "spec.toml", "sweep.sbatch", "runs", "out.h5", "config.toml", "error.txt"
-OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set), kept on re-plan
-TIMING = "timing.jsonl"            # one JSON line per attempt at a run (run_one): steps, wall time, threads, CPU
-PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE = "pending", "running", "interrupted", "failed", "complete"
-STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
 EXECUTORS = ("local", "dask", "slurm")
-METRICS = ("D_diff", "beta", "dN_final", "psi6_final", "shape_index", "shape_frac_above", "n_extruded")
 # metrics that summaries written before them lack, with the value a kept row of such a file takes: the
 # shape index was not computed (nan), and a run that completed before extrusions existed removed no cell
 LEGACY_METRICS = {"shape_index": math.nan, "shape_frac_above": math.nan, "n_extruded": 0.0}
-
-
-
-def round_sig(x, digits: int = SIG_DIGITS):
-    """Floats rounded to ``digits`` significant digits (``linspace(0.1, 1.5, 8)[5]`` -> 1.1);
-    other values unchanged. Used for ids, configs and ``--at`` selections alike."""
-    if isinstance(x, (float, np.floating)) and math.isfinite(float(x)):
-        return float(f"{float(x):.{digits}g}")
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 # ---- the spec ----------------------------------------------------------------------------------
@@ -59,7 +41,7 @@ class Point:
     config: Config
 
     def describe(self) -> str:
-        return ", ".join(f"{k}={_fmt(v)}" for k, v in self.values) + f", seed={self.seed}"
+        return ", ".join(f"{k}={format_value(v)}" for k, v in self.values) + f", seed={self.seed}"
 
 
 @dataclass(frozen=True)
@@ -78,14 +60,6 @@ class Spec:
     @property
     def n_points(self) -> int:
         return math.prod(len(v) for _, v in self.axes) * len(self.seeds)
-
-
-def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
 
 
 def _grid(key: str, g: dict) -> list:
@@ -120,7 +94,7 @@ def _values(key: str, v) -> tuple:
         vals = [round_sig(x) for x in v]
     else:
         vals = [round_sig(v)]
-    if len(set(map(_canon, vals))) != len(vals):
+    if len(set(map(canonical, vals))) != len(vals):
         raise ConfigError(f"[sweep] {key!r} = {v!r}: values repeat after rounding to {SIG_DIGITS} digits")
     return tuple(vals)
 
@@ -185,13 +159,9 @@ def parse_spec(path, overrides: dict | None = None) -> Spec:
     return Spec(base=base, axes=tuple(axes), seeds=tuple(seeds), base_dir=base_dir, text=text)
 
 
-def _canon(v) -> str:
-    return json.dumps(v if not isinstance(v, float) else repr(v))
-
-
 def point_id(values, seed: int) -> str:
     """Readable, stable id of a point: ``sigma0.5_tau10.0_s0-0033dc3a`` (keys sorted; hash of all values)."""
-    canon = json.dumps([[k, _canon(v)] for k, v in sorted(values)] + [["seed", seed]])
+    canon = json.dumps([[k, canonical(v)] for k, v in sorted(values)] + [["seed", seed]])
     h = hashlib.sha256(canon.encode()).hexdigest()[:8]
     parts = [f"{k.split('.')[-1]}{v if isinstance(v, (int, float)) else ''}" for k, v in sorted(values)]
     readable = re.sub(r"[^A-Za-z0-9.+_-]", "", "_".join(parts + [f"s{seed}"]))[:64]
@@ -213,7 +183,7 @@ def expand(spec: Spec) -> list[Point]:
     for i, (combo, seed) in enumerate(itertools.product(itertools.product(*[v for _, v in spec.axes]), spec.seeds)):
         over = dict(zip(spec.keys, combo))
         over.update({"run.seed": seed, "output.path": OUT})
-        desc = ", ".join(f"{k}={_fmt(v)}" for k, v in zip(spec.keys, combo)) + f", seed={seed}"
+        desc = ", ".join(f"{k}={format_value(v)}" for k, v in zip(spec.keys, combo)) + f", seed={seed}"
         try:
             cfg = Config.from_dict(_resolve_init(apply_overrides(spec.base, over), spec.base_dir))
         except ConfigError as e:
@@ -225,10 +195,6 @@ def expand(spec: Spec) -> list[Point]:
 
 
 # ---- run status from files ---------------------------------------------------------------------
-def run_dir(directory, run_id: str) -> Path:
-    return Path(directory) / RUNS / run_id
-
-
 def run_status(rdir) -> str:
     """Status of one run, from its own files only (trajectory status, lock, error.txt)."""
     from ..io.lock import holder
@@ -277,7 +243,7 @@ def run_overrides(rdir) -> dict:
 
 def format_overrides(ov: dict) -> str:
     """``box.size=75 box.leak=0.01`` (sorted), '' when none: the summary's ``overrides`` column."""
-    return " ".join(f"{k}={_fmt(v)}" for k, v in sorted(ov.items()))
+    return " ".join(f"{k}={format_value(v)}" for k, v in sorted(ov.items()))
 
 
 def write_overrides(rdir, ov: dict) -> None:
@@ -285,64 +251,19 @@ def write_overrides(rdir, ov: dict) -> None:
     for k, v in sorted(ov.items()):
         t, key = k.split(".", 1)
         tables.setdefault(t, {})[key] = v
-    _atomic_write(Path(rdir) / OVERRIDES, "# written by mpfield sweep run --set; kept on re-plan\n"
+    atomic_write(Path(rdir) / OVERRIDES, "# written by mpfield sweep run --set; kept on re-plan\n"
                   + dump_toml(tables))
 
 
 # ---- manifest ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Row:
-    """A manifest row: index, id, swept values (key -> value), seed, status as last written."""
-    index: int
-    id: str
-    values: dict
-    seed: int
-    status: str
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _csv_text(header: list[str], rows: list[list]) -> str:
-    import io
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows([[_fmt(v) if not isinstance(v, str) else v for v in r] for r in rows])
-    return buf.getvalue()
-
-
 def write_manifest(directory, keys, rows: list[Row]) -> Path:
     """Atomically (re)write DIR/manifest.csv; statuses are derived from the runs' files now."""
     directory = Path(directory)
     out = [[r.index, r.id, *[r.values[k] for k in keys], r.seed, run_status(run_dir(directory, r.id))]
            for r in rows]
     p = directory / MANIFEST
-    _atomic_write(p, _csv_text(["index", "id", *keys, "seed", "status"], out))
+    atomic_write(p, csv_text(manifest_header(keys), out))
     return p
-
-
-def _parse_value(raw: str):
-    return parse_override("v=" + raw)[1] if raw != "" else raw
-
-
-def read_manifest(directory) -> tuple[list[str], list[Row]]:
-    """(swept keys, rows) of DIR/manifest.csv."""
-    p = Path(directory) / MANIFEST
-    try:
-        with open(p, newline="") as fh:
-            rd = csv.reader(fh)
-            header = next(rd)
-            body = list(rd)
-    except FileNotFoundError:
-        raise ConfigError(f"{directory} is not a planned sweep (no {MANIFEST}); run 'mpfield sweep plan' first") from None
-    keys = header[2:-2]
-    rows = [Row(int(r[0]), r[1], {k: _parse_value(v) for k, v in zip(keys, r[2:-2])}, int(r[-2]), r[-1])
-            for r in body]
-    return keys, rows
 
 
 def refresh_manifest(directory) -> list[Row]:
@@ -415,8 +336,8 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     for p in points:
         if p.id in new or p.id in updated:
             run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
-            _atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
-    _atomic_write(directory / SPEC_COPY, spec.text)
+            atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
+    atomic_write(directory / SPEC_COPY, spec.text)
     write_manifest(directory, spec.keys, [Row(p.index, p.id, dict(p.values), p.seed, PENDING) for p in points])
     res = PlanResult(directory, points, new, kept, updated, unlisted)
     logger.debug("%s", res.summary())

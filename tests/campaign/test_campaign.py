@@ -239,7 +239,7 @@ def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
     is gone is not run again."""
     from mpfield.analysis import summarise
     from mpfield.io.trajectory import open_trajectory
-    from mpfield.sweep.spec import read_manifest, run_dir
+    from mpfield.io.sweep_layout import read_manifest, run_dir
 
     c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0, 100.0], [0])])
     assert main(["run", "--jobs", "0"], campaign=c) == 2 and not c.runs.exists()     # bad input: nothing written

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mpfield import open_trajectory
-from mpfield.sweep.runner import summarise_run
+from mpfield.sweep.summary import summarise_run
 
 from runhelpers import to_schema2
 from trajhelpers import extruded_trajectory, invoke, same_plot_and_movie, schema_pair

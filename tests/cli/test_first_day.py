@@ -142,7 +142,7 @@ def test_sweep_plan_refuses_set_of_a_swept_key(tmp_path):
 
 def test_sweep_progress_bar_writes_no_carriage_returns_into_a_log(tmp_path, monkeypatch):
     import mpfield.cli.sweep as cs
-    from mpfield.sweep.runner import Outcome
+    from mpfield.sweep.execute import Outcome
     spec = tmp_path / "s.toml"
     spec.write_text(SWEEP_BASE + '\n[sweep]\n"adhesion.sigma" = [0.5, 1.5]\nseeds = [0]\n')
     d = tmp_path / "d"

@@ -86,7 +86,7 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
     from mpfield.analysis import analyse
     from mpfield.io import schema as S
     from mpfield.io.trajectory import open_trajectory
-    from mpfield.sweep.spec import OUT, TIMING
+    from mpfield.io.sweep_layout import OUT, TIMING
 
     with open_trajectory(rdir / OUT) as tr:
         if tr.run_state != "complete":

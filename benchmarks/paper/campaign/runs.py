@@ -53,7 +53,8 @@ def _values(point) -> tuple[float, float]:
 
 
 def status(c: Campaign, tiers=None) -> list[PointState]:
-    from mpfield.sweep.spec import run_dir, run_status
+    from mpfield.io.sweep_layout import run_dir
+    from mpfield.sweep.spec import run_status
     out = []
     for part, p in points(c, tiers):
         sigma, tau = _values(p)
@@ -116,7 +117,7 @@ def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: boo
     of ``threads`` numba threads each); each run that completes is recorded at once (``record_done``).
     Returns the sweep reports."""
     from mpfield import sweep
-    from mpfield.sweep.runner import local_threads
+    from mpfield.sweep.execute import local_threads
     local_threads(jobs, threads)              # a bad --jobs / --threads exits 2 before anything is written
     if not dry_run:
         _log_start(c, jobs, threads, tiers)
@@ -151,7 +152,8 @@ def record(c: Campaign, *, force: bool = False, only_ids=None) -> list[tuple[str
     whose digest differs). Returns (id, outcome) for every complete run looked at: "written",
     "unchanged" (same last-frame digest and config as the record), "differs: ..." (kept, not
     overwritten without ``force``); runs not complete are left alone."""
-    from mpfield.sweep.spec import COMPLETE, read_manifest, run_dir, run_status
+    from mpfield.io.sweep_layout import COMPLETE, read_manifest, run_dir
+    from mpfield.sweep.spec import run_status
     log = rec.read_jsonl(c.log)
     out = []
     for part in c.parts:
