@@ -21,6 +21,10 @@ compute object (STYLE H7)::
 A whole trajectory at once (what ``mpfield analyse`` prints; takes an open Trajectory)::
 
     summary = summarise(traj, fit_range=None, window=False, drift=False)   # JSON-ready dict
+
+The MSD of a sweep point over its seeds (Fig. S2), from (seed, open trajectory) pairs::
+
+    mean = seed_mean_msd(mpfield.io.sweep_tables.open_each(runs))     # t, msd, beta, n_seeds
 """
 
 from ._util import check_array
@@ -29,6 +33,7 @@ from .hexatic import Hexatic, HexaticResult, hexatic, minimum_image
 from .msd import MSD, d_diff, msd
 from .neighbours import NeighbourChanges, check_alive, check_graph, neighbour_changes, removal_changes
 from .report import Analysis, analyse, summarise
+from .seed_mean import SeedMeanMSD, seed_mean_msd
 from .shape import (ShapeIndex, ShapeIndexResult, box_perimeter_area, box_shape_index, contour_perimeter_area, shape_index,
                     shape_index_frames, shape_statistics)
 
@@ -37,4 +42,4 @@ __all__ = ["msd", "d_diff", "MSD", "power_law_fit", "power_law_fit_runs", "Power
            "NeighbourChanges", "hexatic",
            "minimum_image", "HexaticResult", "Hexatic", "check_array", "analyse", "summarise", "Analysis",
            "contour_perimeter_area", "shape_index", "box_perimeter_area", "box_shape_index", "shape_index_frames",
-           "shape_statistics", "ShapeIndexResult", "ShapeIndex"]
+           "shape_statistics", "ShapeIndexResult", "ShapeIndex", "seed_mean_msd", "SeedMeanMSD"]
