@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from benchmarks.paper.compact_png import compact_png
     from mpfield import open_trajectory
-    from mpfield.cli.plot import snapshot_of
+    from mpfield.plotting.trajectory import snapshot_of
     from mpfield.io.export import export_xdmf
     with open_trajectory(a.trajectory) as tr:
         k = a.frame % tr.n_frames

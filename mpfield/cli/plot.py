@@ -2,9 +2,9 @@
 
 Registered on the ``mpfield`` group in :mod:`mpfield.cli`; wrapped with
 ``cli_errors``. Importing this module does not import matplotlib; the commands do, when they run.
-The helpers here turn a trajectory into the arrays the plotting functions take (which cells to
-colour, which frame to draw); the drawing itself is in :mod:`~mpfield.plotting.snapshot` and
-:mod:`~mpfield.plotting.movie`.
+The commands parse and check their options and call :mod:`mpfield.plotting.trajectory` (a
+trajectory's figures and movie frames: which cells to colour, which frame to draw) and
+:mod:`mpfield.plotting.sweep` (a sweep directory's figures).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 
 import click
-import numpy as np
 
 from ..config import parse_override
+from ..io.sweep_layout import run_output
 from ._common import check_writable, cli_errors, fail
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
@@ -23,136 +23,11 @@ SWEEP_KINDS = ("heatmap", "lines", "msd")
 FILE_KINDS = ("snapshot", "energy")
 
 
-
-
 def _need_matplotlib(what: str):
     try:
         import matplotlib  # noqa: F401
     except ImportError:
         fail(f"mpfield {what} needs matplotlib: pip install 'mpfield[plot]'", 2)
-
-
-# ---- trajectory -> arrays ---------------------------------------------------------------------
-def require_fields(tr, path) -> np.ndarray:
-    """The frame indices with stored fields; exit 2 with one line when there are none."""
-    ff = tr.field_frames
-    if len(ff) == 0:
-        fail(f"{path} stores no fields, no tissue to draw: rerun the simulation with fields stored, "
-              f"e.g. --set output.fields_every=1 (a frame with fields every N frames)", 2)
-    return ff
-
-
-def pinned_pairs(cfg) -> list[tuple[int, int]]:
-    """Distinct pairs of the config's ``[[adhesion.pins]]``, in order of first appearance."""
-    out = []
-    for p in cfg.adhesion.pins:
-        if p.pair not in out:
-            out.append(p.pair)
-    return out
-
-
-def central_cell(com0, Lx, Ly) -> int:
-    """Index of the cell whose centre (com0: (n_cells, 2)) is nearest the domain centre (a removed
-    cell, NaN centre, is never chosen)."""
-    L = np.array([Lx, Ly], dtype=float)
-    d = np.mod(np.asarray(com0, dtype=float), L) - L / 2
-    r2 = (d ** 2).sum(axis=1)
-    return int(np.argmin(np.where(np.isfinite(r2), r2, np.inf)))
-
-
-def highlights(tr, track=None):
-    """Which cells to colour: ``(colours, track, caption)``; each cell has at most one colour.
-
-    T1 demo (the config pins one pair, or two pairs with no cell in common): the first pinned pair
-    red and the second blue (Movie S1). Other pins (e.g. the ring of the extrusion demo, junctions
-    sharing cells) colour every pinned cell alike. A cell is tracked only when ``track`` is given if
-    the config has pins; otherwise the tracked cell is ``track`` or, by default, the cell nearest
-    the domain centre at t = 0, and its t = 0 neighbours are coloured. Cells extruded during the
-    run have their own colour (they win over the others) and are named with their removal time.
-    """
-    from ..plotting.snapshot import tissue_colours
-    n = tr.n_cells
-    pins = pinned_pairs(tr.config)
-    ex = tr.extrusions
-    extruded = [int(c) for c in ex.cell]
-    quartet = len(pins) <= 2 and not (len(pins) == 2 and set(pins[0]) & set(pins[1]))
-    red = [c for c in pins[0] if c not in extruded] if pins and quartet else []
-    blue = [c for c in pins[1] if c not in extruded] if len(pins) > 1 and quartet else []
-    ring = [] if quartet else sorted({c for p in pins for c in p} - set(extruded))
-    if track is None and not pins:
-        track = central_cell(tr.com[0] if tr.n_frames else np.zeros((n, 2)), tr.Lx, tr.Ly)
-    if track is not None and not 0 <= track < n:
-        fail(f"--track {track}: the tissue has cells 0 .. {n - 1}", 2)
-    neighbours, at = [], 0
-    if track is not None:
-        neighbours, at = first_neighbours(tr, track)
-    taken = set(red) | set(blue) | set(ring) | set(extruded)
-    neighbours = [c for c in neighbours if c not in taken and c != track]
-    colours = tissue_colours(n, track=track, neighbours=neighbours, red=red, blue=blue, pinned=ring,
-                             extruded=extruded)
-    bits = []
-    if red:
-        bits.append(f"red: {_cells(red)}")
-    if blue:
-        bits.append(f"blue: {_cells(blue)}")
-    if ring:
-        bits.append(f"light blue: pinned {_cells(ring)}")
-    if track is not None and track not in extruded:
-        when = "t = 0" if at == 0 else f"frame {at}, the first in which it has any"
-        bits.append(f"tracked: cell {track} (+ {len(neighbours)} neighbours at {when})")
-    if extruded:
-        bits.append("purple / ×: " + ", ".join(f"cell {c} extruded at t = {t:.6g}"
-                                              for c, t in zip(extruded, ex.time)))
-    return colours, track, "; ".join(bits)
-
-
-def _cells(cells) -> str:
-    return ("cell " if len(cells) == 1 else "cells ") + ", ".join(map(str, cells))
-
-
-def first_neighbours(tr, cell):
-    """Neighbours of ``cell`` at t = 0, or (when it has none yet, e.g. a tissue not yet confluent)
-    in the first frame where it has some: ``(sorted list, frame)``."""
-    g = tr.neighbour_graph
-    for k in range(len(g.offsets) - 1):
-        pairs, _ = g[k]
-        pairs = np.asarray(pairs).reshape(-1, 2)
-        nb = set(pairs[pairs[:, 0] == cell, 1].tolist()) | set(pairs[pairs[:, 1] == cell, 0].tolist())
-        if nb:
-            return sorted(nb), k
-    return [], 0
-
-
-def removed_cells(com, alive, k):
-    """Cells removed by frame ``k`` and where each was last (its last finite centre): ``(cells, (m, 2))``."""
-    alive = np.asarray(alive, bool)
-    gone = np.flatnonzero(~alive[k])
-    last = np.empty((len(gone), 2))
-    for n, i in enumerate(gone):
-        seen = np.flatnonzero(alive[:k + 1, i])
-        last[n] = com[seen[-1], i] if len(seen) else np.nan
-    return gone, last
-
-
-def cell_count(alive_k) -> str:
-    """``16 cells`` or, with removals, ``15 of 16 cells (1 extruded)``."""
-    n, live = len(alive_k), int(np.sum(alive_k))
-    return f"{n} cells" if live == n else f"{live} of {n} cells ({n - live} extruded)"
-
-
-def pick_frame(tr, frame, field_frames) -> int:
-    """Frame index to draw: ``frame`` (negative counts from the end) or the last with fields."""
-    if frame is None:
-        return int(field_frames[-1])
-    n = tr.n_frames
-    k = frame + n if frame < 0 else frame
-    if not 0 <= k < n:
-        fail(f"--frame {frame}: the trajectory has frames 0 .. {n - 1}", 2)
-    if k not in set(field_frames.tolist()):
-        near = field_frames[np.argsort(np.abs(field_frames - k))[:3]]
-        fail(f"frame {k} has no stored fields (output.fields_every); nearest frames with fields: "
-              f"{', '.join(map(str, sorted(near.tolist())))}", 2)
-    return k
 
 
 # ---- plot ---------------------------------------------------------------------------------------
@@ -185,58 +60,6 @@ def parse_at(items) -> dict:
             fail(f"--at {k} is given twice ({out[k]!r} and {v!r}): each key selects one value", 2)
         out[k] = v
     return out
-
-
-def snapshot_of(path, frame=None, track=None, labels=False):
-    """The Fig. 2-style figure of trajectory ``path`` at ``frame`` (see :func:`snapshot_figure`)."""
-    from ..analysis.report import analyse
-    from ..io.trajectory import open_trajectory
-    from ..plotting.snapshot import snapshot_figure
-    with open_trajectory(path) as tr:
-        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
-        try:
-            a = analyse(tr, n_boot=0, shape=False)      # the figure draws MSD and dN only
-        except ValueError:
-            a = None
-        if len(tr.field_frames) == 0 and frame is None and a is not None:
-            # no fields (sweep configs: fields_every = 0): the MSD and neighbour-change panels need none
-            return snapshot_figure(None, tr.Lx, tr.Ly, a,
-                                   title=f"{Path(path).name}{state}: {tr.n_frames} frames, no stored fields")
-        ff = require_fields(tr, path)
-        k = pick_frame(tr, frame, ff)
-        colours, track, caption = highlights(tr, track)
-        t = tr.time
-        com = tr.com
-        alive = tr.alive
-        gone, gone_at = removed_cells(com, alive, k)
-        head = f"{Path(path).name}{state}: frame {k}, {cell_count(alive[k])}"
-        return snapshot_figure(tr.fields(k), tr.Lx, tr.Ly, a, time=float(t[k]), colours=colours,
-                               path=com[:k + 1, track] if track is not None else None, labels=labels,
-                               com=com[k], removed=gone_at, removed_cells=gone,
-                               title=head + (f"\n{caption}" if caption else ""))
-
-
-def energy_of(path):
-    """The energy figure of trajectory ``path`` (see :func:`mpfield.plotting.series.energy_figure`),
-    with the equilibration frames when the file stores them."""
-    import math
-    from ..io.trajectory import open_trajectory
-    from ..plotting.series import energy_figure
-    with open_trajectory(path) as tr:
-        if tr.n_frames == 0:
-            fail(f"{path} has no frames yet, nothing to draw", 2)
-        parts = [tr]
-        eq = tr.equilibration
-        if eq is not None and eq.n_frames:
-            parts.insert(0, eq)
-        t = np.concatenate([p.time for p in parts])
-        energy = {k: np.concatenate([p.energy[k] for p in parts]) for k in parts[-1].energy}
-        area = np.concatenate([p.area for p in parts])
-        alive = np.concatenate([p.alive for p in parts])
-        R = tr.config.cells.R
-        state = "" if tr.run_state == "complete" else f" [{tr.run_state}]"
-        return energy_figure(t, energy, area, alive, target_area=math.pi * R ** 2,
-                             title=f"{Path(path).name}{state}: {tr.n_cells} cells")
 
 
 @click.command()
@@ -275,8 +98,10 @@ def plot(path, kind, frame, track, at, labels, out):
             for name, value in (("--frame", frame), ("--track", track), ("--labels", labels or None)):
                 if value is not None:
                     fail(f"{name} applies to --kind snapshot, not to --kind energy (every frame is drawn)", 2)
+            from ..plotting.trajectory import energy_of
             fig, out = energy_of(path), out or path.with_name(path.stem + "_energy.png")
         else:
+            from ..plotting.trajectory import snapshot_of
             fig, out = snapshot_of(path, frame, track, labels), out or path.with_suffix(".png")
     else:
         if not path.is_dir():
@@ -291,20 +116,6 @@ def plot(path, kind, frame, track, at, labels, out):
 
 
 # ---- movie --------------------------------------------------------------------------------------
-def movie_frames(tr, frames, colours, track, caption, width=640):
-    """Generator of RGB frames, one per index in ``frames`` (see :func:`tissue_frame`)."""
-    from ..plotting.movie import tissue_frame
-    t, com, alive = tr.time, tr.com, tr.alive
-    removals = not np.all(alive)
-    for k in frames:
-        k = int(k)
-        gone, gone_at = removed_cells(com, alive, k)
-        title = "; ".join(x for x in (cell_count(alive[k]) if removals else "", caption) if x)
-        yield tissue_frame(tr.fields(k), tr.Lx, tr.Ly, time=float(t[k]), colours=colours,
-                           path=com[:k + 1, track] if track is not None else None, title=title or None,
-                           width=width, removed=gone_at, removed_cells=gone)
-
-
 @click.command()
 @click.argument("path", metavar="OUT.h5", type=click.Path(path_type=Path))
 @click.option("-o", "--out", type=click.Path(path_type=Path), help="movie file, .mp4 or .gif (default: <OUT>.mp4)")
@@ -322,14 +133,14 @@ def movie(path, out, fps, track, every, width):
     from tqdm import tqdm
     from ..io.trajectory import open_trajectory
     from ..plotting.movie import MOVIE_SUFFIXES, write_movie
+    from ..plotting.trajectory import every_nth, highlights, movie_frames, require_fields
     if path.is_dir():
-        fail(f"{path} is a directory: mpfield movie takes one trajectory, e.g. {path / 'runs' / '<id>' / 'out.h5'}", 2)
+        fail(f"{path} is a directory: mpfield movie takes one trajectory, e.g. {run_output(path, '<id>')}", 2)
     out = out or path.with_suffix(".mp4")
     if out.suffix.lower() not in MOVIE_SUFFIXES:
         fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
     with open_trajectory(path) as tr:
-        ff = require_fields(tr, path)
-        ff = np.unique(np.append(ff[::every], ff[-1]))
+        ff = every_nth(require_fields(tr, path), every)
         colours, track, caption = highlights(tr, track)
         with tqdm(total=len(ff), unit="frame", file=sys.stderr, disable=None) as bar:
             n = write_movie(out, movie_frames(tr, ff, colours, track, caption, width), fps,

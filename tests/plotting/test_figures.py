@@ -20,7 +20,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from mpfield.analysis import power_law_fit  # noqa: E402
 from mpfield.analysis.report import Analysis  # noqa: E402
-from mpfield.cli.plot import energy_of, highlights, snapshot_of  # noqa: E402
+from mpfield.plotting.trajectory import energy_of, highlights, snapshot_of  # noqa: E402
 from mpfield.errors import ConfigError  # noqa: E402
 from mpfield.io.trajectory import open_trajectory  # noqa: E402
 from mpfield.plotting.snapshot import PALETTE, draw_tissue, msd_panel, power_law_doubt  # noqa: E402

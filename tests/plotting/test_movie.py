@@ -84,7 +84,7 @@ def test_tissue_frame_and_write_movie_api(tmp_path):
 def test_movie_of_a_run_with_a_removal(tmp_path):
     """Every frame renders, the removed cell gone from the frame of its removal on; the caption with
     the count differs from before to after."""
-    from mpfield.cli.plot import highlights, movie_frames
+    from mpfield.plotting.trajectory import highlights, movie_frames
     p = write_synthetic(tmp_path / "r.h5", n_frames=5, removed={5: 2})
     out = tmp_path / "m.gif"
     r = invoke("movie", p, "-o", out)

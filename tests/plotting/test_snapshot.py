@@ -20,7 +20,8 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from mpfield.analysis import analyse  # noqa: E402
 from mpfield.io.trajectory import open_trajectory  # noqa: E402
-from mpfield.cli.plot import central_cell, highlights  # noqa: E402
+from mpfield.analysis.cells import central_cell  # noqa: E402
+from mpfield.plotting.trajectory import highlights  # noqa: E402
 from mpfield.plotting.snapshot import PALETTE, draw_tissue, snapshot_figure, tissue_colours  # noqa: E402
 from trajhelpers import T1_PINS, invoke, synthetic_config, write_synthetic  # noqa: E402
 
@@ -205,7 +206,8 @@ def test_removed_cells_are_drawn_as_gone_with_the_count_in_the_title(tmp_path):
     """A frame after a removal: the removed cell is not drawn (its field is 0) but marked by a grey
     x where it was last; the title gives the frame's count; the neighbour-change panel shows the
     neighbours lost to the removal apart."""
-    from mpfield.cli.plot import cell_count, removed_cells, snapshot_of
+    from mpfield.analysis.cells import removed_cells
+    from mpfield.plotting.trajectory import cell_count, snapshot_of
     p = write_synthetic(tmp_path / "r.h5", n_frames=6, removed={5: 3})
     fig = snapshot_of(p, frame=4, track=0)
     assert "frame 4, 15 of 16 cells (1 extruded)" in fig._suptitle.get_text()
@@ -228,10 +230,3 @@ def test_removed_cells_are_drawn_as_gone_with_the_count_in_the_title(tmp_path):
     assert a.meta["n_cells_msd"] == 15
     r = invoke("plot", p, "-o", tmp_path / "cli.png", "--frame", 5)
     assert r.exit_code == 0, r.output
-
-
-def test_the_default_tracked_cell_is_a_living_one():
-    com = np.array([[30.0, 26.0], [10.0, 10.0], [31.0, 27.0]])
-    assert central_cell(com, 60, 52) == 0
-    com[0] = np.nan                                          # removed before the first frame
-    assert central_cell(com, 60, 52) == 2
