@@ -64,12 +64,13 @@ def resume_command(config_path, overrides, out, quiet=False) -> str:
 def info(path, config_only):
     """Describe a trajectory: state of the run, frames, time range, versions and config; for a run
     still going (or interrupted): t of T, percent done, steps/s and ETA."""
+    from ..io.schema import STATUS_COMPLETE, STATUS_FAILED
     from ..io.trajectory import open_trajectory
     with open_trajectory(path) as tr:
         if config_only:
             return click.echo(tr.config_text)
         text = tr.describe()
-        if tr.run_state != "complete" and not tr.run_state == "failed":
+        if tr.run_state not in (STATUS_COMPLETE, STATUS_FAILED):
             lines = text.splitlines()
             k = next(i for i, line in enumerate(lines) if line.startswith("frames:")) + 1
             text = "\n".join(lines[:k] + [f"progress:    {progress_text(tr)}"] + lines[k:])

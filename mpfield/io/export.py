@@ -270,7 +270,7 @@ def export_xdmf(path, out=None, frames=None, *, force=False, on_frame=None) -> E
             with h5py.File(tmp_side, "w") as h:
                 h.attrs.update({k: v for k, v in tr.f.attrs.items()})
                 h.attrs[S.A_FORMAT] = S.EXPORT_FORMAT
-                h.attrs["source"] = str(path.resolve())
+                h.attrs[S.X_SOURCE] = str(path.resolve())
                 h[S.X_GEOMETRY], h[S.X_TOPOLOGY] = geometry, topology
                 h[S.X_TIME], h[S.X_STEP], h[S.X_FRAME] = time[chosen], step[chosen], chosen
                 z = dict(compression=S.COMPRESSION, compression_opts=S.COMPRESSION_OPTS, shuffle=True)

@@ -71,7 +71,31 @@ VERSION_ATTRS = ("python_version", "numpy_version", "numba_version", "h5py_versi
 STACK_ATTRS = (A_VERSION, A_CPU) + VERSION_ATTRS   # a resume on a different stack warns
 
 ENERGY_TERMS = ("ch", "area", "rep", "adh", "total")
-COUNTERS = ("frames", "pairs", "pins", "fields")
+C_FRAMES, C_PAIRS, C_PINS, C_FIELDS = "frames", "pairs", "pins", "fields"
+COUNTERS = (C_FRAMES, C_PAIRS, C_PINS, C_FIELDS)
+
+# attributes of every dataset (and of the groups that are not frame groups)
+A_UNITS = "units"
+A_AXES = "axes"
+
+# ---- datasets of a frame group (their specs: FRAME_DATASETS below) ---------------------------
+TIME, STEP, COM, AREA = "time", "step", "com", "area"
+ALIVE_DATASET = "alive"           # absent in schemas 1 and 2 (every cell alive)
+NEIGHBOURS, PINS = "neighbours", "pins"             # CSR groups of offsets, pairs, omega
+OFFSETS, PAIRS, OMEGA = "offsets", "pairs", "omega"
+FIELDS_FRAME, FIELDS_ORIGIN, FIELDS_PHI = "fields/frame", "fields/origin", "fields/phi"
+SHAPE_DATASET = "fields/shape"    # absent in schema 1 (every box B x B, B = the box_size attribute)
+
+
+def csr_path(csr: str, part: str) -> str:
+    """Path of ``part`` (:data:`OFFSETS`, :data:`PAIRS`, :data:`OMEGA`) of the CSR group ``csr``
+    (:data:`NEIGHBOURS` or :data:`PINS`) inside a frame group: ``neighbours/pairs``."""
+    return f"{csr}/{part}"
+
+
+def energy_path(term: str) -> str:
+    """Path of the free-energy term ``term`` (one of :data:`ENERGY_TERMS`) inside a frame group."""
+    return f"energy/{term}"
 
 
 @dataclass(frozen=True)
@@ -111,58 +135,61 @@ class DatasetSpec:
 
 
 def _energy(term: str) -> DatasetSpec:
-    return DatasetSpec(f"energy/{term}", "frames", "float64", (), "energy",
+    return DatasetSpec(energy_path(term), C_FRAMES, "float64", (), "energy",
                        f"frame; free-energy term F_{term} (MODEL §2)" if term != "total" else "frame; F total")
 
 
 FRAME_DATASETS: tuple[DatasetSpec, ...] = (
-    DatasetSpec("time", "frames", "float64", (), "time", "frame; t = (step - n_equilibrate) dt"),
-    DatasetSpec("step", "frames", "int64", (), "steps", "frame; step index since t = -equilibrate"),
-    DatasetSpec("com", "frames", "float64", ("N", 2), "sites", "frame, cell, (x, y); unwrapped centre of mass"),
-    DatasetSpec("area", "frames", "float64", ("N",), "sites^2", "frame, cell; A_i = sum phi_i^2"),
-    DatasetSpec("alive", "frames", "uint8", ("N",), "1",
+    DatasetSpec(TIME, C_FRAMES, "float64", (), "time", "frame; t = (step - n_equilibrate) dt"),
+    DatasetSpec(STEP, C_FRAMES, "int64", (), "steps", "frame; step index since t = -equilibrate"),
+    DatasetSpec(COM, C_FRAMES, "float64", ("N", 2), "sites", "frame, cell, (x, y); unwrapped centre of mass"),
+    DatasetSpec(AREA, C_FRAMES, "float64", ("N",), "sites^2", "frame, cell; A_i = sum phi_i^2"),
+    DatasetSpec(ALIVE_DATASET, C_FRAMES, "uint8", ("N",), "1",
                 "frame, cell; 1 while the cell is in the tissue, 0 from its removal (extrusion) on"),
     *(_energy(t) for t in ENERGY_TERMS),
-    DatasetSpec("neighbours/offsets", "frames", "int64", (), "rows",
+    DatasetSpec(csr_path(NEIGHBOURS, OFFSETS), C_FRAMES, "int64", (), "rows",
                 "frame boundary; frame f's pairs are rows offsets[f]:offsets[f+1]", plus_one=True),
-    DatasetSpec("neighbours/pairs", "pairs", "int32", (2,), "cell index",
+    DatasetSpec(csr_path(NEIGHBOURS, PAIRS), C_PAIRS, "int32", (2,), "cell index",
                 "pair, (i, j) with i < j; geometric neighbours (MODEL §4), sorted per frame"),
-    DatasetSpec("neighbours/omega", "pairs", "float64", (), "energy",
+    DatasetSpec(csr_path(NEIGHBOURS, OMEGA), C_PAIRS, "float64", (), "energy",
                 "pair; omega_ij as used by the last step (pins applied), aligned with pairs"),
-    DatasetSpec("pins/offsets", "frames", "int64", (), "rows",
+    DatasetSpec(csr_path(PINS, OFFSETS), C_FRAMES, "int64", (), "rows",
                 "frame boundary; frame f's active pins are rows offsets[f]:offsets[f+1]", plus_one=True),
-    DatasetSpec("pins/pairs", "pins", "int32", (2,), "cell index", "pin, (i, j) with i < j"),
-    DatasetSpec("pins/omega", "pins", "float64", (), "energy", "pin; pinned omega_ij"),
-    DatasetSpec("fields/frame", "fields", "int64", (), "frame index", "field frame; index into this group's frames"),
-    DatasetSpec("fields/origin", "fields", "int64", ("N", 2), "sites",
+    DatasetSpec(csr_path(PINS, PAIRS), C_PINS, "int32", (2,), "cell index", "pin, (i, j) with i < j"),
+    DatasetSpec(csr_path(PINS, OMEGA), C_PINS, "float64", (), "energy", "pin; pinned omega_ij"),
+    DatasetSpec(FIELDS_FRAME, C_FIELDS, "int64", (), "frame index", "field frame; index into this group's frames"),
+    DatasetSpec(FIELDS_ORIGIN, C_FIELDS, "int64", ("N", 2), "sites",
                 "field frame, cell, (x, y); unwrapped box origin o_i (MODEL §1)"),
-    DatasetSpec("fields/shape", "fields", "int64", ("N", 2), "sites",
+    DatasetSpec(SHAPE_DATASET, C_FIELDS, "int64", ("N", 2), "sites",
                 "field frame, cell, (sx, sy); box sides: cell i's box is phi[k, i, :sx, :sy]"),
-    DatasetSpec("fields/phi", "fields", "float32", ("N", "X", "Y"), "1",
+    DatasetSpec(FIELDS_PHI, C_FIELDS, "float32", ("N", "X", "Y"), "1",
                 "field frame, cell, a (x), b (y); box fields, x-major (MODEL §1), zero-padded to the "
                 "largest box side stored (0 outside each cell's fields/shape window)", compress=True),
 )
-SHAPE_DATASET = "fields/shape"    # absent in schema 1 (every box B x B, B = the box_size attribute)
-ALIVE_DATASET = "alive"           # absent in schemas 1 and 2 (every cell alive)
 
 # ---- events (root only, schema 3): one row per removed cell -----------------------------------
 EXTRUSIONS = "events/extrusions"
-EVENT_COUNTERS = ("extrusions", "extrusion_neighbours")   # count keys at the root: the names themselves
+C_EXTRUSIONS, C_EXTRUSION_NEIGHBOURS = "extrusions", "extrusion_neighbours"
+EVENT_COUNTERS = (C_EXTRUSIONS, C_EXTRUSION_NEIGHBOURS)   # count keys at the root: the names themselves
+EXTRUSION_STEP, EXTRUSION_CELL, EXTRUSION_AREA = f"{EXTRUSIONS}/step", f"{EXTRUSIONS}/cell", f"{EXTRUSIONS}/area"
+EXTRUSION_OFFSETS, EXTRUSION_NEIGHBOURS = f"{EXTRUSIONS}/offsets", f"{EXTRUSIONS}/neighbours"
+EXTRUSION_TIME = f"{EXTRUSIONS}/time"     # written last
 EVENT_DATASETS: tuple[DatasetSpec, ...] = (
-    DatasetSpec(f"{EXTRUSIONS}/step", "extrusions", "int64", (), "steps",
+    DatasetSpec(EXTRUSION_STEP, C_EXTRUSIONS, "int64", (), "steps",
                 "extrusion; steps taken when the cell was removed (the first state without it)"),
-    DatasetSpec(f"{EXTRUSIONS}/cell", "extrusions", "int32", (), "cell index", "extrusion; the removed cell"),
-    DatasetSpec(f"{EXTRUSIONS}/area", "extrusions", "float64", (), "sites^2",
+    DatasetSpec(EXTRUSION_CELL, C_EXTRUSIONS, "int32", (), "cell index", "extrusion; the removed cell"),
+    DatasetSpec(EXTRUSION_AREA, C_EXTRUSIONS, "float64", (), "sites^2",
                 "extrusion; its area A_i when removed (below cells.extrude_area pi R^2)"),
-    DatasetSpec(f"{EXTRUSIONS}/offsets", "extrusions", "int64", (), "rows",
+    DatasetSpec(EXTRUSION_OFFSETS, C_EXTRUSIONS, "int64", (), "rows",
                 "extrusion boundary; extrusion e's neighbours are rows offsets[e]:offsets[e+1]", plus_one=True),
-    DatasetSpec(f"{EXTRUSIONS}/neighbours", "extrusion_neighbours", "int32", (), "cell index",
+    DatasetSpec(EXTRUSION_NEIGHBOURS, C_EXTRUSION_NEIGHBOURS, "int32", (), "cell index",
                 "neighbour; the removed cell's geometric neighbours in the step it was removed, sorted"),
-    DatasetSpec(f"{EXTRUSIONS}/time", "extrusions", "float64", (), "time",
+    DatasetSpec(EXTRUSION_TIME, C_EXTRUSIONS, "float64", (), "time",
                 "extrusion; t of the first state without the cell (written last)"),
 )
 # ---- export (mpfield export --xdmf): the HDF5 file beside the XDMF file (docs/output.md) -------
 EXPORT_FORMAT = "mpfield-xdmf-export"   # its format attribute (the trajectory's attributes are copied too)
+X_SOURCE = "source"              # attribute: the absolute path of the exported trajectory
 X_SUFFIX = ".h5"                  # run.xdmf -> run.xdmf.h5
 X_GEOMETRY = "mesh/geometry"      # ((Lx+1)(Ly+1), 2) float64: node (i, j) = row i (Ly+1) + j at (i - 1/2, j - 1/2)
 X_TOPOLOGY = "mesh/topology"      # (Lx Ly, 4) int64: the quadrilateral of site (a, b) = row a Ly + b

@@ -124,8 +124,8 @@ class TrajectoryWriter:
         for k, v in attrs.items():
             f.attrs[k] = v
         f.create_dataset(S.STATUS, shape=(), dtype=f"S{S.STATUS_LEN}")
-        f[S.STATUS].attrs["units"] = "-"
-        f[S.STATUS].attrs["axes"] = "scalar; running / complete / failed: <reason>"
+        f[S.STATUS].attrs[S.A_UNITS] = "-"
+        f[S.STATUS].attrs[S.A_AXES] = "scalar; running / complete / failed: <reason>"
         for g in groups:
             for spec in S.FRAME_DATASETS:
                 rows = 1 if spec.plus_one else 0
@@ -137,18 +137,18 @@ class TrajectoryWriter:
                 if spec.compress:
                     kw.update(compression=S.COMPRESSION, compression_opts=S.COMPRESSION_OPTS, shuffle=True)
                 ds = f.create_dataset(S.group_path(g, spec.name), fletcher32=S.CHECKSUM, **kw)
-                ds.attrs["units"] = spec.units
-                ds.attrs["axes"] = spec.axes
+                ds.attrs[S.A_UNITS] = spec.units
+                ds.attrs[S.A_AXES] = spec.axes
             if g:
-                f[g].attrs["units"] = "-"
-                f[g].attrs["axes"] = "frame group: frames at negative times (equilibration)"
+                f[g].attrs[S.A_UNITS] = "-"
+                f[g].attrs[S.A_AXES] = "frame group: frames at negative times (equilibration)"
         for spec in S.EVENT_DATASETS:
             ds = f.create_dataset(spec.name, shape=(1 if spec.plus_one else 0,), maxshape=(None,),
                                   dtype=spec.dtype, chunks=(256,), fletcher32=S.CHECKSUM)
-            ds.attrs["units"] = spec.units
-            ds.attrs["axes"] = spec.axes
-        f[S.EXTRUSIONS].attrs["units"] = "-"
-        f[S.EXTRUSIONS].attrs["axes"] = "cells removed from the tissue (cells.on_collapse = 'extrude'), in order"
+            ds.attrs[S.A_UNITS] = spec.units
+            ds.attrs[S.A_AXES] = spec.axes
+        f[S.EXTRUSIONS].attrs[S.A_UNITS] = "-"
+        f[S.EXTRUSIONS].attrs[S.A_AXES] = "cells removed from the tissue (cells.on_collapse = 'extrude'), in order"
 
     @classmethod
     def create(cls, path, *, n_cells: int, box, equilibration: bool, attrs: dict) -> "TrajectoryWriter":
@@ -211,7 +211,7 @@ class TrajectoryWriter:
             attrs.update(attrs_update or {})
             attrs[S.A_SCHEMA] = S.SCHEMA_VERSION
             n_cells = int(attrs[S.A_N_CELLS])
-            chunk_side = int(old[S.group_path(S.MAIN, "fields/phi")].chunks[2])
+            chunk_side = int(old[S.group_path(S.MAIN, S.FIELDS_PHI)].chunks[2])
             groups = (S.MAIN, S.EQUILIBRATION) if S.EQUILIBRATION in old else (S.MAIN,)
             missing = [S.count_key(g, c) for g in groups for c in S.COUNTERS if S.count_key(g, c) not in counts]
             if missing:
@@ -220,14 +220,14 @@ class TrajectoryWriter:
             with writing(tmp, "w", libver="latest") as new:     # discarded, not closed, after a full disk
                 cls._layout(new, groups, n_cells, chunk_side, attrs)
                 for g in groups:
-                    shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, "fields/phi")
+                    shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, S.FIELDS_PHI)
                     old_shape = old[shape_name] if shape_name in old else np.broadcast_to(   # schema 1: B x B
                         np.array(old[phi_name].shape[2:], np.int64), (old[phi_name].shape[0], n_cells, 2))
-                    kept = np.asarray(old_shape[:counts[S.count_key(g, "fields")]], np.int64)
+                    kept = np.asarray(old_shape[:counts[S.count_key(g, S.C_FIELDS)]], np.int64)
                     mx, my = (int(kept[..., 0].max()), int(kept[..., 1].max())) if len(kept) else (0, 0)
                     alive_name = S.group_path(g, S.ALIVE_DATASET)
                     old_alive = old[alive_name] if alive_name in old else np.ones(    # schemas 1, 2: all alive
-                        (counts[S.count_key(g, "frames")], n_cells), np.uint8)
+                        (counts[S.count_key(g, S.C_FRAMES)], n_cells), np.uint8)
                     for spec in S.FRAME_DATASETS:
                         n = counts[S.count_key(g, spec.counter)] + (1 if spec.plus_one else 0)
                         name = S.group_path(g, spec.name)
@@ -280,37 +280,37 @@ class TrajectoryWriter:
         if g not in self.groups:
             raise ValueError(f"frame group {g!r} was not created (equilibration_frames = false?)")
         c = self._counts
-        k = c[S.count_key(g, "frames")]
+        k = c[S.count_key(g, S.C_FRAMES)]
         touched = []
         if frame.phi is not None:
-            kf = c[S.count_key(g, "fields")]
-            ds = self.f[S.group_path(g, "fields/phi")]
+            kf = c[S.count_key(g, S.C_FIELDS)]
+            ds = self.f[S.group_path(g, S.FIELDS_PHI)]
             phi, shape = _frame_boxes(frame, ds.shape[1])
             ds.resize((kf + 1, ds.shape[1], max(ds.shape[2], phi.shape[1]), max(ds.shape[3], phi.shape[2])))
             ds[kf, :, :phi.shape[1], :phi.shape[2]] = phi
             touched.append(ds)
-            touched.append(self._append(g, "fields/origin", np.asarray(frame.origin, np.int64)[None], kf))
+            touched.append(self._append(g, S.FIELDS_ORIGIN, np.asarray(frame.origin, np.int64)[None], kf))
             touched.append(self._append(g, S.SHAPE_DATASET, shape[None], kf))
-            touched.append(self._append(g, "fields/frame", [k], kf))
-            c[S.count_key(g, "fields")] = kf + 1
-        for csr, pairs, omega in (("neighbours", frame.pairs, frame.omega), ("pins", frame.pin_pairs, frame.pin_omega)):
-            counter = "pairs" if csr == "neighbours" else "pins"
+            touched.append(self._append(g, S.FIELDS_FRAME, [k], kf))
+            c[S.count_key(g, S.C_FIELDS)] = kf + 1
+        for csr, pairs, omega in ((S.NEIGHBOURS, frame.pairs, frame.omega), (S.PINS, frame.pin_pairs, frame.pin_omega)):
+            counter = S.C_PAIRS if csr == S.NEIGHBOURS else S.C_PINS
             p = c[S.count_key(g, counter)]
             pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
-            touched.append(self._append(g, f"{csr}/pairs", pairs.astype(np.int32), p))
-            touched.append(self._append(g, f"{csr}/omega", np.asarray(omega, np.float64).reshape(-1), p))
-            touched.append(self._append(g, f"{csr}/offsets", [p + len(pairs)], k + 1))
+            touched.append(self._append(g, S.csr_path(csr, S.PAIRS), pairs.astype(np.int32), p))
+            touched.append(self._append(g, S.csr_path(csr, S.OMEGA), np.asarray(omega, np.float64).reshape(-1), p))
+            touched.append(self._append(g, S.csr_path(csr, S.OFFSETS), [p + len(pairs)], k + 1))
             c[S.count_key(g, counter)] = p + len(pairs)
-        touched.append(self._append(g, "com", np.asarray(frame.com, np.float64)[None], k))
-        touched.append(self._append(g, "area", np.asarray(frame.area, np.float64)[None], k))
-        n_cells = self.f[S.group_path(g, "com")].shape[1]
+        touched.append(self._append(g, S.COM, np.asarray(frame.com, np.float64)[None], k))
+        touched.append(self._append(g, S.AREA, np.asarray(frame.area, np.float64)[None], k))
+        n_cells = self.f[S.group_path(g, S.COM)].shape[1]
         alive = np.ones(n_cells, np.uint8) if frame.alive is None else np.asarray(frame.alive, bool).astype(np.uint8)
         touched.append(self._append(g, S.ALIVE_DATASET, alive.reshape(1, n_cells), k))
         for term in S.ENERGY_TERMS:
-            touched.append(self._append(g, f"energy/{term}", [float(frame.energy[term])], k))
-        touched.append(self._append(g, "step", [int(frame.step)], k))
-        touched.append(self._append(g, "time", [float(frame.time)], k))
-        c[S.count_key(g, "frames")] = k + 1
+            touched.append(self._append(g, S.energy_path(term), [float(frame.energy[term])], k))
+        touched.append(self._append(g, S.STEP, [int(frame.step)], k))
+        touched.append(self._append(g, S.TIME, [float(frame.time)], k))
+        c[S.count_key(g, S.C_FRAMES)] = k + 1
         for ds in touched:
             ds.flush()
         self.f.flush()
@@ -319,15 +319,15 @@ class TrajectoryWriter:
     def write_extrusion(self, step: int, t: float, cell: int, area: float, neighbours) -> int:
         """Append one removal to ``events/extrusions`` (``time`` last, flushed); returns its row."""
         c = self._counts
-        e, m = c["extrusions"], c["extrusion_neighbours"]
+        e, m = c[S.C_EXTRUSIONS], c[S.C_EXTRUSION_NEIGHBOURS]
         nb = np.asarray(neighbours, np.int64).reshape(-1)
-        touched = [self._append(S.MAIN, f"{S.EXTRUSIONS}/neighbours", nb.astype(np.int32), m),
-                   self._append(S.MAIN, f"{S.EXTRUSIONS}/offsets", [m + len(nb)], e + 1),
-                   self._append(S.MAIN, f"{S.EXTRUSIONS}/cell", [int(cell)], e),
-                   self._append(S.MAIN, f"{S.EXTRUSIONS}/area", [float(area)], e),
-                   self._append(S.MAIN, f"{S.EXTRUSIONS}/step", [int(step)], e),
-                   self._append(S.MAIN, f"{S.EXTRUSIONS}/time", [float(t)], e)]
-        c["extrusions"], c["extrusion_neighbours"] = e + 1, m + len(nb)
+        touched = [self._append(S.MAIN, S.EXTRUSION_NEIGHBOURS, nb.astype(np.int32), m),
+                   self._append(S.MAIN, S.EXTRUSION_OFFSETS, [m + len(nb)], e + 1),
+                   self._append(S.MAIN, S.EXTRUSION_CELL, [int(cell)], e),
+                   self._append(S.MAIN, S.EXTRUSION_AREA, [float(area)], e),
+                   self._append(S.MAIN, S.EXTRUSION_STEP, [int(step)], e),
+                   self._append(S.MAIN, S.EXTRUSION_TIME, [float(t)], e)]
+        c[S.C_EXTRUSIONS], c[S.C_EXTRUSION_NEIGHBOURS] = e + 1, m + len(nb)
         for ds in touched:
             ds.flush()
         self.f.flush()
@@ -586,27 +586,27 @@ class Trajectory:
     # ---- per-frame data -----------------------------------------------------------------------
     @property
     def n_frames(self) -> int:
-        return int(self._ds("time").shape[0])
+        return int(self._ds(S.TIME).shape[0])
 
     @property
     def time(self) -> np.ndarray:
         """(n_frames,) float64 [time]."""
-        return self._ds("time")[:]
+        return self._ds(S.TIME)[:]
 
     @property
     def step(self) -> np.ndarray:
         """(n_frames,) int64 step indices."""
-        return self._rows("step", self.n_frames)
+        return self._rows(S.STEP, self.n_frames)
 
     @property
     def com(self) -> np.ndarray:
         """(n_frames, n_cells, 2) float64 [sites], unwrapped centres of mass."""
-        return self._rows("com", self.n_frames)
+        return self._rows(S.COM, self.n_frames)
 
     @property
     def area(self) -> np.ndarray:
         """(n_frames, n_cells) float64 [sites^2]."""
-        return self._rows("area", self.n_frames)
+        return self._rows(S.AREA, self.n_frames)
 
     @property
     def alive(self) -> np.ndarray:
@@ -622,62 +622,64 @@ class Trajectory:
         """Every removal of the run (also those during equilibration): see :class:`Extrusions`."""
         if S.EXTRUSIONS not in self.f:
             return Extrusions.empty()
-        ds = {spec.name.rsplit("/", 1)[1]: self._ds("/" + spec.name) for spec in S.EVENT_DATASETS}
-        n = int(ds["time"].shape[0])             # written last: every other row is complete
-        off = ds["offsets"][:n + 1]
-        return Extrusions(ds["step"][:n], ds["time"][:n], ds["cell"][:n], ds["area"][:n], off,
-                          ds["neighbours"][:int(off[-1])])
+        ds = {spec.name: self._ds("/" + spec.name) for spec in S.EVENT_DATASETS}
+        n = int(ds[S.EXTRUSION_TIME].shape[0])             # written last: every other row is complete
+        off = ds[S.EXTRUSION_OFFSETS][:n + 1]
+        return Extrusions(ds[S.EXTRUSION_STEP][:n], ds[S.EXTRUSION_TIME][:n], ds[S.EXTRUSION_CELL][:n],
+                          ds[S.EXTRUSION_AREA][:n], off, ds[S.EXTRUSION_NEIGHBOURS][:int(off[-1])])
 
     @property
     def energy(self) -> dict[str, np.ndarray]:
         """Free-energy terms ch, area, rep, adh, total: each (n_frames,) float64 [energy]."""
         n = self.n_frames
-        return {t: self._rows(f"energy/{t}", n) for t in S.ENERGY_TERMS}
+        return {t: self._rows(S.energy_path(t), n) for t in S.ENERGY_TERMS}
 
     def _csr(self, name: str) -> CSR:
         n = self.n_frames
-        off = self._rows(f"{name}/offsets", n + 1)
+        off = self._rows(S.csr_path(name, S.OFFSETS), n + 1)
         m = int(off[-1])
-        return CSR(off, self._rows(f"{name}/pairs", m), self._rows(f"{name}/omega", m))
+        return CSR(off, self._rows(S.csr_path(name, S.PAIRS), m), self._rows(S.csr_path(name, S.OMEGA), m))
+
+    def _csr_rows(self, name: str, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """pairs and omega of one frame of the CSR group ``name`` (frame already an index)."""
+        off = self._ds(S.csr_path(name, S.OFFSETS))[frame:frame + 2]
+        a, b = int(off[0]), int(off[1])
+        return self._ds(S.csr_path(name, S.PAIRS))[a:b], self._ds(S.csr_path(name, S.OMEGA))[a:b]
 
     @property
     def offsets(self) -> np.ndarray:
         """(n_frames + 1,) int64 CSR offsets into :attr:`pairs` / :attr:`omega`."""
-        return self._rows("neighbours/offsets", self.n_frames + 1)
+        return self._rows(S.csr_path(S.NEIGHBOURS, S.OFFSETS), self.n_frames + 1)
 
     @property
     def pairs(self) -> np.ndarray:
         """(n_pairs_total, 2) int32 geometric neighbour pairs of every frame (CSR rows)."""
-        return self._csr("neighbours").pairs
+        return self._csr(S.NEIGHBOURS).pairs
 
     @property
     def omega(self) -> np.ndarray:
         """(n_pairs_total,) float64 [energy], aligned with :attr:`pairs`."""
-        return self._csr("neighbours").omega
+        return self._csr(S.NEIGHBOURS).omega
 
     @property
     def neighbour_graph(self) -> CSR:
         """offsets, pairs, omega of the neighbour graph in one consistent read."""
-        return self._csr("neighbours")
+        return self._csr(S.NEIGHBOURS)
 
     @property
     def pins(self) -> CSR:
         """Active pins per frame: offsets (n_frames + 1,), pairs (n_rows, 2), omega (n_rows,)."""
-        return self._csr("pins")
+        return self._csr(S.PINS)
 
     def neighbours(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """pairs (n_pairs, 2) int32 and omega (n_pairs,) float64 of one frame."""
         frame = self._frame_index(frame)
-        off = self._ds("neighbours/offsets")[frame:frame + 2]
-        a, b = int(off[0]), int(off[1])
-        return self._ds("neighbours/pairs")[a:b], self._ds("neighbours/omega")[a:b]
+        return self._csr_rows(S.NEIGHBOURS, frame)
 
     def pins_at(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """Active pins of one frame: pairs (n_pins, 2) int32, omega (n_pins,) float64."""
         frame = self._frame_index(frame)
-        off = self._ds("pins/offsets")[frame:frame + 2]
-        a, b = int(off[0]), int(off[1])
-        return self._ds("pins/pairs")[a:b], self._ds("pins/omega")[a:b]
+        return self._csr_rows(S.PINS, frame)
 
     def cell_table(self, frames=None, shape_index=None) -> CellTable:
         """One row per cell per frame: t, step, cell, x, y (unwrapped), area, alive, n_neighbours,
@@ -713,7 +715,7 @@ class Trajectory:
     @property
     def field_frames(self) -> np.ndarray:
         """(n_field_frames,) int64: indices of the frames that store fields."""
-        fr = self._ds("fields/frame")[:]
+        fr = self._ds(S.FIELDS_FRAME)[:]
         return fr[fr < self.n_frames]
 
     def _field_row(self, frame: int) -> int:
@@ -729,7 +731,7 @@ class Trajectory:
         name = S.group_path(self.group, S.SHAPE_DATASET)
         if name in self.f:
             return self._ds(S.SHAPE_DATASET)[k]
-        side = self._ds("fields/phi").shape[2:]           # schema 1: every box B x B
+        side = self._ds(S.FIELDS_PHI).shape[2:]           # schema 1: every box B x B
         return np.tile(np.array(side, np.int64), (self.n_cells, 1))
 
     def box_shapes(self, frame: int) -> np.ndarray:
@@ -743,7 +745,7 @@ class Trajectory:
         k = self._field_row(frame)
         shape = self._shape_row(k)
         mx, my = int(shape[:, 0].max()), int(shape[:, 1].max())
-        return self._ds("fields/phi")[k, :, :mx, :my], self._ds("fields/origin")[k], shape
+        return self._ds(S.FIELDS_PHI)[k, :, :mx, :my], self._ds(S.FIELDS_ORIGIN)[k], shape
 
     def boxes(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """Box fields phi (n_cells, Mx, My) float32 (zero-padded, see :meth:`box_fields`) and origins
@@ -769,8 +771,9 @@ def open_trajectory(path) -> Trajectory:
     if not path.exists():
         raise FileNotFoundError(f"no such trajectory: {path}")
     if path.is_dir():
+        from .sweep_layout import run_output
         raise SchemaError(f"{path} is a directory, not a trajectory file (the runs of a sweep directory "
-                          f"are {path / 'runs' / '<id>' / 'out.h5'})")
+                          f"are {run_output(path, '<id>')})")
     f = open_read(path)       # bounded wait; SchemaError for a truncated or damaged file
     try:
         fmt = f.attrs.get(S.A_FORMAT)
