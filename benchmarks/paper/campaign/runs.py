@@ -152,13 +152,13 @@ def record(c: Campaign, *, force: bool = False, only_ids=None) -> list[tuple[str
     whose digest differs). Returns (id, outcome) for every complete run looked at: "written",
     "unchanged" (same last-frame digest and config as the record), "differs: ..." (kept, not
     overwritten without ``force``); runs not complete are left alone."""
-    from mpfield.io.sweep_layout import COMPLETE, read_manifest, run_dir
+    from mpfield.io.sweep_layout import COMPLETE, MANIFEST, read_manifest, run_dir
     from mpfield.sweep.spec import run_status
     log = rec.read_jsonl(c.log)
     out = []
     for part in c.parts:
         d = c.sweep_dir(part)
-        if not (d / "manifest.csv").exists():
+        if not (d / MANIFEST).exists():
             continue
         _, rows = read_manifest(d)
         for row in rows:
