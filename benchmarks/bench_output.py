@@ -35,7 +35,7 @@ def main():
     from mpfield import Config, Simulation, runner
     from mpfield.engine.adhesion import PinSchedule
     from mpfield.io.checkpoint import write_checkpoint
-    from mpfield.io.trajectory import TrajectoryWriter
+    from mpfield.io.writer import TrajectoryWriter
 
     paper = Config.from_dict({"adhesion": {"sigma": 1.1, "tau": 1000.0}})
     sim = Simulation(paper)

@@ -19,7 +19,8 @@ from .engine.state import rng_to_array
 from .errors import ConfigError, SchemaError
 from .io import schema as S
 from .io.checkpoint import read_checkpoint
-from .io.trajectory import open_trajectory, sha256
+from .io.schema import sha256
+from .io.trajectory import open_trajectory
 
 logger = logging.getLogger(__name__)
 

@@ -43,7 +43,9 @@ from .io import schema as S
 from .io.checkpoint import latest_checkpoint, remove_checkpoints, write_checkpoint
 from .io.h5safe import is_write_failure
 from .io.lock import acquire, release
-from .io.trajectory import Frame, TrajectoryWriter, open_trajectory, sha256
+from .io.schema import sha256
+from .io.trajectory import open_trajectory
+from .io.writer import Frame, TrajectoryWriter
 from .signals import StopRequested, StopSignals
 from .engine.simulation import Simulation
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from mpfield import Config
 from mpfield.io import schema as S
-from mpfield.io.trajectory import Frame, TrajectoryWriter, sha256
+from mpfield.io.schema import sha256
+from mpfield.io.writer import Frame, TrajectoryWriter
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK_OVERRIDES = {"box.size": 32, "time.equilibrate": 40.0, "time.duration": 30.0,

@@ -4,7 +4,8 @@ Only :mod:`mpfield.io.schema` spells dataset names; see docs/output.md for the l
 """
 
 from .schema import SCHEMA_VERSION
-from .trajectory import Extrusions, Frame, Trajectory, TrajectoryWriter, open_trajectory
+from .trajectory import Extrusions, Trajectory, open_trajectory
+from .writer import Frame, TrajectoryWriter
 from .checkpoint import Checkpoint, latest_checkpoint, read_checkpoint, write_checkpoint
 
 __all__ = ["SCHEMA_VERSION", "Extrusions", "Frame", "Trajectory", "TrajectoryWriter", "open_trajectory",

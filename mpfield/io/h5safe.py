@@ -224,3 +224,12 @@ def close_after_error(f: h5py.File, e: BaseException) -> None:
         discard(f)
     else:
         f.close()
+
+
+def read_dataset(ds, sel, path):
+    """``ds[sel]``; SchemaError naming the dataset when HDF5 cannot read it (a damaged chunk)."""
+    try:
+        return ds[sel]
+    except (OSError, RuntimeError) as e:
+        raise SchemaError(f"{path}: dataset {getattr(ds, 'name', '?')} is damaged and was not read "
+                          f"({' '.join(str(e).split())[:160]})") from None

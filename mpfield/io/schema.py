@@ -27,6 +27,8 @@ Version history: docs/output.md.
 
 from __future__ import annotations
 
+import hashlib
+
 from dataclasses import dataclass
 
 SCHEMA_VERSION = 3
@@ -231,3 +233,8 @@ CKPT_STATE = ("phi", "shape", "origin", "pairs", "omega", "step", "t", "rng")  #
 CKPT_SCHEMA1_MISSING = ("shape",)   # absent in schema-1 checkpoints (every box the size of its slice)
 CKPT_COUNT_PREFIX = "count:"
 CKPT_DIGEST = "state_sha256"        # sha256 of the state datasets (name, dtype, shape, bytes), checked on load        # attrs "count:frames", "count:equilibration/pairs", ...
+
+
+def sha256(text: str) -> str:
+    """The hex sha256 of ``text`` (UTF-8): the digest stored in ``A_CONFIG_SHA`` and ``A_INIT_SHA``."""
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -266,7 +266,8 @@ def test_shape_index_frames_reads_every_field_frame():
 def test_a_written_trajectory_with_mixed_box_sizes(tmp_path):
     """Through the io layer: a frame of boxes of three sizes stored as float32 and read back."""
     from mpfield.io import schema as S
-    from mpfield.io.trajectory import Frame, TrajectoryWriter, open_trajectory
+    from mpfield.io.trajectory import open_trajectory
+    from mpfield.io.writer import Frame, TrajectoryWriter
     n = 3
     attrs = {S.A_FORMAT: S.TRAJECTORY_FORMAT, S.A_SCHEMA: S.SCHEMA_VERSION, S.A_CONFIG: "", S.A_CONFIG_SHA: "",
              S.A_SEED: 0, S.A_COMMAND: "tests", S.A_CREATED: "2024-01-01T00:00:00+00:00", S.A_N_CELLS: n,

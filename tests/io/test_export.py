@@ -20,7 +20,8 @@ from mpfield.analysis import box_shape_index, shape_index_frames
 from mpfield.io import export as ex
 from mpfield.io import schema as S
 from mpfield.io.compose import CELL_COLUMNS, compose_fields
-from mpfield.io.trajectory import Frame, TrajectoryWriter, sha256
+from mpfield.io.schema import sha256
+from mpfield.io.writer import Frame, TrajectoryWriter
 
 from trajhelpers import disc_boxes, extruded_trajectory, hex_centres, neighbour_pairs, synthetic_config, write_synthetic
 

@@ -11,7 +11,7 @@ import pytest
 
 from mpfield import open_trajectory
 from mpfield.io import schema as S
-from mpfield.io.trajectory import TrajectoryWriter
+from mpfield.io.writer import TrajectoryWriter
 
 from runhelpers import assert_same_datasets, datasets
 from trajhelpers import synthetic_config, write_synthetic
@@ -118,7 +118,7 @@ def test_resume_refuses_extrusion_counts_the_file_does_not_hold(tmp_path):
 
 
 def test_writer_refuses_a_removed_cell_with_a_field(tmp_path):
-    from mpfield.io.trajectory import Frame
+    from mpfield.io.writer import Frame
     cfg = synthetic_config()
     w = TrajectoryWriter.create(tmp_path / "t.h5", n_cells=2, box=4, equilibration=False,
                                 attrs={S.A_N_CELLS: 2})

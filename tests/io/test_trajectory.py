@@ -10,7 +10,7 @@ import pytest
 from mpfield import SchemaError, open_trajectory
 from mpfield.engine.boxes import to_lattice
 from mpfield.io import schema as S
-from mpfield.io.trajectory import Frame, TrajectoryWriter
+from mpfield.io.writer import Frame, TrajectoryWriter
 
 from runhelpers import assert_same_datasets, to_schema1
 
