@@ -112,3 +112,15 @@ def quick(tmp_path_factory):
     """Path of the session's short quickstart trajectory (tests/trajhelpers.py; read-only)."""
     from trajhelpers import quick_trajectory
     return quick_trajectory(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def auto_run(tmp_path_factory):
+    """The AUTO tissue (runhelpers.auto) run uninterrupted, once per test module that asks: 200 steps,
+    boxes 32 x 32 that grow to 36 x 32 at step 56. Returns (config, output path)."""
+    from mpfield import runner
+    from runhelpers import auto
+    d = tmp_path_factory.mktemp("auto")
+    cfg = Config.from_dict(auto())
+    runner.run(cfg, d / "auto.h5")
+    return cfg, d / "auto.h5"

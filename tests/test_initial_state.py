@@ -28,15 +28,6 @@ def tiny_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def auto_run(tmp_path_factory):
-    """The AUTO tissue run uninterrupted: 200 steps, boxes 32 x 32 that grow to 36 x 32 at step 56."""
-    d = tmp_path_factory.mktemp("auto")
-    cfg = Config.from_dict(auto())
-    runner.run(cfg, d / "auto.h5")
-    return cfg, d / "auto.h5"
-
-
-@pytest.fixture(scope="module")
 def extruded(tmp_path_factory):
     """The session's shortened extrusion demo (configs/extrusion_demo.toml): cell 5 removed at t = 137.2."""
     from trajhelpers import EXTRUDED_OVERRIDES, REPO, extruded_trajectory

@@ -257,15 +257,6 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
 # ---- adaptive boxes: frames, resume across a resize ---------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def auto_run(tmp_path_factory):
-    """The AUTO tissue run uninterrupted: 200 steps, boxes 32 x 32 that grow to 36 x 32 at step 56."""
-    d = tmp_path_factory.mktemp("auto")
-    cfg = Config.from_dict(auto())
-    runner.run(cfg, d / "auto.h5")
-    return cfg, d / "auto.h5"
-
-
 def test_auto_frames_hold_the_engine_boxes(auto_run):
     """Every field frame of a run whose boxes resize holds the engine's boxes: the same shapes and
     origins, the windows as float32, and the same fields on the lattice as Simulation.fields()."""
