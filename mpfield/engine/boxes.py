@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
+from ..geometry import grid_ceil
 from .kernels import boxmoves
 
 
@@ -138,8 +139,7 @@ def fit_boxes(field: np.ndarray, centres: np.ndarray, level: float, smin: int, s
             else:
                 lo, hi = int(pos[hit[0]]), int(pos[hit[-1]])
             need = hi - lo + 3                                # one site beyond each end
-            k = max(0, -(-(need - smin) // step))
-            side = min(smin + k * step, int(limits[axis]))
+            side = min(grid_ceil(need, smin, step), int(limits[axis]))
             shape[i, axis] = side
             origin[i, axis] = lo - 1 - (side - need) // 2
     return origin, shape

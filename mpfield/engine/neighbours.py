@@ -43,7 +43,7 @@ def interaction_edges(origin: np.ndarray, shape: np.ndarray, halo: int, Lx: int,
 
     origin, shape : (n_cells, 2) int64 box origins and sizes (sx, sy).
     """
-    start, nbr, xp, yp, nxp, nyp = boxmaps.interaction_edges(
+    start, nbr, xp, nxp, yp, nyp = boxmaps.interaction_edges(
         np.ascontiguousarray(origin, dtype=np.int64), np.ascontiguousarray(shape, dtype=np.int64),
         halo, Lx, Ly)
     return Edges(start, nbr, xp, nxp, yp, nyp)

@@ -3,8 +3,8 @@
 numba compiles each kernel the first time it is called and keeps the machine code in its cache
 (``cache=True``), so only the first run on a machine (or after an upgrade) pays for it. That first
 compile is serial in one process; :func:`compile_kernels` splits it in two: a child process compiles
-the right-hand side and the Heun updates — the largest kernels — from arrays of the right types
-(:func:`compile_stage_kernels`), while this process compiles the neighbour search, the energy terms,
+the right-hand side, the energy terms and the Heun updates — the largest kernels — from arrays of
+the right types (:func:`compile_stage_kernels`), while this process compiles the neighbour search,
 the box moves and the rest on a small tissue of the same kind; each then loads what the other wrote
 from the cache. The kernels' types depend only on the config's switches (velocity reading, field noise, box
 mode), never on sizes or values, so a tiny tissue compiles exactly what the real one will run.
@@ -29,8 +29,9 @@ COLD_SECONDS = 40
 def kernels_cached() -> bool:
     """True when numba's cache holds kernels every run calls (their index files exist): a run then
     loads its kernels in about a second instead of compiling them."""
-    from .kernels import fields
-    for disp in (fields.heun_correct, fields.energy_terms):
+    from .kernels import boxmaps, boxmoves, fields
+    # one kernel of each process's share (a share that was interrupted leaves its index files out)
+    for disp in (fields.heun_correct, fields.energy_terms, boxmaps.interaction_edges, boxmoves.apply_plan):
         try:
             cache = disp._cache
             index = cache._cache_file._index_path

@@ -2,7 +2,7 @@
 
 The one place that spells the layout of a sweep directory (described in :mod:`mpfield.sweep`):
 the planner and runner (:mod:`mpfield.sweep`) write it, the figures
-(:mod:`mpfield.analysis.sweep_tables`, :mod:`mpfield.plotting.sweep`) read it. It lives in the
+(:mod:`mpfield.io.sweep_tables`, :mod:`mpfield.plotting.sweep`) read it. It lives in the
 output layer, beside the trajectory layout (:mod:`mpfield.io.schema`), so that every layer above
 can read a sweep without importing the sweep machinery.
 

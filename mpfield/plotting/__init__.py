@@ -15,7 +15,7 @@ state.
   (:func:`snapshot_of`, :func:`energy_of`, :func:`movie_frames`), which cells they colour
   (:func:`highlights`) and which frame they draw (:func:`pick_frame`).
 - :mod:`mpfield.plotting.sweep`: heat maps and curves over a parameter sweep (the data from
-  :mod:`mpfield.analysis.sweep_tables`).
+  :mod:`mpfield.io.sweep_tables`).
 
 Submodules are imported lazily, so ``import mpfield.plotting`` does not import matplotlib.
 """

@@ -76,8 +76,8 @@ def interaction_edges(origin, shape, h, Lx, Ly):
     -------
     start : (n_cells + 1,) int64, edges of cell i are ``start[i]:start[i+1]``, sorted by j.
     nbr : (n_edges,) int64, partner j of each edge.
-    xp, yp : (n_edges, MAX_PIECES, 3) int64, axis pieces (see :func:`axis_pieces`).
-    nxp, nyp : (n_edges,) int64, number of pieces per axis.
+    xp, nxp : (n_edges, MAX_PIECES, 3) int64 x-axis pieces (see :func:`axis_pieces`) and (n_edges,) int64
+        their number; yp, nyp : the same along y. (The order of ``Partners`` and ``fields.pair_overlaps``.)
     """
     n = origin.shape[0]
     wx = 1
@@ -177,4 +177,4 @@ def interaction_edges(origin, shape, h, Lx, Ly):
             nyp[e] = my
             e += 1
         start[i + 1] = e
-    return start, nbr[:e].copy(), xp[:e].copy(), yp[:e].copy(), nxp[:e].copy(), nyp[:e].copy()
+    return start, nbr[:e].copy(), xp[:e].copy(), nxp[:e].copy(), yp[:e].copy(), nyp[:e].copy()

@@ -7,9 +7,10 @@ All arrays are x-major. ``phi`` is the zero-padded buffer ``(n_cells, Mx, My)``;
 the window ``[0, sx) x [0, sy)`` with ``(sx, sy) = shape[i]`` and the field is zero outside it, so
 stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n+1``) hold cell i's
 extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box index ``a - h``.
-Every loop over cells is a ``prange``; each iteration writes only its own cell's slices and sums
-over its own window in a fixed serial order, so results depend neither on the number of threads
-nor on the size of the buffer. The loop index is cast to int64 (``i = np.int64(ii)``) before any
+Every per-step loop over cells is a ``prange`` (the per-frame ``energy_terms`` and
+``chemical_potential`` are serial: a parallel region costs seconds of compile); each iteration
+writes only its own cell's slices and sums over its own window in a fixed serial order, so results
+depend neither on the number of threads nor on the size of the buffer. The loop index is cast to int64 (``i = np.int64(ii)``) before any
 use: numba types a prange body with an int64 index and then again, after the parfor pass, with a
 uint64 one, so every helper called with the bare index was compiled twice.
 """
