@@ -61,7 +61,6 @@ def default_threads() -> int:
     process, so the load left by a run that just ended in this process does not count. On an idle
     2-core machine 2; beside another run 1 (with every core in use, a run's threads wait on each
     other: 18x slower was measured, 68.7 s against 3.8 s)."""
-    import numba
     n = cores()
     try:
         busy = int(os.getloadavg()[0] + 0.5)
@@ -70,7 +69,13 @@ def default_threads() -> int:
     now = _runnable_others()
     if now is not None:
         busy = min(busy, now)
-    return max(1, min(n - busy, numba.config.NUMBA_NUM_THREADS))
+    return max(1, min(n - busy, max_threads()))
+
+
+def max_threads() -> int:
+    """The most threads numba lets a process use: ``NUMBA_NUM_THREADS`` (by default the cores)."""
+    import numba
+    return int(numba.config.NUMBA_NUM_THREADS)
 
 
 def set_threads(n: int | None) -> None:
@@ -78,7 +83,7 @@ def set_threads(n: int | None) -> None:
     if n is None:
         return
     import numba
-    top = numba.config.NUMBA_NUM_THREADS
+    top = max_threads()
     if not 1 <= n <= top:
         raise ConfigError(f"--threads = {n} is invalid: must be between 1 and {top} (NUMBA_NUM_THREADS)")
     numba.set_num_threads(n)

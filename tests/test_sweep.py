@@ -642,14 +642,27 @@ def test_set_changes_the_runs_not_started_and_never_a_started_one(tmp_path, capl
 
 
 def test_local_jobs_and_threads_fit_the_cores():
-    from mpfield.machine import cores
+    from mpfield.machine import cores, max_threads
     n = cores()
-    assert sweep.local_threads(1, None) == n
+    assert sweep.local_threads(1, None) == min(n, max_threads())
     assert sweep.local_threads(n, None) == 1
     with pytest.raises(sweep.ConfigError, match="--jobs"):
         sweep.local_threads(n + 1, None)
     with pytest.raises(sweep.ConfigError, match="--threads"):
         sweep.local_threads(1, n + 1)
+
+
+def test_local_threads_stay_within_numbas_limit(monkeypatch):
+    """With NUMBA_NUM_THREADS = 1 (common on clusters) a sweep's runs take one thread each by default,
+    instead of every run failing on --threads = <cores>; asking for more is one clear error up front."""
+    from mpfield.sweep import execute
+    monkeypatch.setattr(execute, "cores", lambda: 4)
+    monkeypatch.setattr(execute, "max_threads", lambda: 1)
+    assert sweep.local_threads(1, None) == 1
+    assert sweep.local_threads(2, None) == 1
+    assert sweep.local_threads(1, 1) == 1
+    with pytest.raises(sweep.ConfigError, match=r"--threads = 2 is invalid: numba allows at most 1 here \(NUMBA_NUM_THREADS\)"):
+        sweep.local_threads(1, 2)
 
 
 # ---- figures ------------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from typing import Callable
 
 from ..config import Config
 from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
-from ..machine import cores
+from ..machine import cores, max_threads
 from ..io.checkpoint import checkpoint_path
 from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, FAILED, INTERRUPTED, LOGS, MANIFEST, OUT, PENDING, RUNNING,
                                SBATCH, STATUSES, TIMING, Row, atomic_write, read_manifest, round_sig, run_dir)
@@ -171,17 +171,21 @@ class SweepReport:
 
 
 def local_threads(jobs: int, threads: int | None) -> int:
-    """numba threads per run so that jobs * threads <= cores (ConfigError if impossible)."""
+    """numba threads per run so that jobs * threads <= cores and threads <= ``NUMBA_NUM_THREADS``
+    (ConfigError if impossible). Without ``threads``: the cores shared out, at most numba's limit."""
     n = cores()
+    top = max_threads()
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
     if threads is None:
         if jobs > n:
             raise ConfigError(f"--jobs = {jobs} is invalid: this machine has {n} cores (jobs * threads <= cores)")
-        return max(1, n // jobs)
+        return max(1, min(n // jobs, top))
     if threads < 1 or jobs * threads > n:
         raise ConfigError(f"--threads = {threads} is invalid with --jobs {jobs}: jobs * threads must be <= "
                           f"{n} cores")
+    if threads > top:
+        raise ConfigError(f"--threads = {threads} is invalid: numba allows at most {top} here (NUMBA_NUM_THREADS)")
     return threads
 
 
