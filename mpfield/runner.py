@@ -520,15 +520,24 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
         c = writer.counts()
         writer.close()
     except SimulationError as e:
-        if before is not None:
-            # the state of the last good step: replay (deterministic) from the chunk's snapshot
-            good = Simulation.from_state(cfg, before)
-            with _engine_quiet():
-                good.advance(max(0, e.step - 1 - good.step_index))
-            write_extrusions(writer, good.take_extrusions(), int(good.alive().sum()))
-            checkpoint(good.state())
-        writer.set_status(f"{S.STATUS_FAILED}: {e}")
-        writer.close()
+        try:
+            if before is not None:
+                # the state of the last good step: replay (deterministic) from the chunk's snapshot
+                good = Simulation.from_state(cfg, before)
+                with _engine_quiet():
+                    good.advance(max(0, e.step - 1 - good.step_index))
+                write_extrusions(writer, good.take_extrusions(), int(good.alive().sum()))
+                checkpoint(good.state())
+            writer.set_status(f"{S.STATUS_FAILED}: {e}")
+            writer.close()
+        except (OSError, RuntimeError) as w:
+            if not is_write_failure(w):
+                raise
+            # the disk filled while the failure was written: the failure is still what the user
+            # must read; the file keeps what it had (status "running": readers see it interrupted)
+            writer.abandon()
+            logger.warning("%s: could not record the failure in the file (%s): its status stays 'running'",
+                           out, " ".join(str(w).split()))
         logger.debug("run failed: %s", e)      # the exception carries the message (the CLI prints it once)
         raise
     except (RunInterrupted, KeyboardInterrupt):

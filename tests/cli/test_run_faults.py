@@ -184,3 +184,39 @@ def test_info_and_analyse_on_a_truncated_file_answer_in_one_line(quick, tmp_path
         r = invoke(cmd, bad)
         assert r.exit_code == 2 and "truncated" in one_error_line(r.stderr), r.stderr
         assert "complete" not in r.stdout
+
+
+def test_a_write_failure_while_recording_a_failed_step_keeps_one_line(tmp_path, monkeypatch):
+    """The health check fails, and the disk fills as the failure is written: the user sees the
+    simulation's one-line error (exit 1) and a warning that the file could not record it, no
+    traceback; the lock is gone and the file is readable (its status stays "running")."""
+    import errno
+    from mpfield.errors import SimulationError
+    from mpfield.engine.simulation import Simulation
+    from mpfield.io.writer import TrajectoryWriter
+    cfg = write_toml(tmp_path / "c.toml", tiny(time={"equilibrate": 0.0, "duration": 4.0, "output_every": 2.0}))
+    out = tmp_path / "run.h5"
+    real_advance, real_status = Simulation.advance, TrajectoryWriter.set_status
+    calls = []
+
+    def collapse_once(self, n):
+        calls.append(n)
+        if len(calls) == 2:            # the first call is the warm-up step on a throw-away copy
+            raise SimulationError("step 3 (t = 0.6): cell 2 area collapsed", step=3, t=0.6, cell=2, cause="area")
+        return real_advance(self, n)
+
+    def full_disk(self, status):
+        if status.startswith("failed"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_status(self, status)
+    monkeypatch.setattr(Simulation, "advance", collapse_once)
+    monkeypatch.setattr(TrajectoryWriter, "set_status", full_disk)
+    r = invoke("run", cfg, "-o", out, "--quiet")
+    assert r.exit_code == 1, r.stderr
+    line = one_error_line(r.stderr)
+    assert "area collapsed" in line, line
+    assert "could not record" in r.stderr and "No space left on device" in r.stderr, r.stderr
+    assert not lock_path(out).exists()
+    monkeypatch.undo()
+    info = invoke("info", out)
+    assert info.exit_code == 0 and "interrupted" in info.stdout, info.stdout
