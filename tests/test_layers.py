@@ -30,7 +30,7 @@ SUBLAYERS = {
     ("io",): {"schema": 0, "lock": 0, "compose": 0, "h5safe": 1, "sweep_layout": 1, "trajectory": 2, "writer": 2, "checkpoint": 2,
               "export": 3, "sweep_tables": 3, "__init__": 4},
     ("sweep",): {"spec": 0, "execute": 1, "summary": 1, "peak": 1, "__init__": 2},
-    ("plotting",): {"_layout": 0, "snapshot": 1, "series": 1, "sweep": 1, "movie": 2, "trajectory": 3, "__init__": 4},
+    ("plotting",): {"_layout": 0, "_files": 0, "snapshot": 1, "series": 1, "sweep": 1, "movie": 2, "trajectory": 3, "__init__": 4},
 }
 ENGINE_ONLY_FROM = {"errors", "geometry", "config", "engine"}   # the engine reads no files and parses no arguments
 HEAVY = {"h5py", "click", "tqdm", "matplotlib"}

@@ -111,7 +111,9 @@ def plot(path, kind, frame, track, at, labels, out):
                 fail(f"{name} applies to a trajectory (--kind snapshot), not to --kind {kind}", 2)
         fig = _sweep_figure(kind, path, sel)
         out = out or path / sweep_figure_name(kind, sel)
-    fig.savefig(out, dpi=150)
+    from ..plotting._files import replaced_when_done
+    with replaced_when_done(out) as tmp:                # a crash or Ctrl-C leaves no half-written PNG
+        fig.savefig(tmp, dpi=150)
     click.echo(f"wrote {out}", err=True)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._files import replaced_when_done
 from .snapshot import draw_tissue
 
 __all__ = ["tissue_frame", "write_movie", "MOVIE_SUFFIXES"]
@@ -86,14 +87,20 @@ def write_movie(path, frames, fps=10, *, on_frame=None):
     n : int
         Number of frames written.
     """
-    import imageio.v2 as iio
-
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in MOVIE_SUFFIXES:
         raise ValueError(f"movie format {suffix or '(none)'} not supported: use one of {', '.join(MOVIE_SUFFIXES)}")
     if not fps > 0:
         raise ValueError(f"fps must be > 0, got {fps!r}")
+    with replaced_when_done(path) as tmp:          # a crash or Ctrl-C leaves no half-written movie
+        return _write_frames(tmp, suffix, frames, fps, on_frame)
+
+
+def _write_frames(path, suffix, frames, fps, on_frame) -> int:
+    """Write the frames to ``path`` (GIF or MP4 by ``suffix``); returns their number."""
+    import imageio.v2 as iio
+
     n = 0
     if suffix == ".gif":
         stack = []
