@@ -26,12 +26,30 @@ import numpy as np
 COLD_SECONDS = 40
 
 
-def kernels_cached() -> bool:
-    """True when numba's cache holds kernels every run calls (their index files exist): a run then
-    loads its kernels in about a second instead of compiling them."""
+def run_kernels(cfg=None) -> list:
+    """The kernels whose cache files tell whether cfg's run would compile: one of each warm-up
+    process's share (a share that was interrupted leaves its files out) and those only some configs
+    call: the right-hand side of cfg's velocity reading, the box plan of its box mode, the interface
+    noise when D_phi > 0. Without cfg: those of every run."""
     from .kernels import boxmaps, boxmoves, fields
-    # one kernel of each process's share (a share that was interrupted leaves its index files out)
-    for disp in (fields.heun_correct, fields.energy_terms, boxmaps.interaction_edges, boxmoves.apply_plan):
+    kernels = [fields.heun_correct, fields.energy_terms, boxmaps.interaction_edges, boxmoves.apply_plan]
+    if cfg is None:
+        return kernels
+    if cfg.model.velocity == "pressure":
+        kernels += [fields.interaction_terms, fields.pressure_rhs]
+    else:
+        kernels.append(fields.rhs)
+    kernels.append(boxmoves.adapt_plan if cfg.box.auto else boxmoves.recentre_plan)
+    if cfg.model.D_phi > 0:
+        kernels.append(fields.interface_noise)
+    return kernels
+
+
+def kernels_cached(cfg=None) -> bool:
+    """True when numba's cache holds the kernels cfg's run calls (:func:`run_kernels`; their index
+    files exist): a run then loads its kernels in about a second instead of compiling them. A cache
+    filled by runs of another velocity reading, box mode or noise setting is cold for this one."""
+    for disp in run_kernels(cfg):
         try:
             cache = disp._cache
             index = cache._cache_file._index_path
@@ -107,7 +125,7 @@ def compile_kernels(cfg, log=None) -> float:
     when it is warm). The child is ``python -m mpfield.engine.warmup`` on cfg's TOML text; if it
     cannot start or fails, this process compiles everything itself."""
     t0 = time.perf_counter()
-    if kernels_cached():
+    if kernels_cached(cfg):
         return 0.0
     if log is not None:
         log(f"compiling kernels for this machine (first run only: about {COLD_SECONDS} s on a 2-core AMD EPYC)")

@@ -27,9 +27,30 @@ def test_a_warm_cache_compiles_nothing_and_says_nothing():
     Simulation(cfg).advance(1)
     warmup.compile_kernels(cfg)                      # cold in a fresh checkout: fill the cache
     said = []
-    assert warmup.kernels_cached()
+    assert warmup.kernels_cached() and warmup.kernels_cached(cfg)
     assert warmup.compile_kernels(cfg, log=said.append) == 0.0
     assert said == []
+
+
+
+@pytest.mark.parametrize("switches, kernel", [
+    ({"model": {"velocity": "pressure"}}, "pressure_rhs"), ({"model": {"D_phi": 0.01}}, "interface_noise"),
+    ({"box": {"size": 40}}, "recentre_plan"), ({}, "adapt_plan")])
+def test_a_cache_without_the_kernels_of_this_config_counts_as_cold(switches, kernel, monkeypatch):
+    """A cache filled by local-velocity, noiseless, adaptive-box runs must not hide a pressure, noisy
+    or fixed-box run's compile (it would take ~20 s in silence)."""
+    cfg = Config.from_dict({"cells": {"nx": 2, "ny": 2}, **switches})
+    names = [d.py_func.__name__ for d in warmup.run_kernels(cfg)]
+    assert kernel in names
+    real_exists = os.path.exists
+    monkeypatch.setattr(os.path, "exists", lambda p: False if kernel in str(p) else real_exists(p))
+    assert not warmup.kernels_cached(cfg)
+
+
+def test_a_run_checks_only_the_kernels_it_calls():
+    default = [d.py_func.__name__ for d in warmup.run_kernels(Config.from_dict({"cells": {"nx": 2, "ny": 2}}))]
+    assert "rhs" in default and "adapt_plan" in default
+    assert not {"pressure_rhs", "interaction_terms", "interface_noise", "recentre_plan"} & set(default)
 
 
 @pytest.mark.slow
