@@ -1,7 +1,7 @@
 """mpfield.initial_state: [init] from a checkpoint or a trajectory frame, into the same or another box mode.
 
 Sources are the tiny 4 x 4 run (runhelpers.TINY, fixed 32-site boxes), the 2 x 2 AUTO run (adaptive
-boxes that grow to 36 x 32) and the session's shortened extrusion demo (cell 5 removed).
+boxes that grow to 36 x 32) and the shortened extrusion demo, run once per pytest run (cell 5 removed).
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ def tiny_run(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def extruded(tmp_path_factory):
-    """The session's shortened extrusion demo (configs/extrusion_demo.toml): cell 5 removed at t = 137.2."""
+    """The shortened extrusion demo (configs/extrusion_demo.toml, run once per pytest run): cell 5
+    removed at t = 137.2."""
     from trajhelpers import EXTRUDED_OVERRIDES, REPO, extruded_trajectory
     cfg = Config.from_toml(REPO / "configs" / "extrusion_demo.toml", EXTRUDED_OVERRIDES)
     return cfg, extruded_trajectory(tmp_path_factory)
