@@ -154,7 +154,7 @@ def _root_attrs(cfg: Config, text: str, command: str | None, init_attrs: dict) -
          S.A_COMMAND: command if command is not None else "python: mpfield.runner.run",
          S.A_CREATED: _now(), S.A_N_CELLS: cfg.n_cells, S.A_BOX: cfg.box.size, S.A_LX: cfg.domain.Lx,
          S.A_LY: cfg.domain.Ly, S.A_DT: cfg.dt, S.A_EQ_FRAMES: cfg.output.equilibration_frames,
-         S.A_RESUMED: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: ""}
+         S.A_RESUMED: "", S.A_RESUMED_STEPS: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: ""}
     a.update(stack_attrs())
     a.update(init_attrs)
     return a
@@ -407,8 +407,10 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
         if ck is not None:
             _stack_warning(ck.attrs)
             resumed = (_file_attr(out, S.A_RESUMED) or "")
+            steps = (_file_attr(out, S.A_RESUMED_STEPS) or "")     # absent in files of before 2026-12-20
             upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
-                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now()}
+                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now(),
+                   S.A_RESUMED_STEPS: (steps + "\n" if steps else "") + str(sim.step_index)}
             writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
             logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
                         ck.counts["frames"])

@@ -88,8 +88,8 @@ def _duration(s: float) -> str:
 def progress_text(tr, now: float | None = None) -> str:
     """``t = 120 of 400 (30 % of the steps), 410 steps/s since the start, ETA 2 min (last frame 3 s
     ago)`` for a run that is not complete: the simulation time reached of the configured duration,
-    the share of all steps (equilibration included) and, for a run not resumed, the mean rate since
-    its start (JIT compile included) from the file's creation time and its last write."""
+    the share of all steps (equilibration included) and the mean rate (JIT compile included) from
+    the file's creation time, or the last resume's time and step, to its last write."""
     import datetime
     import os
     import time
@@ -109,7 +109,13 @@ def progress_text(tr, now: float | None = None) -> str:
     resumed = str(a.get(S.A_RESUMED) or "")
     if resumed:
         since = datetime.datetime.fromisoformat(resumed.splitlines()[-1]).timestamp()
-        text += f", resumed {_duration(max(0.0, now - since))} ago (no rate: the step it resumed at is not recorded)"
+        from_steps = str(a.get(S.A_RESUMED_STEPS) or "").splitlines()
+        text += f", resumed {_duration(max(0.0, now - since))} ago"
+        if len(from_steps) != len(resumed.splitlines()):         # resumed by a version that did not record it
+            text += " (no rate: the step it resumed at is not recorded)"
+        elif written > since and step > int(from_steps[-1]):
+            rate = (step - int(from_steps[-1])) / (written - since)
+            text += f", {rate:.1f} steps/s since, ETA {_duration((n_total - step) / rate)}"
     else:
         start = datetime.datetime.fromisoformat(str(a.get(S.A_CREATED))).timestamp()
         if written > start and step > 0:

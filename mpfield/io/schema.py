@@ -65,6 +65,7 @@ A_LY = "Ly"
 A_DT = "dt"
 A_EQ_FRAMES = "equilibration_frames"
 A_RESUMED = "resumed"             # ISO timestamps of every resume, oldest first
+A_RESUMED_STEPS = "resumed_steps"  # the step each resume started from, one line per A_RESUMED line
 A_INIT_FROM = "init_from"         # absolute path of the [init] from source ("" when none)
 A_INIT_KIND = "init_kind"         # "trajectory" / "checkpoint" / ""
 A_INIT_FRAME = "init_frame"       # frame index of the source (-1 for a checkpoint or none)

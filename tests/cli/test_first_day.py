@@ -64,6 +64,36 @@ def test_info_on_a_live_file_gives_t_of_T_percent_rate_and_eta(tmp_path):
     assert "progress:" not in invoke("info", done).stdout
 
 
+def test_info_on_a_resumed_live_file_gives_the_rate_since_the_resume(tmp_path):
+    # resumed 10 s before the last write at step 50; the last frame is at step 100: 5 steps/s
+    p = write_synthetic(tmp_path / "live.h5", n_frames=3, status="running")
+    written = 1_800_000_000.0
+    iso = lambda t: datetime.datetime.fromtimestamp(t, datetime.timezone.utc).isoformat()   # noqa: E731
+    with h5py.File(p, "r+") as f:
+        f.attrs[S.A_CREATED] = iso(written - 100)
+        f.attrs[S.A_RESUMED] = iso(written - 50) + "\n" + iso(written - 10)
+        f.attrs[S.A_RESUMED_STEPS] = "20\n50"
+    os.utime(p, (written, written))
+    with open_trajectory(p) as tr:
+        text = progress_text(tr, now=written + 3)
+    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), resumed 13 s ago, 5.0 steps/s since, ETA 30 s"), text
+    with h5py.File(p, "r+") as f:            # resumed once more by a version that did not record the step
+        f.attrs[S.A_RESUMED] = f.attrs[S.A_RESUMED] + "\n" + iso(written - 5)
+    with open_trajectory(p) as tr:
+        assert "(no rate: the step it resumed at is not recorded)" in progress_text(tr, now=written + 3)
+
+
+def test_a_resume_records_the_step_it_starts_from(tmp_path):
+    out = tmp_path / "r.h5"
+    cfg = Config.from_dict(tiny(**SHORT))
+    runner.run(cfg, out, handle_signals=False)
+    longer = cfg.replace({"time.duration": 2 * cfg.time.duration})
+    runner.run(longer, out, resume=True, handle_signals=False)
+    with open_trajectory(out) as tr:
+        assert len(str(tr.attrs[S.A_RESUMED]).splitlines()) == 1
+        assert str(tr.attrs[S.A_RESUMED_STEPS]) == str(cfg.time.n_total)
+
+
 def test_resuming_a_complete_run_says_so(tmp_path):
     cfg = write_toml(tmp_path / "c.toml", tiny(**SHORT))
     assert invoke("run", cfg, "--quiet").exit_code == 0
