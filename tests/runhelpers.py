@@ -180,3 +180,13 @@ equilibrate = 0.0
 duration = 8.0
 output_every = 2.0
 """
+
+
+def frames_written(out) -> int:
+    """Frames a (possibly live or killed) run's file holds now; 0 while it cannot be read yet."""
+    from mpfield.io.trajectory import open_trajectory
+    try:
+        with open_trajectory(out) as tr:
+            return tr.n_frames
+    except Exception:
+        return 0

@@ -24,7 +24,7 @@ from mpfield.io import schema as S
 from mpfield.io.lock import lock_path
 
 from runhelpers import (AUTO_FIRST_RESIZE, assert_same_datasets, auto, checkpoint_to_schema1, datasets,
-                         interrupt_at, mpfield_cmd, popen, tiny, to_schema1, write_toml)
+                         frames_written, interrupt_at, mpfield_cmd, popen, tiny, to_schema1, write_toml)
 
 # the kill tests run the default adaptive boxes: 12 resizes between steps 710 and 2744 of 3020
 KILL = tiny(time={"duration": 600.0, "output_every": 6.0}, output={"fields_every": 5}, box={"size": "auto"})
@@ -184,14 +184,6 @@ def reference(tmp_path_factory):
     return d / "ref.h5"
 
 
-def _frames(out) -> int:
-    try:
-        with open_trajectory(out) as tr:
-            return tr.n_frames
-    except Exception:
-        return 0
-
-
 def _wait(p, cond, timeout=180.0):
     t0 = time.monotonic()
     while not cond():
@@ -220,14 +212,14 @@ def test_kill_and_resume_is_bitwise(reference, tmp_path, name, sig, at_frame, pa
         _wait(p, lambda: ckpt.exists())
         _wait(p, lambda: tmp.exists())
     else:
-        _wait(p, lambda: ckpt.exists() and _frames(out) >= at_frame)
+        _wait(p, lambda: ckpt.exists() and frames_written(out) >= at_frame)
     os.kill(p.pid, sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == {signal.SIGKILL: -9, signal.SIGTERM: 143, signal.SIGINT: 130}[sig], err
     if sig != signal.SIGKILL:
         assert "--resume" in err.splitlines()[-1]
         ck = C.read_checkpoint(ckpt)
-        assert ck.counts["frames"] == _frames(out)         # the checkpoint is of the last state
+        assert ck.counts["frames"] == frames_written(out)         # the checkpoint is of the last state
     # the interrupted file opens with h5py and holds a prefix of the uninterrupted run (its box
     # axes those of the frames it holds: the reference's later, larger boxes pad with zeros)
     part, ref = datasets(out), datasets(reference)
@@ -464,7 +456,7 @@ def test_kill9_after_an_extrusion_resumes_bitwise(extruded, tmp_path):
     _wait(p, lambda: C.checkpoint_path(out).exists() and extruded_in_file())
     os.kill(p.pid, signal.SIGKILL)
     p.communicate(timeout=120)
-    assert _frames(out) < 31
+    assert frames_written(out) < 31
     r = subprocess.run(mpfield_cmd("run", cfg_path, "--resume", "--quiet"), capture_output=True, text=True,
                        env={**os.environ, "NUMBA_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr

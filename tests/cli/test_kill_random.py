@@ -14,21 +14,12 @@ import pytest
 from mpfield import runner
 from mpfield.config import Config
 from mpfield.io import checkpoint as C
-from mpfield.io.trajectory import open_trajectory
 
-from runhelpers import assert_same_datasets, datasets, mpfield_cmd, popen
+from runhelpers import assert_same_datasets, datasets, frames_written, mpfield_cmd, popen
 from trajhelpers import EXTRUDED_OVERRIDES, REPO
 
 N_KILLS = 20
 OVERRIDES = {**EXTRUDED_OVERRIDES, "output.checkpoint_seconds": 0.3}   # checkpoints between the kills
-
-
-def _frames(out) -> int:
-    try:
-        with open_trajectory(out) as tr:
-            return tr.n_frames
-    except Exception:
-        return 0
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +47,7 @@ def test_kill9_at_20_random_points_then_resume_is_bitwise(demo, tmp_path):
         out = tmp_path / f"kill{trial}.h5"
         p = popen("run", cfg_path, "-o", out, "--quiet", env=env)
         t0 = time.monotonic()
-        while not (C.checkpoint_path(out).exists() and _frames(out) >= frame):
+        while not (C.checkpoint_path(out).exists() and frames_written(out) >= frame):
             assert p.poll() is None, f"trial {trial}: run ended before frame {frame}: {p.communicate()}"
             assert time.monotonic() - t0 < 300, f"trial {trial}: frame {frame} not reached"
             time.sleep(0.005)
