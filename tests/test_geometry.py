@@ -74,3 +74,13 @@ def test_the_config_and_the_engine_take_the_disc_and_the_halo_from_here():
         dx, dy = origin[i, 0] + a - cx, origin[i, 1] + a - cy
         r = np.sqrt(dx[:, None] ** 2 + dy[None, :] ** 2)
         np.testing.assert_array_equal(phi[i], geometry.disc_profile_array(r, 4.0, 2.0))
+
+
+def test_grid_ceil_is_the_integer_rounding_up_fit_boxes_used():
+    """engine.boxes.fit_boxes rounded with -(-(need - min) // step) before it called grid_ceil: the
+    same side for every integer need, grid and step (so adaptive boxes did not change)."""
+    from mpfield.geometry import grid_ceil
+    for smin in (4, 16, 24, 40):
+        for step in (1, 2, 4, 8):
+            for need in range(0, 400):
+                assert grid_ceil(need, smin, step) == smin + max(0, -(-(need - smin) // step)) * step
