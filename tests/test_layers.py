@@ -30,6 +30,8 @@ SUBLAYERS = {
     ("io",): {"schema": 0, "lock": 0, "compose": 0, "h5safe": 1, "sweep_layout": 1, "trajectory": 2, "writer": 2, "checkpoint": 2,
               "export": 3, "sweep_tables": 3, "__init__": 4},
     ("sweep",): {"spec": 0, "execute": 1, "summary": 1, "peak": 1, "__init__": 2},
+    ("analysis",): {"_util": 0, "_shape_kernel": 0, "cells": 0, "fit": 1, "msd": 1, "neighbours": 1, "shape": 1,
+                    "hexatic": 2, "report": 3, "seed_mean": 4, "__init__": 5},
     ("plotting",): {"_layout": 0, "_files": 0, "snapshot": 1, "series": 1, "sweep": 1, "movie": 2, "trajectory": 3, "__init__": 4},
 }
 ENGINE_ONLY_FROM = {"errors", "geometry", "config", "engine"}   # the engine reads no files and parses no arguments
