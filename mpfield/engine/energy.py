@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from . import kernels as K
@@ -61,9 +62,13 @@ class Workspace:
         self.pad = np.zeros((n, Mx + 2, My + 2))
         self.mu = np.zeros((n, Mx, My))
         self.pm = np.zeros((n, Mx, My))
+        m = numba.config.NUMBA_NUM_THREADS            # one scratch per thread numba may run
+        self.scratch = (np.zeros((m, Mx + 2, My + 2)), np.zeros((m, Mx, My)),
+                        np.zeros((m, Mx + 2 * h, My + 2 * h)), np.zeros((m, Mx + 2 * h, My + 2 * h)),
+                        np.zeros((m, Mx, My)))
         self.dims = (Mx, My)
         self.arrays = K.Work(self.u, self.area, self.P2, self.Y, self.T, self.pad, self.sum2, self.mu,
-                             self.pm, self.press, self.vel)
+                             self.pm, self.press, self.vel, *self.scratch)
 
 
 def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
@@ -115,5 +120,5 @@ def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray) ->
         fields.scatter_sum(work.pm, origin, shape, False, work.press)
         fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)
     else:
-        fields.rhs(phi, origin, shape, pedges, params, work.arrays, out)
+        fields.rhs(phi, origin, shape, pedges, params, work.arrays, out, numba.get_num_threads())
     return out

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from . import FORM_REGULARISED, FORM_SQUARED, VELOCITY_CELL
+from . import FORM_LINEAR, FORM_REGULARISED, FORM_SQUARED, VELOCITY_CELL
 
 
 # ---- adhesion field b(phi) ----------------------------------------------------------------------
@@ -53,6 +53,17 @@ def adhesion_db(p, form, c):
         if e <= c:
             return 2.0 - 2.0 * e / c
         return 0.0
+    if form == FORM_SQUARED:
+        return 2.0 * p
+    return 1.0
+
+
+@njit(cache=True, inline="always")
+def adhesion_db_select(p, form, c):
+    """b'(phi) as :func:`adhesion_db`, the regularised form with min/max instead of branches (bitwise
+    equal for every finite phi; the loops over a box vectorise with it)."""
+    if form == FORM_REGULARISED:
+        return max(0.0, min(2.0 * p, 2.0 - 2.0 * (p - 1.0) / c))
     if form == FORM_SQUARED:
         return 2.0 * p
     return 1.0
@@ -156,14 +167,14 @@ def scatter_sum(f, origin, shape, square, out):
 
 
 @njit(cache=True)
-def _others_squared(i, phi, origin, shape, sum2, P2):
-    """P2_i = sum_{j != i} phi_j^2 on cell i's box, from the lattice sum of squares."""
+def _others_squared(i, phi, origin, shape, sum2, P):
+    """P = sum_{j != i} phi_j^2 on cell i's box (P a 2-D array), from the lattice sum of squares."""
     sx, sy = shape[i, 0], shape[i, 1]
     Lx, Ly = sum2.shape
     ox = origin[i, 0] % Lx
     oy = origin[i, 1] % Ly
     n1 = min(sy, Ly - oy)
-    f, P = phi[i], P2[i]
+    f = phi[i]
     for a in range(sx):
         gx = (ox + a) % Lx
         row = sum2[gx]
@@ -177,9 +188,9 @@ def _others_squared(i, phi, origin, shape, sum2, P2):
 
 # ---- adhesion: Y_i and S^n L S^n Y_i on the extended box ----------------------------------------
 @njit(cache=True)
-def _gather_y(i, u, pe, ex, ey, Y):
-    """Y_i = sum_{j in P_i} omega_ij b(phi_j) on cell i's extended window (ex, ey), P_i the edges of
-    cell i with omega_ij != 0 (in edge order). False if P_i is empty."""
+def _gather_y(i, u, pe, ex, ey, Yi):
+    """Yi = sum_{j in P_i} omega_ij b(phi_j) on cell i's extended window (ex, ey) (Yi a 2-D array),
+    P_i the edges of cell i with omega_ij != 0 (in edge order). False if P_i is empty."""
     k0, k1 = pe.start[i], pe.start[i + 1]
     any_partner = False
     for k in range(k0, k1):
@@ -187,7 +198,6 @@ def _gather_y(i, u, pe, ex, ey, Y):
             any_partner = True
     if not any_partner:
         return False
-    Yi = Y[i]
     for a in range(ex):
         Yi[a, :ey] = 0.0
     for k in range(k0, k1):
@@ -213,48 +223,50 @@ def _gather_y(i, u, pe, ex, ey, Y):
 
 
 @njit(cache=True)
-def _smooth_lap_smooth(i, n, ex, ey, Y, T):
-    """T_i <- S^n L S^n Y_i, exact on the inner window [h, ex - h) x [h, ey - h), h = 2n + 1.
+def _smooth_lap_smooth(n, ex, ey, Yi, Ti):
+    """Ti <- S^n L S^n Yi (2-D arrays), exact on the inner window [h, ex - h) x [h, ey - h), h = 2n + 1.
 
-    Y_i is clobbered. Every pass is computed one site inside the extended window (constant loop
+    Yi is clobbered. Every pass is computed one site inside the extended window (constant loop
     starts vectorise); what each pass leaves stale in the outer ring moves one site inwards per pass
     along its axis, 2n + 1 = h sites in all, so it never reaches the inner window.
     """
-    Yi, Ti = Y[i], T[i]
     for k in range(n):
         _smooth_x(Yi, Ti, 1, ex - 1, ey)
         _smooth_y(Ti, Yi, ex, 1, ey - 1)
+    m = ey - 2
     for a in range(1, ex - 1):
-        for b in range(1, ey - 1):
-            Ti[a, b] = _laplacian_at(Yi, a, b)
+        up, dn, cm, c0, cp, d = Yi[a - 1, 1:], Yi[a + 1, 1:], Yi[a, :], Yi[a, 1:], Yi[a, 2:], Ti[a, 1:]
+        for b in range(m):
+            d[b] = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * c0[b]
     for k in range(n):
         _smooth_x(Ti, Yi, 1, ex - 1, ey)
         _smooth_y(Yi, Ti, ex, 1, ey - 1)
 
 
 @njit(cache=True)
-def _interactions(i, phi, origin, shape, pe, params, work):
-    """Per cell: zero-ringed copy of phi_i, P2_i, and T_i = S^n L S^n Y_i when P_i is not empty."""
+def _interactions(i, phi, origin, shape, pe, params, u, sum2, pad, P2, Y, T):
+    """Per cell: the zero-ringed copy ``pad`` of phi_i, P2_i, and T = S^n L S^n Y_i when P_i is not
+    empty (pad, P2, Y, T: 2-D arrays, cell i's own slices or a thread's scratch)."""
     sx, sy = shape[i, 0], shape[i, 1]
-    pad, f = work.pad[i], phi[i]
+    f = phi[i]
     for a in range(sx):
         pad[a + 1, 1:sy + 1] = f[a, :sy]
     pad[sx + 1, :sy + 2] = 0.0       # the ring: row 0 and column 0 are never written; clear the far side
     for a in range(sx + 2):
         pad[a, sy + 1] = 0.0
-    _others_squared(i, phi, origin, shape, work.sum2, work.P2)
+    _others_squared(i, phi, origin, shape, sum2, P2)
     h = params.halo
-    need_y = _gather_y(i, work.u, pe, sx + 2 * h, sy + 2 * h, work.Y)
+    need_y = _gather_y(i, u, pe, sx + 2 * h, sy + 2 * h, Y)
     if need_y:
-        _smooth_lap_smooth(i, params.n_smooth, sx + 2 * h, sy + 2 * h, work.Y, work.T)
+        _smooth_lap_smooth(params.n_smooth, sx + 2 * h, sy + 2 * h, Y, T)
     return need_y
 
 
 @njit(cache=True)
-def _mu_cell(i, shape, params, work, need_y):
-    """mu_i on cell i's box (MODEL §3) from the zero-ringed field; T_i holds S^nLS^n Y_i if need_y."""
+def _mu_cell(i, shape, params, area_i, pad, P2, T, mu, need_y):
+    """mu_i on cell i's box (MODEL §3) into ``mu`` from the zero-ringed field ``pad``, P2_i and, if
+    need_y, T = S^nLS^n Y_i (2-D arrays as in :func:`_interactions`); A_i = ``area_i``."""
     sx, sy = shape[i, 0], shape[i, 1]
-    pad, P2, T, mu = work.pad[i], work.P2[i], work.T[i], work.mu[i]
     lam = params.lam
     a0 = params.area0
     form = params.form
@@ -262,25 +274,49 @@ def _mu_cell(i, shape, params, work, need_y):
     h = params.halo
     c_bulk = params.gamma / lam * 8.0
     c_lap = 2.0 * params.gamma * lam
-    c_area = 4.0 * params.mu / a0 * (1.0 - work.area[i] / a0)
+    c_area = 4.0 * params.mu / a0 * (1.0 - area_i / a0)
     c_rep = 4.0 * params.kappa / lam
     c_adh = 2.0 * lam
+    if not need_y:
+        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, False, FORM_LINEAR)
+    elif form == FORM_REGULARISED:
+        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_REGULARISED)
+    elif form == FORM_SQUARED:
+        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_SQUARED)
+    else:
+        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_LINEAR)
+
+
+@njit(cache=True, inline="always")
+def _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form):
+    """The loops of :func:`_mu_cell`, one row at a time with 0-based inner indices (so LLVM drops the
+    negative-index checks and vectorises them); ``need_y`` and ``form`` are constants at each call."""
     for a in range(sx):
-        for b in range(sy):
-            p = pad[a + 1, b + 1]
-            lap = _laplacian_at(pad, a + 1, b + 1)
-            mu[a, b] = (c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p
-                        + c_rep * p * P2[a, b])
-    if need_y:
-        for a in range(sx):
+        up, dn = pad[a, 1:sy + 1], pad[a + 2, 1:sy + 1]
+        cm, c0, cp = pad[a + 1, 0:sy], pad[a + 1, 1:sy + 1], pad[a + 1, 2:sy + 2]
+        p2, mr = P2[a, 0:sy], mu[a, 0:sy]
+        if need_y:
+            tr = T[a + h, h:h + sy]
             for b in range(sy):
-                p = pad[a + 1, b + 1]
-                mu[a, b] -= c_adh * adhesion_db(p, form, c) * T[a + h, b + h]
+                p = c0[b]
+                lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
+                m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
+                mr[b] = m - c_adh * adhesion_db_select(p, form, c) * tr[b]
+        else:
+            for b in range(sy):
+                p = c0[b]
+                lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
+                mr[b] = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
 
 
 @njit(cache=True, parallel=True)
-def rhs(phi, origin, shape, pe, params, work, out):
-    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), with mu itself left in ``work.mu``.
+def rhs(phi, origin, shape, pe, params, work, out, threads):
+    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3).
+
+    The cells are taken in contiguous chunks, one per thread, each with its own scratch (``work.tpad``,
+    ``tP2``, ``tY``, ``tT``, ``tmu``: the per-cell intermediates stay in one thread's cache instead of
+    streaming through n_cells arrays); every cell's result is computed from its inputs alone, so it
+    does not depend on the chunk, the thread or the thread count.
 
     Parameters
     ----------
@@ -292,18 +328,30 @@ def rhs(phi, origin, shape, pe, params, work, out):
     Readings "local" (0) and "cell" (1); "pressure" is :func:`interaction_terms` + :func:`scatter_sum`
     + :func:`pressure_rhs`. The "cell" velocities go to ``work.vel``.
     out : (n_cells, Mx, My) float64, written on each window.
+    threads : the number of chunks of cells (``numba.get_num_threads()``; a parallel function that
+        asks numba itself cannot be cached).
     """
     n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
     cell_mode = params.velocity == VELOCITY_CELL
-    pad, mu, vel = work.pad, work.mu, work.vel
-    for ii in prange(n):
-        i = np.int64(ii)
+    vel = work.vel
+    nt = max(1, min(threads, work.tpad.shape[0], n))
+    for tt in prange(nt):
+        t = np.int64(tt)
+        pd, P2, Y, T, m_i = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t], work.tmu[t]
+        for i in range(t * n // nt, (t + 1) * n // nt):
+            _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, out[i], J0v, inv_xi,
+                      cell_mode, vel)
+
+
+@njit(cache=True)
+def _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, o_i, J0v, inv_xi, cell_mode, vel):
+    """RHS of cell i into o_i, with pad, P2, Y, T and mu in the given 2-D scratch arrays."""
+    if True:  # noqa: SIM108 (kept one indent level for review)
         sx, sy = shape[i, 0], shape[i, 1]
-        need_y = _interactions(i, phi, origin, shape, pe, params, work)
-        _mu_cell(i, shape, params, work, need_y)
-        pd, m_i, o_i = pad[i], mu[i], out[i]
+        need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
+        _mu_cell(i, shape, params, work.area[i], pd, P2, T, m_i, need_y)
         if cell_mode:
             vx = 0.0
             vy = 0.0
@@ -322,10 +370,13 @@ def rhs(phi, origin, shape, pe, params, work, out):
                     o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
         else:
             for a in range(sx):
+                up, dn, cm, cp = pd[a, 1:sy + 1], pd[a + 2, 1:sy + 1], pd[a + 1, 0:sy], pd[a + 1, 2:sy + 2]
+                mr, orow = m_i[a, 0:sy], o_i[a, 0:sy]
                 for b in range(sy):
-                    gx, gy = _grad_at(pd, a + 1, b + 1)
-                    m = m_i[a, b]
-                    o_i[a, b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+                    gx = 0.5 * (dn[b] - up[b])
+                    gy = 0.5 * (cp[b] - cm[b])
+                    m = mr[b]
+                    orow[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
 
 
 @njit(cache=True, parallel=True)
@@ -344,8 +395,9 @@ def interaction_terms(phi, origin, shape, pe, params, work):
     h = params.halo
     for ii in prange(n):
         i = np.int64(ii)
-        need_y = _interactions(i, phi, origin, shape, pe, params, work)
-        _mu_cell(i, shape, params, work, need_y)
+        need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, work.pad[i],
+                               work.P2[i], work.Y[i], work.T[i])
+        _mu_cell(i, shape, params, work.area[i], work.pad[i], work.P2[i], work.T[i], work.mu[i], need_y)
         sx, sy = shape[i, 0], shape[i, 1]
         pad, P2, T, pm = work.pad[i], work.P2[i], work.T[i], work.pm[i]
         for a in range(sx):
@@ -426,8 +478,9 @@ def chemical_potential(phi, origin, shape, pe, params, work):
     n = phi.shape[0]
     for ii in range(n):
         i = np.int64(ii)
-        need_y = _interactions(i, phi, origin, shape, pe, params, work)
-        _mu_cell(i, shape, params, work, need_y)
+        need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, work.pad[i],
+                               work.P2[i], work.Y[i], work.T[i])
+        _mu_cell(i, shape, params, work.area[i], work.pad[i], work.P2[i], work.T[i], work.mu[i], need_y)
 
 
 @njit(cache=True)
@@ -450,7 +503,8 @@ def energy_terms(phi, origin, shape, pe, params, work, out):
             for k in range(4):
                 out[i, k] = 0.0
             continue
-        need_y = _interactions(i, phi, origin, shape, pe, params, work)
+        need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, work.pad[i],
+                               work.P2[i], work.Y[i], work.T[i])
         pad, P2, T, u, f = work.pad[i], work.P2[i], work.T[i], work.u[i], phi[i]
         bulk = 0.0
         grad = 0.0
