@@ -78,9 +78,13 @@ def partner_edges(edges: Edges, eomega: np.ndarray) -> K.Partners:
                       edges.nxp, edges.yp, edges.nyp)
 
 
-def _prepare(phi, origin, shape, params, work):
+NO_TABLES = np.zeros((0, 1, 1))     # fields.prepare without the summed-area tables
+
+
+def _prepare(phi, origin, shape, params, work, prepared=False):
     work.fit(phi.shape[1], phi.shape[2])
-    fields.prepare(phi, shape, params, work.u, work.area)
+    if not prepared:
+        fields.prepare(phi, shape, params, work.u, work.area, NO_TABLES)
     fields.scatter_sum(phi, origin, shape, True, work.sum2)
 
 
@@ -109,12 +113,15 @@ def free_energy(phi, origin, shape, pedges, params, work: Workspace) -> dict[str
     return out
 
 
-def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray) -> np.ndarray:
+def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray,
+        prepared: bool = False) -> np.ndarray:
     """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, Mx, My) (MODEL §3), on each window.
 
     The rigid velocities of the "cell" and "pressure" readings are left in ``work.vel``.
+    ``prepared``: ``work.u`` and ``work.area`` already hold b(phi) and A_i of this ``phi`` (made in
+    the pass that wrote it: :func:`fields.heun_predict`, or :func:`fields.prepare` with the tables).
     """
-    _prepare(phi, origin, shape, params, work)
+    _prepare(phi, origin, shape, params, work, prepared)
     if params.velocity == K.VELOCITY_PRESSURE:
         fields.interaction_terms(phi, origin, shape, pedges, params, work.arrays)
         fields.scatter_sum(work.pm, origin, shape, False, work.press)

@@ -123,8 +123,11 @@ class Stepper:
         self.fit(st.phi.shape[1], st.phi.shape[2])
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
         edges = self.edges(st.origin, st.shape)
+        # b(phi), A_i (the predictor's RHS) and the summed-area tables (the overlaps) in one pass
+        self.work.fit(st.phi.shape[1], st.phi.shape[2])
+        fields.prepare(st.phi, st.shape, self.params, self.work.u, self.work.area, self.tables)
         pairs = neighbours.neighbour_pairs(st.phi, st.shape, edges, self.halo, cfg.neighbours.overlap,
-                                           self.tables)
+                                           self.tables, tables_filled=True)
         omega = adhesion.carry_over(st.pairs, st.omega, pairs, n, a.mean)
         # 2. OU increment for every current pair
         zeta = st.rng.standard_normal(len(pairs)) if a.sigma > 0 else None
@@ -147,9 +150,10 @@ class Stepper:
             zeta_f = st.rng.standard_normal(int(offset[-1]))
             fields.interface_noise(st.phi, st.shape, zeta_f, offset, cfg.model.D_phi * math.sqrt(dt), self.w)
         # 4. Heun predictor-corrector
-        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1)
-        fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star)
-        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2)
+        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1, prepared=True)
+        fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star, self.params, self.work.u,
+                            self.work.area)
+        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2, prepared=True)
         fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
         # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks (which remove
         # the collapsed cells when cells.on_collapse = "extrude")

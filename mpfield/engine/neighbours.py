@@ -49,12 +49,14 @@ def interaction_edges(origin: np.ndarray, shape: np.ndarray, halo: int, Lx: int,
     return Edges(start, nbr, xp, nxp, yp, nyp)
 
 
-def _edge_overlaps(phi, shape, edges: Edges, halo: int, threshold: float, tables) -> np.ndarray:
+def _edge_overlaps(phi, shape, edges: Edges, halo: int, threshold: float, tables,
+                   tables_filled=False) -> np.ndarray:
     """n_ij (or its bound below ``threshold``) of every directed edge with j > i, 0 for the others."""
     n, Mx, My = phi.shape
     if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
-        tables = np.empty((n, Mx + 1, My + 1))
-    fields.square_tables(phi, shape, tables)
+        tables, tables_filled = np.empty((n, Mx + 1, My + 1)), False
+    if not tables_filled:
+        fields.square_tables(phi, shape, tables)
     out = np.empty(len(edges.nbr))
     fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
                                               edges.nyp), halo, threshold, out)
@@ -81,9 +83,12 @@ def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, t
 
 
 def neighbour_pairs(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float,
-                    tables: np.ndarray | None = None) -> np.ndarray:
-    """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold."""
-    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables)
+                    tables: np.ndarray | None = None, tables_filled: bool = False) -> np.ndarray:
+    """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold.
+
+    ``tables_filled``: ``tables`` already holds the summed-area tables of this phi
+    (:func:`mpfield.engine.kernels.fields.prepare` made them)."""
+    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables, tables_filled)
     return pair_kernels.overlap_pairs(edges.start, edges.nbr, out, float(threshold))
 
 

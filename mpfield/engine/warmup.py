@@ -96,7 +96,7 @@ def compile_stage_kernels(cfg) -> None:
     n = phi.shape[0]
     out = energy.rhs(phi, origin, shape, pe, params, work, np.zeros_like(phi))
     energy.free_energy(phi, origin, shape, pe, params, work)   # shares rhs's helpers
-    fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi))
+    fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi), params, work.u, work.area)
     fields.heun_correct(phi.copy(), shape, out, out, w, 0.1)
 
 

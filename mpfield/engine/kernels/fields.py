@@ -104,23 +104,39 @@ def _grad_at(f, a, b):
 
 # ---- lattice sums ------------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def prepare(phi, shape, params, u, area):
-    """u = b(phi) on every box and A_i = sum phi_i^2 (serial sum per cell).
+def prepare(phi, shape, params, u, area, tables):
+    """u = b(phi) on every box and A_i = sum phi_i^2 (serial sum per cell); with ``tables`` of
+    n_cells slices also the summed-area tables of phi^2 of :func:`square_tables`, in the same pass.
 
-    phi, u : (n_cells, Mx, My) float64; shape : (n_cells, 2) int64; area : (n_cells,) float64.
+    phi, u : (n_cells, Mx, My) float64; shape : (n_cells, 2) int64; area : (n_cells,) float64;
+    tables : (n_cells, Mx + 1, My + 1) float64, or (0, 1, 1): no tables.
     """
     n = phi.shape[0]
     form = params.form
     c = params.cap
+    with_tables = tables.shape[0] == n
     for ii in prange(n):
         i = np.int64(ii)
         s = 0.0
         f, ui = phi[i], u[i]
-        for a in range(shape[i, 0]):
-            for b in range(shape[i, 1]):
+        sx, sy = shape[i, 0], shape[i, 1]
+        if with_tables:
+            tab = tables[i]
+            for b in range(sy + 1):
+                tab[0, b] = 0.0
+        for a in range(sx):
+            for b in range(sy):
                 p = f[a, b]
                 s += p * p
                 ui[a, b] = adhesion_b(p, form, c)
+            if with_tables:
+                fr, t0, t1 = f[a, 0:sy], tab[a, 1:sy + 1], tab[a + 1, 1:sy + 1]
+                tab[a + 1, 0] = 0.0
+                row = 0.0
+                for b in range(sy):
+                    q = fr[b]
+                    row += q * q
+                    t1[b] = t0[b] + row
         area[i] = s
 
 
@@ -616,19 +632,26 @@ def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
 
 # ---- time stepping -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def heun_predict(phi, shape, k1, w, dt, out):
-    """out = phi + dt k1 + w on every window (w may be an empty array: no noise)."""
+def heun_predict(phi, shape, k1, w, dt, out, params, u, area):
+    """out = phi + dt k1 + w on every window (w may be an empty array: no noise), and, in the same
+    pass, u = b(out) and A_i = sum out_i^2 as :func:`prepare` makes them for the corrector's RHS."""
     n = phi.shape[0]
     noise = w.shape[0] == n
+    form = params.form
+    c = params.cap
     for ii in prange(n):
         i = np.int64(ii)
-        f, k, o = phi[i], k1[i], out[i]
+        f, k, o, ui = phi[i], k1[i], out[i], u[i]
+        s = 0.0
         for a in range(shape[i, 0]):
             for b in range(shape[i, 1]):
                 v = f[a, b] + dt * k[a, b]
                 if noise:
                     v += w[i, a, b]
                 o[a, b] = v
+                s += v * v
+                ui[a, b] = adhesion_b(v, form, c)
+        area[i] = s
 
 
 @njit(cache=True, parallel=True)
