@@ -154,10 +154,10 @@ class Stepper:
         fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star, self.params, self.work.u,
                             self.work.area)
         energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2, prepared=True)
-        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt)
+        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt, self.diag)   # + box statistics
         # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks (which remove
         # the collapsed cells when cells.on_collapse = "extrude")
-        self.move_boxes(st)
+        self.move_boxes(st, stats_ready=True)
         st.step += 1
         self.check_health(st, self.diag)
 
@@ -189,15 +189,17 @@ class Stepper:
         self.extrusions.extend(out)
         return out
 
-    def move_boxes(self, st: TissueState) -> None:
-        """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it."""
+    def move_boxes(self, st: TissueState, stats_ready: bool = False) -> None:
+        """MODEL §5 step 5: plan every box's move from the state alone, make room, apply it.
+        ``stats_ready``: ``self.diag`` already holds the statistics of these boxes (the corrector made them)."""
         if self.cfg.box.auto:
-            mx, my = boxmoves.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan)
+            mx, my = boxmoves.adapt_plan(st.phi, st.shape, self.limits, self.thresholds, self.diag, self.plan,
+                                         stats_ready)
             if mx > st.phi.shape[1] or my > st.phi.shape[2]:
                 st.phi = grow_buffer(st.phi, mx, my, self.limits.max_x, self.limits.max_y)
                 self.fit(st.phi.shape[1], st.phi.shape[2])
         else:
-            boxmoves.recentre_plan(st.phi, st.shape, self.diag, self.plan)
+            boxmoves.recentre_plan(st.phi, st.shape, self.diag, self.plan, stats_ready)
         boxmoves.apply_plan(st.phi, st.origin, st.shape, self.plan, self.diag)
 
     def check_health(self, st: TissueState, diag: np.ndarray) -> None:

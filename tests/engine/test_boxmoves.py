@@ -19,9 +19,9 @@ def test_a_box_at_its_largest_size_moves_towards_the_side_that_must_grow():
     limits = BoxLimits(min_side=16, max_x=smax, max_y=40, step=step)
     thresholds = BoxThresholds(grow=2e-4, shrink=2e-5)
     diag, plan = np.zeros((1, N_DIAG)), np.zeros((1, 4), np.int64)
-    boxmoves.adapt_plan(phi, shape, limits, thresholds, diag, plan)
+    boxmoves.adapt_plan(phi, shape, limits, thresholds, diag, plan, False)
     assert plan[0, 0] == step and plan[0, 1] == -step     # moved towards -x, size kept
     phi[0, 22, 5:15] = 1e-3                        # now the +x side holds more than grow: no move
-    boxmoves.adapt_plan(phi, shape, limits, thresholds, diag, plan)
+    boxmoves.adapt_plan(phi, shape, limits, thresholds, diag, plan, False)
     assert plan[0, 0] == 0 and plan[0, 1] == 0
     assert diag[0, 4] == pytest.approx(5e-4)       # D_EDGE: the -x border, judged by the leak check

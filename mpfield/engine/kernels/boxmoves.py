@@ -24,7 +24,6 @@ def _box_stats(phi, shape, i, diag):
     """One pass over box i: diag[i] = (nonfinite count, min, max, area, border max, sum phi, centre x,
     centre y, side of the border max: 0 -x, 1 +x, 2 -y, 3 +y), centre in box coordinates."""
     sx, sy = shape[i, 0], shape[i, 1]
-    bad = 0
     lo = np.inf
     hi = -np.inf
     ar = 0.0
@@ -42,6 +41,16 @@ def _box_stats(phi, shape, i, diag):
             my += b * p
         m0 += ra
         mx += a * ra
+    box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my)
+
+
+@njit(cache=True)
+def box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my):
+    """The rest of :func:`_box_stats` from the sums of its pass over the box (min, max, sum phi^2,
+    sum phi, sum a phi, sum b phi, accumulated in its order): the border maximum, the non-finite
+    count and diag[i] (the Heun corrector accumulates the same sums as it writes phi)."""
+    sx, sy = shape[i, 0], shape[i, 1]
+    bad = 0
     edge = -np.inf
     side = 0
     for s in range(4):
@@ -88,17 +97,19 @@ def _side_max(phi, shape, i, side, rows, absolute):
 
 
 @njit(cache=True, parallel=True)
-def recentre_plan(phi, shape, diag, plan):
+def recentre_plan(phi, shape, diag, plan, stats_ready):
     """Fixed boxes: the re-centring shift of every box (MODEL §5 step 5) as a move ``plan``.
 
     Per axis, with ``c`` the phi-weighted centre in box coordinates, the box moves by
     ``s = floor(c - B/2 + 1/2)`` sites: ``plan[i] = (-sx, sx, -sy, sy)`` (sites added on the -x, +x,
-    -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move.
+    -y, +y sides; see :func:`apply_plan`). ``diag[i]`` gets the statistics of the box before the move
+    (``stats_ready``: it already has them, from :func:`mpfield.engine.kernels.fields.heun_correct`).
     """
     n = phi.shape[0]
     for ii in prange(n):
         i = np.int64(ii)
-        _box_stats(phi, shape, i, diag)
+        if not stats_ready:
+            _box_stats(phi, shape, i, diag)
         sx = 0
         sy = 0
         if shape[i, 0] > 0 and diag[i, D_BAD] == 0 and diag[i, D_MASS] > 0.0:
@@ -114,7 +125,7 @@ def recentre_plan(phi, shape, diag, plan):
 
 
 @njit(cache=True, parallel=True)
-def adapt_plan(phi, shape, limits, thresholds, diag, plan):
+def adapt_plan(phi, shape, limits, thresholds, diag, plan, stats_ready):
     """Adaptive boxes: per side, grow or shrink by ``step`` sites (MODEL §5 step 5), as a move ``plan``.
 
     limits : BoxLimits (ints); thresholds : BoxThresholds (floats), both of :mod:`mpfield.engine.kernels`.
@@ -126,7 +137,7 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     (< 0) on each side. ``diag[i]`` gets the statistics of the box before the move, with D_EDGE the
     largest border value over the sides that do not grow (what the leak check judges).
     A removed cell (box 0 x 0) keeps its 0 x 0 box. Returns the largest new (sx, sy) over the cells
-    (to size the buffer).
+    (to size the buffer). ``stats_ready`` as in :func:`recentre_plan`.
     """
     n = phi.shape[0]
     smin, step = limits.min_side, limits.step
@@ -134,7 +145,8 @@ def adapt_plan(phi, shape, limits, thresholds, diag, plan):
     need = np.zeros((n, 2), np.int64)
     for ii in prange(n):
         i = np.int64(ii)
-        _box_stats(phi, shape, i, diag)
+        if not stats_ready:
+            _box_stats(phi, shape, i, diag)
         if shape[i, 0] == 0:          # a removed cell: its box stays 0 x 0
             for k in range(4):
                 plan[i, k] = 0

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import FORM_LINEAR, FORM_REGULARISED, FORM_SQUARED, VELOCITY_CELL
+from .boxmoves import box_stats_tail
 
 
 # ---- adhesion field b(phi) ----------------------------------------------------------------------
@@ -655,20 +656,40 @@ def heun_predict(phi, shape, k1, w, dt, out, params, u, area):
 
 
 @njit(cache=True, parallel=True)
-def heun_correct(phi, shape, k1, k2, w, dt):
-    """phi <- phi + dt (k1 + k2)/2 + w, in place on every window."""
+def heun_correct(phi, shape, k1, k2, w, dt, diag):
+    """phi <- phi + dt (k1 + k2)/2 + w, in place on every window; with ``diag`` of n_cells rows also
+    the box statistics of the new phi (:func:`mpfield.engine.kernels.boxmoves._box_stats`, its sums
+    in its order) in the same pass; ``diag`` of 0 rows: none."""
     n = phi.shape[0]
     noise = w.shape[0] == n
+    stats = diag.shape[0] == n
     half = 0.5 * dt
     for ii in prange(n):
         i = np.int64(ii)
         f, ka, kb = phi[i], k1[i], k2[i]
+        lo = np.inf
+        hi = -np.inf
+        ar = 0.0
+        m0 = 0.0
+        mx = 0.0
+        my = 0.0
         for a in range(shape[i, 0]):
+            ra = 0.0
             for b in range(shape[i, 1]):
                 v = f[a, b] + half * (ka[a, b] + kb[a, b])
                 if noise:
                     v += w[i, a, b]
                 f[a, b] = v
+                if stats:
+                    lo = min(lo, v)
+                    hi = max(hi, v)
+                    ar += v * v
+                    ra += v
+                    my += b * v
+            m0 += ra
+            mx += a * ra
+        if stats:
+            box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my)
 
 
 @njit(cache=True, parallel=True)
