@@ -77,11 +77,11 @@ class Stepper:
 
     def edges(self, origin, shape) -> neighbours.Edges:
         """Interaction edges of these boxes (cached: boxes move only now and then)."""
-        key = self._edges_key
-        if key is None or not (np.array_equal(origin, key[0]) and np.array_equal(shape, key[1])):
+        key = origin.tobytes() + shape.tobytes()      # both (n, 2) int64: equal bytes, equal boxes
+        if key != self._edges_key:
             d = self.cfg.domain
             self._edges = neighbours.interaction_edges(origin, shape, self.halo, d.Lx, d.Ly)
-            self._edges_key = (origin.copy(), shape.copy())
+            self._edges_key = key
         return self._edges
 
     def active_pins(self, step, alive=None):

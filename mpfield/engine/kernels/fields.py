@@ -184,8 +184,9 @@ def scatter_sum(f, origin, shape, square, out):
 
 
 @njit(cache=True)
-def _others_squared(i, phi, origin, shape, sum2, P):
-    """P = sum_{j != i} phi_j^2 on cell i's box (P a 2-D array), from the lattice sum of squares."""
+def _copy_and_others(i, phi, origin, shape, sum2, pad, P):
+    """One pass over cell i's box: ``pad`` = phi_i with a zero ring round the window, and
+    P = sum_{j != i} phi_j^2 from the lattice sum of squares (pad, P: 2-D arrays)."""
     sx, sy = shape[i, 0], shape[i, 1]
     Lx, Ly = sum2.shape
     ox = origin[i, 0] % Lx
@@ -193,14 +194,20 @@ def _others_squared(i, phi, origin, shape, sum2, P):
     n1 = min(sy, Ly - oy)
     f = phi[i]
     for a in range(sx):
-        gx = (ox + a) % Lx
-        row = sum2[gx]
+        row = sum2[(ox + a) % Lx]
+        fr, pr, Pr = f[a], pad[a + 1, 1:], P[a]
+        lo = row[oy:]
         for b in range(n1):
-            q = f[a, b]
-            P[a, b] = row[oy + b] - q * q
+            q = fr[b]
+            pr[b] = q
+            Pr[b] = lo[b] - q * q
         for b in range(n1, sy):
-            q = f[a, b]
-            P[a, b] = row[b - n1] - q * q
+            q = fr[b]
+            pr[b] = q
+            Pr[b] = row[b - n1] - q * q
+    pad[sx + 1, :sy + 2] = 0.0       # the ring: row 0 and column 0 are never written; clear the far side
+    for a in range(sx + 2):
+        pad[a, sy + 1] = 0.0
 
 
 # ---- adhesion: Y_i and S^n L S^n Y_i on the extended box ----------------------------------------
@@ -265,13 +272,7 @@ def _interactions(i, phi, origin, shape, pe, params, u, sum2, pad, P2, Y, T):
     """Per cell: the zero-ringed copy ``pad`` of phi_i, P2_i, and T = S^n L S^n Y_i when P_i is not
     empty (pad, P2, Y, T: 2-D arrays, cell i's own slices or a thread's scratch)."""
     sx, sy = shape[i, 0], shape[i, 1]
-    f = phi[i]
-    for a in range(sx):
-        pad[a + 1, 1:sy + 1] = f[a, :sy]
-    pad[sx + 1, :sy + 2] = 0.0       # the ring: row 0 and column 0 are never written; clear the far side
-    for a in range(sx + 2):
-        pad[a, sy + 1] = 0.0
-    _others_squared(i, phi, origin, shape, sum2, P2)
+    _copy_and_others(i, phi, origin, shape, sum2, pad, P2)
     h = params.halo
     need_y = _gather_y(i, u, pe, sx + 2 * h, sy + 2 * h, Y)
     if need_y:

@@ -50,27 +50,30 @@ def carry_omega(old_pairs, old_omega, new_pairs, n_cells, mean):
 
 @njit(cache=True)
 def edge_values(start, nbr, pairs, values, n_cells):
-    """values of each directed edge (i, j) from the sorted pair list (pair (min, max)); 0 if absent."""
+    """values of each directed edge (i, j) from the sorted pair list (pair (min, max)); 0 if absent.
+
+    The pairs of each first index form one sorted block; each edge scans the block of its smaller
+    cell (a few pairs) instead of searching the whole list."""
     n = start.shape[0] - 1
     out = np.zeros(nbr.shape[0])
     m = pairs.shape[0]
     if m == 0:
         return out
-    keys = pairs[:, 0] * n_cells + pairs[:, 1]
+    first = np.zeros(n_cells + 1, np.int64)     # pairs[first[c]:first[c + 1]] have pairs[:, 0] == c
+    for q in range(m):
+        first[pairs[q, 0] + 1] += 1
+    for c in range(n_cells):
+        first[c + 1] += first[c]
     for i in range(n):
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
-            key = min(i, j) * n_cells + max(i, j)
-            lo = 0
-            hi = m
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if keys[mid] < key:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            if lo < m and keys[lo] == key:
-                out[k] = values[lo]
+            a = min(i, j)
+            b = max(i, j)
+            for q in range(first[a], first[a + 1]):
+                if pairs[q, 1] >= b:
+                    if pairs[q, 1] == b:
+                        out[k] = values[q]
+                    break
     return out
 
 
