@@ -417,6 +417,35 @@ def test_killed_runner_resumes_to_the_same_summary(local_sweep, tmp_path):
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
 
 
+def test_stopped_sweep_starts_no_further_run(tmp_path):
+    """SIGTERM to the coordinator stops the running run at a checkpoint and starts no other: the pool
+    hands a worker its next queued run the moment the interrupted one returns, and that run must not
+    go on (it did, to completion, with nothing to stop it)."""
+    d = tmp_path / "small"
+    rows = _plan_small(d)
+    outs = [d / "runs" / r.id / "out.h5" for r in rows]
+    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "1", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:          # the first run mid-way, with a checkpoint
+            if any(o.with_name("out.ckpt.h5").exists() for o in outs):
+                break
+            assert proc.poll() is None, "the sweep finished before it could be stopped"
+            time.sleep(0.05)
+        else:
+            pytest.fail("no run reached a checkpoint")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err
+    started = [o for o in outs if o.exists()]
+    assert len(started) == 1, [str(o.parent.name) for o in started]
+    assert sweep.run_status(started[0].parent) == "interrupted"
+
+
 # ---- slurm and run-one --------------------------------------------------------------------------
 def test_sbatch_and_run_one(tmp_path):
     d = tmp_path / "short"

@@ -318,17 +318,26 @@ def _set_pdeathsig() -> None:
         pass
 
 
-def _pool_init(coordinator: int) -> None:
+_STOPPED = None     # in a pool worker: the coordinator's stop event (set on its first SIGTERM/SIGINT)
+
+
+def _pool_init(coordinator: int, stopped=None) -> None:
+    global _STOPPED
     _set_pdeathsig()
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the coordinator, which forwards SIGTERM
+    _STOPPED = stopped
     if os.getppid() != coordinator:
         os._exit(0)
 
 
 def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, coordinator: int) -> Outcome:
-    """One run in a pool worker; exits the worker at once if the coordinator is gone."""
+    """One run in a pool worker; exits the worker at once if the coordinator is gone, and starts no
+    run once the coordinator was told to stop (the pool hands a worker the next queued run as soon as
+    the interrupted one returns, and cancelling cannot take back a run already handed out)."""
     if os.getppid() != coordinator:
         os._exit(0)
+    if _STOPPED is not None and _STOPPED.is_set():
+        return Outcome(run_id, run_status(run_dir(directory, run_id)), "not started: the sweep was stopped")
     try:
         return run_one(directory, run_id, threads=threads, retry_failed=retry_failed)
     except MpfieldError as e:
@@ -338,11 +347,14 @@ def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, co
             os._exit(0)
 
 
-def _stop_forwarder() -> Callable[[int], None]:
-    """Coordinator side: log the first SIGTERM/SIGINT, pass every one on to the worker processes."""
+def _stop_forwarder(stopped=None) -> Callable[[int], None]:
+    """Coordinator side: log the first SIGTERM/SIGINT, tell the workers to start no more runs
+    (``stopped``, an event they share), pass every signal on to the worker processes."""
     seen: list[int] = []
 
     def forward(signum: int) -> None:
+        if stopped is not None:
+            stopped.set()
         if not seen:
             seen.append(signum)
             logger.warning("%s: stopping the runs at their next checkpoint", signal.Signals(signum).name)
@@ -365,9 +377,10 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
         return None
     ctx = multiprocessing.get_context("spawn")     # numba's OpenMP layer is not fork-safe
     me = os.getpid()
+    stopped = ctx.Event()
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_pool_init,
-                             initargs=(me,))
-    with StopSignals(on_signal=_stop_forwarder()) as stop:
+                             initargs=(me, stopped))
+    with StopSignals(on_signal=_stop_forwarder(stopped)) as stop:
         try:
             futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
             for f in as_completed(futs):
