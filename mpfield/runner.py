@@ -406,11 +406,13 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
     try:
         if ck is not None:
             _stack_warning(ck.attrs)
-            resumed = (_file_attr(out, S.A_RESUMED) or "")
-            steps = (_file_attr(out, S.A_RESUMED_STEPS) or "")     # absent in files of before 2026-12-20
+            resumed = str(_file_attr(out, S.A_RESUMED) or "").splitlines()
+            steps = str(_file_attr(out, S.A_RESUMED_STEPS) or "").splitlines()
+            # resumes by versions before 2026-12-20 recorded no step: "?" keeps one line per resume
+            steps = ["?"] * max(0, len(resumed) - len(steps)) + steps
             upd = {S.A_CONFIG: text, S.A_CONFIG_SHA: sha256(text),
-                   S.A_RESUMED: (resumed + "\n" if resumed else "") + _now(),
-                   S.A_RESUMED_STEPS: (steps + "\n" if steps else "") + str(sim.step_index)}
+                   S.A_RESUMED: "\n".join(resumed + [_now()]),
+                   S.A_RESUMED_STEPS: "\n".join(steps + [str(sim.step_index)])}
             writer = TrajectoryWriter.resume(out, ck.counts, attrs_update=upd)
             logger.info("resuming %s at step %d (t = %g), %d frames kept", out, sim.step_index, sim.t,
                         ck.counts["frames"])

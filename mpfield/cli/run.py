@@ -111,8 +111,8 @@ def progress_text(tr, now: float | None = None) -> str:
         since = datetime.datetime.fromisoformat(resumed.splitlines()[-1]).timestamp()
         from_steps = str(a.get(S.A_RESUMED_STEPS) or "").splitlines()
         text += f", resumed {_duration(max(0.0, now - since))} ago"
-        if len(from_steps) != len(resumed.splitlines()):         # resumed by a version that did not record it
-            text += " (no rate: the step it resumed at is not recorded)"
+        if len(from_steps) != len(resumed.splitlines()) or not from_steps[-1].isdigit():
+            text += " (no rate: the step it resumed at is not recorded)"   # resumed by a version before 2026-12-20
         elif written > since and step > int(from_steps[-1]):
             rate = (step - int(from_steps[-1])) / (written - since)
             text += f", {rate:.1f} steps/s since, ETA {_duration((n_total - step) / rate)}"

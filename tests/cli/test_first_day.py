@@ -94,6 +94,23 @@ def test_a_resume_records_the_step_it_starts_from(tmp_path):
         assert str(tr.attrs[S.A_RESUMED_STEPS]) == str(cfg.time.n_total)
 
 
+def test_a_resume_after_unrecorded_resumes_keeps_one_step_line_per_resume(tmp_path):
+    """A file resumed by a version that recorded no step: the next resume pads the step list with "?"
+    so that its last line is this resume's step, and info gives the rate since it."""
+    out = tmp_path / "r.h5"
+    cfg = Config.from_dict(tiny(**SHORT))
+    runner.run(cfg, out, handle_signals=False)
+    with h5py.File(out, "r+") as f:          # as a resume by a version before resumed_steps left it
+        f.attrs[S.A_RESUMED] = "2026-12-19T10:00:00+00:00"
+        del f.attrs[S.A_RESUMED_STEPS]
+    longer = cfg.replace({"time.duration": 2 * cfg.time.duration})
+    runner.run(longer, out, resume=True, handle_signals=False)
+    with open_trajectory(out) as tr:
+        assert len(str(tr.attrs[S.A_RESUMED]).splitlines()) == 2
+        assert str(tr.attrs[S.A_RESUMED_STEPS]) == f"?\n{cfg.time.n_total}"
+        assert "no rate" not in progress_text(tr)
+
+
 def test_resuming_a_complete_run_says_so(tmp_path):
     cfg = write_toml(tmp_path / "c.toml", tiny(**SHORT))
     assert invoke("run", cfg, "--quiet").exit_code == 0
