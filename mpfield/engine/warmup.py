@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: What compiling a cold cache took for the quickstart on a 2-core AMD EPYC (2026-12-20: 42 s to the end
-#: of the run from a fresh virtual environment, against 62 s compiling in one process); slower CPUs take
-#: proportionally longer.
-COLD_SECONDS = 40
+#: What compiling a cold cache takes for the quickstart on a 2-core AMD EPYC (2026-12-20, a fresh virtual
+#: environment, to the end of the run: 26.5-31.3 s late in the evening, 42 s earlier that day, against 62 s
+#: compiling in one process before); slower CPUs take proportionally longer.
+COLD_SECONDS = 30
 
 
 def run_kernels(cfg=None) -> list:
