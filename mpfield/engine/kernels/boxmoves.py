@@ -33,15 +33,17 @@ def _box_stats(phi, shape, i, diag):
     for a in range(sx):
         ra = 0.0
         for b in range(sy):
-            p = phi[i, a, b]
-            lo = min(lo, p)
-            hi = max(hi, p)
-            ar += p * p
-            ra += p
-            my += b * p
+            lo, hi, ar, ra, my = stats_site(phi[i, a, b], b, lo, hi, ar, ra, my)
         m0 += ra
         mx += a * ra
     box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my)
+
+
+@njit(cache=True, inline="always")
+def stats_site(p, b, lo, hi, ar, ra, my):
+    """One site's part of the box statistics (phi = p in column b): min, max, sum phi^2, the row's sum
+    of phi, sum b phi; a row then adds ``m0 += ra; mx += a ra``."""
+    return min(lo, p), max(hi, p), ar + p * p, ra + p, my + b * p
 
 
 @njit(cache=True)

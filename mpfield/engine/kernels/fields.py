@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import FORM_LINEAR, FORM_REGULARISED, FORM_SQUARED, VELOCITY_CELL
-from .boxmoves import box_stats_tail
+from .boxmoves import box_stats_tail, stats_site
 
 
 # ---- adhesion field b(phi) ----------------------------------------------------------------------
@@ -682,11 +682,7 @@ def heun_correct(phi, shape, k1, k2, w, dt, diag):
                     v += w[i, a, b]
                 f[a, b] = v
                 if stats:
-                    lo = min(lo, v)
-                    hi = max(hi, v)
-                    ar += v * v
-                    ra += v
-                    my += b * v
+                    lo, hi, ar, ra, my = stats_site(v, b, lo, hi, ar, ra, my)
             m0 += ra
             mx += a * ra
         if stats:
