@@ -24,12 +24,7 @@ def _box_stats(phi, shape, i, diag):
     """One pass over box i: diag[i] = (nonfinite count, min, max, area, border max, sum phi, centre x,
     centre y, side of the border max: 0 -x, 1 +x, 2 -y, 3 +y), centre in box coordinates."""
     sx, sy = shape[i, 0], shape[i, 1]
-    lo = np.inf
-    hi = -np.inf
-    ar = 0.0
-    m0 = 0.0
-    mx = 0.0
-    my = 0.0
+    lo, hi, ar, m0, mx, my = np.inf, -np.inf, 0.0, 0.0, 0.0, 0.0     # see stats_site
     for a in range(sx):
         ra = 0.0
         for b in range(sy):

@@ -668,12 +668,7 @@ def heun_correct(phi, shape, k1, k2, w, dt, diag):
     for ii in prange(n):
         i = np.int64(ii)
         f, ka, kb = phi[i], k1[i], k2[i]
-        lo = np.inf
-        hi = -np.inf
-        ar = 0.0
-        m0 = 0.0
-        mx = 0.0
-        my = 0.0
+        lo, hi, ar, m0, mx, my = np.inf, -np.inf, 0.0, 0.0, 0.0, 0.0     # as boxmoves._box_stats
         for a in range(shape[i, 0]):
             ra = 0.0
             for b in range(shape[i, 1]):
