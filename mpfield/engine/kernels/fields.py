@@ -10,7 +10,11 @@ extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box ind
 Every per-step loop over cells is a ``prange`` (the per-frame ``energy_terms`` and
 ``chemical_potential`` are serial: a parallel region costs seconds of compile); each iteration
 writes only its own cell's slices and sums over its own window in a fixed serial order, so results
-depend neither on the number of threads nor on the size of the buffer. The loop index is cast to int64 (``i = np.int64(ii)``) before any
+depend neither on the number of threads nor on the size of the buffer. :func:`rhs` ranges over one
+contiguous chunk of cells per thread instead, each chunk with its own scratch (``Work.t*``), which
+every cell overwrites before it reads it: the same independence, with a cell's intermediates kept in
+one thread's cache. Passes that write a field also make what the next pass needs of it (b(phi),
+A_i, the summed-area tables, the box statistics), in the order the separate passes used. The loop index is cast to int64 (``i = np.int64(ii)``) before any
 use: numba types a prange body with an int64 index and then again, after the parfor pass, with a
 uint64 one, so every helper called with the bare index was compiled twice.
 """
