@@ -421,11 +421,16 @@ def test_stopped_sweep_starts_no_further_run(tmp_path):
     """SIGTERM to the coordinator stops the running run at a checkpoint and starts no other: the pool
     hands a worker its next queued run the moment the interrupted one returns, and that run must not
     go on (it did, to completion, with nothing to stop it)."""
+    spec = tmp_path / "eight.toml"        # 8 runs: more than the pool queues, so some are cancelled
+    spec.write_text(SMALL.read_text().replace("seeds = [0]", "seeds = [0, 1]"))
     d = tmp_path / "small"
-    rows = _plan_small(d)
+    r = invoke("sweep", "plan", spec, "-d", d)
+    assert r.exit_code == 0, r.stderr
+    rows = sweep.read_manifest(d)[1]
+    assert len(rows) == 8
     outs = [d / "runs" / r.id / "out.h5" for r in rows]
-    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "1", "--quiet"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:          # the first run mid-way, with a checkpoint
@@ -436,14 +441,16 @@ def test_stopped_sweep_starts_no_further_run(tmp_path):
         else:
             pytest.fail("no run reached a checkpoint")
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=120)
+        text, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143, err
+    assert "Traceback" not in err, err
     started = [o for o in outs if o.exists()]
     assert len(started) == 1, [str(o.parent.name) for o in started]
     assert sweep.run_status(started[0].parent) == "interrupted"
+    assert (text + err).count("not started: the sweep was stopped") == 7, text + err
 
 
 # ---- slurm and run-one --------------------------------------------------------------------------

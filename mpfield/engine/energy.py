@@ -62,7 +62,7 @@ class Workspace:
         self.pad = np.zeros((n, Mx + 2, My + 2))
         self.mu = np.zeros((n, Mx, My))
         self.pm = np.zeros((n, Mx, My))
-        m = numba.config.NUMBA_NUM_THREADS            # one scratch per thread numba may run
+        m = min(numba.config.NUMBA_NUM_THREADS, n)    # one scratch per thread numba may run
         self.scratch = (np.zeros((m, Mx + 2, My + 2)), np.zeros((m, Mx, My)),
                         np.zeros((m, Mx + 2 * h, My + 2 * h)), np.zeros((m, Mx + 2 * h, My + 2 * h)),
                         np.zeros((m, Mx, My)))

@@ -11,7 +11,7 @@ import os
 import shlex
 import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -318,7 +318,8 @@ def _set_pdeathsig() -> None:
         pass
 
 
-_STOPPED = None     # in a pool worker: the coordinator's stop event (set on its first SIGTERM/SIGINT)
+_STOPPED = None     # in a pool worker: the coordinator's stop flag (set on its first SIGTERM/SIGINT)
+NOT_STARTED = "not started: the sweep was stopped"
 
 
 def _pool_init(coordinator: int, stopped=None) -> None:
@@ -336,8 +337,8 @@ def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, co
     the interrupted one returns, and cancelling cannot take back a run already handed out)."""
     if os.getppid() != coordinator:
         os._exit(0)
-    if _STOPPED is not None and _STOPPED.is_set():
-        return Outcome(run_id, run_status(run_dir(directory, run_id)), "not started: the sweep was stopped")
+    if _STOPPED is not None and _STOPPED.value:
+        return Outcome(run_id, run_status(run_dir(directory, run_id)), NOT_STARTED)
     try:
         return run_one(directory, run_id, threads=threads, retry_failed=retry_failed)
     except MpfieldError as e:
@@ -349,12 +350,12 @@ def _pool_task(directory: str, run_id: str, threads: int, retry_failed: bool, co
 
 def _stop_forwarder(stopped=None) -> Callable[[int], None]:
     """Coordinator side: log the first SIGTERM/SIGINT, tell the workers to start no more runs
-    (``stopped``, an event they share), pass every signal on to the worker processes."""
+    (``stopped``, a flag they share), pass every signal on to the worker processes."""
     seen: list[int] = []
 
     def forward(signum: int) -> None:
         if stopped is not None:
-            stopped.set()
+            stopped.value = 1
         if not seen:
             seen.append(signum)
             logger.warning("%s: stopping the runs at their next checkpoint", signal.Signals(signum).name)
@@ -377,7 +378,7 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
         return None
     ctx = multiprocessing.get_context("spawn")     # numba's OpenMP layer is not fork-safe
     me = os.getpid()
-    stopped = ctx.Event()
+    stopped = ctx.RawValue("b", 0)    # a lock-free flag: a worker killed while reading it holds no lock
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_pool_init,
                              initargs=(me, stopped))
     with StopSignals(on_signal=_stop_forwarder(stopped)) as stop:
@@ -389,6 +390,8 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
                     o = f.result()
                 except BrokenProcessPool:
                     o = Outcome(r.id, run_status(run_dir(directory, r.id)), "worker stopped")
+                except CancelledError:              # still queued when the stop came
+                    o = Outcome(r.id, run_status(run_dir(directory, r.id)), NOT_STARTED)
                 done(o)
                 if stop.signum is not None:
                     for g in futs:

@@ -370,35 +370,34 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
 @njit(cache=True)
 def _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, o_i, J0v, inv_xi, cell_mode, vel):
     """RHS of cell i into o_i, with pad, P2, Y, T and mu in the given 2-D scratch arrays."""
-    if True:  # noqa: SIM108 (kept one indent level for review)
-        sx, sy = shape[i, 0], shape[i, 1]
-        need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
-        _mu_cell(i, shape, params, work.area[i], pd, P2, T, m_i, need_y)
-        if cell_mode:
-            vx = 0.0
-            vy = 0.0
-            for a in range(sx):
-                for b in range(sy):
-                    gx, gy = _grad_at(pd, a + 1, b + 1)
-                    vx += m_i[a, b] * gx
-                    vy += m_i[a, b] * gy
-            vx *= inv_xi
-            vy *= inv_xi
-            vel[i, 0] = vx
-            vel[i, 1] = vy
-            for a in range(sx):
-                for b in range(sy):
-                    gx, gy = _grad_at(pd, a + 1, b + 1)
-                    o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
-        else:
-            for a in range(sx):
-                up, dn, cm, cp = pd[a, 1:sy + 1], pd[a + 2, 1:sy + 1], pd[a + 1, 0:sy], pd[a + 1, 2:sy + 2]
-                mr, orow = m_i[a, 0:sy], o_i[a, 0:sy]
-                for b in range(sy):
-                    gx = 0.5 * (dn[b] - up[b])
-                    gy = 0.5 * (cp[b] - cm[b])
-                    m = mr[b]
-                    orow[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+    sx, sy = shape[i, 0], shape[i, 1]
+    need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
+    _mu_cell(i, shape, params, work.area[i], pd, P2, T, m_i, need_y)
+    if cell_mode:
+        vx = 0.0
+        vy = 0.0
+        for a in range(sx):
+            for b in range(sy):
+                gx, gy = _grad_at(pd, a + 1, b + 1)
+                vx += m_i[a, b] * gx
+                vy += m_i[a, b] * gy
+        vx *= inv_xi
+        vy *= inv_xi
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        for a in range(sx):
+            for b in range(sy):
+                gx, gy = _grad_at(pd, a + 1, b + 1)
+                o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
+    else:
+        for a in range(sx):
+            up, dn, cm, cp = pd[a, 1:sy + 1], pd[a + 2, 1:sy + 1], pd[a + 1, 0:sy], pd[a + 1, 2:sy + 2]
+            mr, orow = m_i[a, 0:sy], o_i[a, 0:sy]
+            for b in range(sy):
+                gx = 0.5 * (dn[b] - up[b])
+                gy = 0.5 * (cp[b] - cm[b])
+                m = mr[b]
+                orow[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
 
 
 @njit(cache=True, parallel=True)
