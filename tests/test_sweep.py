@@ -417,6 +417,21 @@ def test_killed_runner_resumes_to_the_same_summary(local_sweep, tmp_path):
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
 
 
+def test_an_idle_pool_worker_survives_sigterm():
+    """The coordinator forwards SIGTERM to every worker; one between two runs must not die of it (that
+    broke the pool and reported the other workers' checkpointing runs as "worker stopped")."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from mpfield.sweep import execute
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=execute._pool_init,
+                             initargs=(os.getpid(), ctx.RawValue("b", 0))) as ex:
+        pid = ex.submit(os.getpid).result(timeout=60)
+        os.kill(pid, signal.SIGTERM)
+        time.sleep(0.5)
+        assert ex.submit(os.getpid).result(timeout=60) == pid
+
+
 def test_stopped_sweep_starts_no_further_run(tmp_path):
     """SIGTERM to the coordinator stops the running run at a checkpoint and starts no other: the pool
     hands a worker its next queued run the moment the interrupted one returns, and that run must not

@@ -326,7 +326,16 @@ def _pool_init(coordinator: int, stopped=None) -> None:
     global _STOPPED
     _set_pdeathsig()
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the coordinator, which forwards SIGTERM
+    signal.signal(signal.SIGTERM, lambda signum, frame: _idle_sigterm(coordinator))
     _STOPPED = stopped
+    if os.getppid() != coordinator:
+        os._exit(0)
+
+
+def _idle_sigterm(coordinator: int) -> None:
+    """SIGTERM to a pool worker between two runs (a run installs its own handler, which checkpoints):
+    exit if the coordinator is gone (its parent-death signal); otherwise there is nothing to stop, and
+    dying would break the pool under the other workers' runs, which are checkpointing."""
     if os.getppid() != coordinator:
         os._exit(0)
 
