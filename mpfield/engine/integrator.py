@@ -124,7 +124,6 @@ class Stepper:
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
         edges = self.edges(st.origin, st.shape)
         # b(phi), A_i (the predictor's RHS) and the summed-area tables (the overlaps) in one pass
-        self.work.fit(st.phi.shape[1], st.phi.shape[2])
         fields.prepare(st.phi, st.shape, self.params, self.work.u, self.work.area, self.tables)
         pairs = neighbours.neighbour_pairs(st.phi, st.shape, edges, self.halo, cfg.neighbours.overlap,
                                            self.tables, tables_filled=True)
