@@ -1,0 +1,90 @@
+"""The field kernels' fused passes (mpfield/engine/kernels/fields.py): what a pass that writes phi also
+makes (b(phi), A_i, the summed-area tables, the box statistics) is bitwise what the separate pass makes
+of the same phi, and the right-hand side does not depend on how the cells are chunked over threads."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import make_cfg, new_sim
+from mpfield.engine import energy, neighbours
+from mpfield.engine import kernels as K
+from mpfield.engine.kernels import boxmoves, fields
+
+
+@pytest.fixture(scope="module")
+def stepped():
+    """A 4 x 4 tissue with adhesion and adaptive boxes after 400 steps, its stepper and partner edges."""
+    sim = new_sim(make_cfg({"box.size": "auto", "adhesion.sigma": 1.1, "adhesion.tau": 100.0}))
+    sim.advance(400)
+    stp, st = sim._stepper, sim._state
+    stp.fit(st.phi.shape[1], st.phi.shape[2])
+    edges = stp.edges(st.origin, st.shape)
+    _, ap, ao = stp.partners(st.pairs, st.omega, st.step, st.alive)
+    pe = energy.partner_edges(edges, neighbours.edge_omega(edges, ap, ao, stp.n_cells))
+    assert np.count_nonzero(pe.omega) > 0                 # adhesion partners: the gather and S L S run
+    return stp, st, pe
+
+
+def test_prepare_with_tables_equals_prepare_and_square_tables(stepped):
+    stp, st, _ = stepped
+    w = stp.work
+    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, stp.tables)
+    u, area, tab = w.u.copy(), w.area.copy(), stp.tables.copy()
+    w.u[:] = 0.0
+    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, energy.NO_TABLES)
+    ref = np.full_like(tab, np.nan)
+    fields.square_tables(st.phi, st.shape, ref)
+    assert np.array_equal(u, w.u) and np.array_equal(area, w.area)
+    for i, (sx, sy) in enumerate(st.shape):
+        assert np.array_equal(tab[i, :sx + 1, :sy + 1], ref[i, :sx + 1, :sy + 1])
+
+
+def test_predictor_makes_b_and_area_of_what_it_writes(stepped):
+    stp, st, pe = stepped
+    w = stp.work
+    energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, stp.k1)
+    star = np.zeros_like(st.phi)
+    fields.heun_predict(st.phi, st.shape, stp.k1, stp.w, 0.2, star, stp.params, w.u, w.area)
+    u, area = w.u.copy(), w.area.copy()
+    fields.prepare(star, st.shape, stp.params, w.u, w.area, energy.NO_TABLES)
+    assert np.array_equal(u, w.u) and np.array_equal(area, w.area)
+    assert not np.array_equal(star, st.phi)
+
+
+def test_corrector_statistics_equal_the_separate_pass(stepped):
+    stp, st, pe = stepped
+    w = stp.work
+    energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, stp.k1)
+    phi = st.phi.copy()
+    diag = np.full((stp.n_cells, K.N_DIAG), np.nan)
+    fields.heun_correct(phi, st.shape, stp.k1, stp.k1, stp.w, 0.2, diag)
+    plain = st.phi.copy()
+    fields.heun_correct(plain, st.shape, stp.k1, stp.k1, stp.w, 0.2, np.zeros((0, K.N_DIAG)))
+    assert np.array_equal(phi, plain)
+    ref = np.full_like(diag, np.nan)
+    made, fresh = np.zeros_like(stp.plan), np.zeros_like(stp.plan)
+    boxmoves.adapt_plan(phi, st.shape, stp.limits, stp.thresholds, ref, fresh, False)
+    boxmoves.adapt_plan(phi, st.shape, stp.limits, stp.thresholds, diag, made, True)
+    assert np.array_equal(diag, ref) and np.array_equal(made, fresh)
+
+
+def test_rhs_does_not_depend_on_the_chunks(stepped):
+    """fields.rhs takes the cells in `threads` chunks, each with its own scratch: 1, 3 and 5 chunks
+    (run serially or not) give the same bits."""
+    stp, st, pe = stepped
+    w = stp.work
+    energy._prepare(st.phi, st.origin, st.shape, stp.params, w)
+    a = w.arrays
+    m = 5
+    wide = a._replace(tpad=np.zeros((m,) + a.tpad.shape[1:]), tP2=np.zeros((m,) + a.tP2.shape[1:]),
+                      tY=np.zeros((m,) + a.tY.shape[1:]), tT=np.zeros((m,) + a.tT.shape[1:]),
+                      tmu=np.zeros((m,) + a.tmu.shape[1:]))
+    outs = []
+    for chunks in (1, 3, 5):
+        out = np.zeros_like(st.phi)
+        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, wide, out, chunks)
+        outs.append(out)
+    assert np.any(outs[0] != 0.0)
+    assert all(np.array_equal(outs[0], o) for o in outs[1:])
