@@ -88,3 +88,44 @@ def test_rhs_does_not_depend_on_the_chunks(stepped):
         outs.append(out)
     assert np.any(outs[0] != 0.0)
     assert all(np.array_equal(outs[0], o) for o in outs[1:])
+
+
+def test_rhs_reads_no_stale_scratch_on_mixed_boxes(stepped):
+    """Boxes of different sizes in one chunk: a small box after a large one must not read what the
+    large one left in the thread's scratch. Every other box is cropped by 4 and 6 sites, the scratch
+    starts as NaN, and one chunk for all cells equals one fresh chunk per cell, NaN-free (stale values
+    in the extended box's outer ring are allowed: they never reach the box, see _smooth_lap_smooth)."""
+    stp, st, _ = stepped
+    phi, shape = st.phi.copy(), st.shape.copy()
+    for i in range(1, stp.n_cells, 2):
+        shape[i] -= (4, 6)
+        phi[i, shape[i, 0]:, :] = 0.0
+        phi[i, :, shape[i, 1]:] = 0.0
+    assert len({tuple(s) for s in shape}) > 1
+    edges = neighbours.interaction_edges(st.origin, shape, stp.halo, stp.cfg.domain.Lx, stp.cfg.domain.Ly)
+    omega = np.where(np.arange(len(edges.nbr)) % 3 == 0, 0.0, 0.8)   # partners and non-partners mixed
+    omega = np.where(edges.nbr > edges.src, omega, 0.0)
+    back = {(int(i), int(j)): w for i, j, w in zip(edges.src, edges.nbr, omega) if w}
+    omega = np.array([back.get((min(i, j), max(i, j)), 0.0) for i, j in zip(edges.src, edges.nbr)])
+    pe = energy.partner_edges(edges, omega)
+    w = stp.work
+    energy._prepare(phi, st.origin, shape, stp.params, w)
+    a = w.arrays
+    n = stp.n_cells
+
+    def scratch(m):
+        """m thread scratches of NaN, but row 0 and column 0 of the ringed copy: no pass writes them,
+        they are the zero ring's near side from the allocation on (kernels.fields._copy_and_others)."""
+        s = a._replace(**{k: np.full((m,) + getattr(a, k).shape[1:], np.nan)
+                          for k in ("tpad", "tP2", "tY", "tT", "tmu")})
+        s.tpad[:, 0, :] = 0.0
+        s.tpad[:, :, 0] = 0.0
+        return s
+
+    one = np.zeros_like(phi)
+    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(1), one, 1)
+    each = np.zeros_like(phi)
+    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(n), each, n)
+    for i, (sx, sy) in enumerate(shape):
+        assert np.all(np.isfinite(one[i, :sx, :sy])), i
+        assert np.array_equal(one[i, :sx, :sy], each[i, :sx, :sy]), i

@@ -367,7 +367,7 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
                       cell_mode, vel)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, o_i, J0v, inv_xi, cell_mode, vel):
     """RHS of cell i into o_i, with pad, P2, Y, T and mu in the given 2-D scratch arrays."""
     sx, sy = shape[i, 0], shape[i, 1]
