@@ -129,3 +129,20 @@ def test_rhs_reads_no_stale_scratch_on_mixed_boxes(stepped):
     for i, (sx, sy) in enumerate(shape):
         assert np.all(np.isfinite(one[i, :sx, :sy])), i
         assert np.array_equal(one[i, :sx, :sy], each[i, :sx, :sy]), i
+
+
+@pytest.mark.parametrize("form", ["regularised", "squared", "linear"])
+def test_select_forms_equal_the_branches(form):
+    """b and b' written as selects (the vectorised loops) equal the branch forms bit for bit, on both
+    sides of every kink (0, 1, 1 + cap) and between them."""
+    code = K.FORM_CODES[form]
+    c = 0.3
+    kinks = np.array([0.0, 1.0, 1.0 + c])
+    p = np.concatenate([np.linspace(-0.5, 1.8, 2301), kinks, np.nextafter(kinks, -1.0), np.nextafter(kinks, 2.0)])
+    b = np.array([fields.adhesion_b(x, code, c) for x in p])
+    bs = np.array([fields.adhesion_b_select(x, code, c) for x in p])
+    db = np.array([fields.adhesion_db(x, code, c) for x in p])
+    dbs = np.array([fields.adhesion_db_select(x, code, c) for x in p])
+    assert b.tobytes() == bs.tobytes() and db.tobytes() == dbs.tobytes()
+    if form == "regularised":
+        assert b.max() == 1.0 + c and b.min() == 0.0 and len(np.unique(b)) > 1000

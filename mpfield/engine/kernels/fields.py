@@ -47,6 +47,20 @@ def adhesion_b(p, form, c):
 
 
 @njit(cache=True, inline="always")
+def adhesion_b_select(p, form, c):
+    """b(phi) as :func:`adhesion_b`, its branches as selects (bitwise equal for every finite phi: each
+    piece is the same expression; the loops over a row vectorise with it)."""
+    if form == FORM_REGULARISED:
+        e = p - 1.0
+        r = 1.0 + 2.0 * e - e * e / c if e <= c else 1.0 + c
+        r = p * p if p <= 1.0 else r
+        return 0.0 if p <= 0.0 else r
+    if form == FORM_SQUARED:
+        return p * p
+    return p
+
+
+@njit(cache=True, inline="always")
 def adhesion_db(p, form, c):
     """b'(phi), continuous for every form."""
     if form == FORM_REGULARISED:
@@ -130,18 +144,22 @@ def prepare(phi, shape, params, u, area, tables):
             for b in range(sy + 1):
                 tab[0, b] = 0.0
         for a in range(sx):
-            for b in range(sy):
-                p = f[a, b]
-                s += p * p
-                ui[a, b] = adhesion_b(p, form, c)
-            if with_tables:
-                fr, t0, t1 = f[a, 0:sy], tab[a, 1:sy + 1], tab[a + 1, 1:sy + 1]
+            fr, ur = f[a, 0:sy], ui[a, 0:sy]
+            for b in range(sy):                  # vectorised: no chain
+                ur[b] = adhesion_b_select(fr[b], form, c)
+            if with_tables:                      # the two chains side by side (each in its order)
+                t0, t1 = tab[a, 1:sy + 1], tab[a + 1, 1:sy + 1]
                 tab[a + 1, 0] = 0.0
                 row = 0.0
                 for b in range(sy):
                     q = fr[b]
+                    s += q * q
                     row += q * q
                     t1[b] = t0[b] + row
+            else:
+                for b in range(sy):
+                    q = fr[b]
+                    s += q * q
         area[i] = s
 
 
