@@ -189,20 +189,21 @@ def scatter_sum(f, origin, shape, square, out):
                 continue
             sy = shape[i, 1]
             o = oy[i]
-            fr = f[i, a]
             n1 = min(sy, Ly - o)
+            f1, f2 = f[i, a, 0:n1], f[i, a, n1:sy]          # the window's row, before and after the wrap
+            r1, r2 = row[o:o + n1], row[0:sy - n1]
             if square:
                 for b in range(n1):
-                    q = fr[b]
-                    row[o + b] += q * q
-                for b in range(n1, sy):
-                    q = fr[b]
-                    row[b - n1] += q * q
+                    q = f1[b]
+                    r1[b] += q * q
+                for b in range(sy - n1):
+                    q = f2[b]
+                    r2[b] += q * q
             else:
                 for b in range(n1):
-                    row[o + b] += fr[b]
-                for b in range(n1, sy):
-                    row[b - n1] += fr[b]
+                    r1[b] += f1[b]
+                for b in range(sy - n1):
+                    r2[b] += f2[b]
 
 
 @njit(cache=True)
