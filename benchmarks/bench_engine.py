@@ -6,9 +6,10 @@ sigma = 1.5 and the solid (sigma = 0.1). For each state and thread count, the en
 tree and the baseline engine (``--baseline REF``: that commit's ``mpfield/`` package, imported as
 ``mpfield_base`` in this same process) advance copies of the same state, alternating block by block
 (base, new, base, new, ...) so that a machine whose speed drifts — these do — hits both alike;
-medians of ``--repeats`` blocks of ``--steps`` steps are reported, the order of the two
-swapped every repeat (ABBA). celadro's 100-cell runcard
-(``../shared/peer/celadro-bench.sh``) is timed in the same run, one thread, between the blocks.
+the thread counts are interleaved the same way, and celadro's 100-cell runcard
+(``../shared/peer/celadro-bench.sh``, one thread) runs once per repeat of the fluid state, after its
+blocks. Every ratio (two threads over one, new over base, mpfield over celadro) is the median over
+repeats of the ratio within a repeat (:func:`time_state`), with the per-repeat values beside it.
 
 Reported per row: steps/s, cell-box site updates per second (sum over cells of box sites x steps/s:
 the figure to compare with other codes), new / base, new / celadro (one thread) and two threads over
@@ -86,30 +87,46 @@ def celadro(script: str):
     return {"dt_steps_per_s": float(kv["dt_steps_per_s"]), "line": line}
 
 
-def time_pair(engines: dict, state: dict, sigma: float, steps: int, repeats: int, threads: int) -> dict:
+def time_state(engines: dict, state: dict, sigma: float, steps: int, repeats: int, threads: list,
+               between=None) -> tuple[dict, list]:
+    """Every engine at every thread count on copies of one state, interleaved: each repeat runs one
+    block of ``steps`` per (threads, engine), the order reversed every other repeat (ABBA), then
+    ``between()`` (celadro, for the fluid state) once. Ratios are then taken within a repeat, between
+    blocks seconds apart, so that the machine's drift (2-3x within a day here) cancels."""
     import numba
-    numba.set_num_threads(threads)
     sims = {}
-    for name, pkg in engines.items():
-        s = pkg.Simulation.from_state(config_of(pkg, sigma), dict(state))
-        s.advance(5)                                   # compiled, buffers sized
-        sims[name] = s
-    times = {name: [] for name in sims}
-    names = list(sims)
+    for th in threads:
+        numba.set_num_threads(th)
+        for name, pkg in engines.items():
+            s = pkg.Simulation.from_state(config_of(pkg, sigma), dict(state))
+            s.advance(5)                               # compiled, buffers sized
+            sims[(th, name)] = s
+    keys = list(sims)
+    times = {k: [] for k in keys}
+    extra = []
     for r in range(repeats):
-        for name in (names if r % 2 == 0 else names[::-1]):      # ABBA: neither always runs first
-            s = sims[name]
+        for key in (keys if r % 2 == 0 else keys[::-1]):
+            numba.set_num_threads(key[0])
             t0 = time.perf_counter()
-            s.advance(steps)
-            times[name].append(time.perf_counter() - t0)
+            sims[key].advance(steps)
+            times[key].append(time.perf_counter() - t0)
+        if between is not None:
+            extra.append(between())
     out = {}
-    for name, s in sims.items():
+    for (th, name), s in sims.items():
         sh = s.box_shapes()
-        sps = steps / statistics.median(times[name])
+        sps = steps / statistics.median(times[(th, name)])
         sites = int((sh[:, 0] * sh[:, 1]).sum())
-        out[name] = {"steps_per_s": round(sps, 2), "all_steps_per_s": [round(steps / t, 1) for t in times[name]],
-                     "box_sites": sites, "site_updates_per_s": round(sps * sites, -3)}
-    return out
+        out.setdefault(f"{th} thread(s)", {})[name] = {
+            "steps_per_s": round(sps, 2), "all_steps_per_s": [round(steps / t, 1) for t in times[(th, name)]],
+            "box_sites": sites, "site_updates_per_s": round(sps * sites, -3)}
+    return out, extra
+
+
+def _median_ratio(a: list, b: list):
+    """Median over repeats of a[r] / b[r] (None when either is missing)."""
+    r = [x / y for x, y in zip(a, b) if x and y]
+    return {"median": round(statistics.median(r), 3), "per_repeat": [round(x, 3) for x in r]} if r else None
 
 
 def main(argv=None):
@@ -141,16 +158,17 @@ def main(argv=None):
                                         capture_output=True, text=True).stdout.strip()),
            "steps": args.steps, "repeats": args.repeats, "date": time.strftime("%Y-%m-%d %H:%M"), "tables": {}}
     cel = []
+    run_celadro = (lambda: celadro(args.celadro)) if args.celadro else None
     for name in args.states:
         sigma = STATES[name]
         state = relaxed(sigma, args.relax, args.cache)
-        for th in args.threads:
-            res["tables"][f"{name}, {th} thread(s)"] = time_pair(engines, state, sigma, args.steps, args.repeats, th)
-            print(f"{name}, {th} thread(s):", json.dumps(res["tables"][f"{name}, {th} thread(s)"]), flush=True)
-        if args.celadro and name == "fluid":
-            cel.append(celadro(args.celadro))
-    if args.celadro and "fluid" in args.states:
-        cel.append(celadro(args.celadro))               # before and after the fluid blocks' neighbours
+        tables, extra = time_state(engines, state, sigma, args.steps, args.repeats, args.threads,
+                                   run_celadro if name == "fluid" else None)
+        cel.extend(extra)
+        for th_key, row in tables.items():
+            res["tables"][f"{name}, {th_key}"] = row
+            print(f"{name}, {th_key}:", json.dumps(row), flush=True)
+    if cel:
         ok = [c["dt_steps_per_s"] for c in cel if "dt_steps_per_s" in c]
         res["celadro"] = {"runs": cel, "dt_steps_per_s": statistics.median(ok) if ok else None}
     summary = {}
@@ -160,15 +178,15 @@ def main(argv=None):
             two = res["tables"].get(f"{name}, 2 thread(s)", {}).get(eng)
             row = {}
             if one and two:
-                row["two_over_one"] = round(two["steps_per_s"] / one["steps_per_s"], 3)
-            if one and "base" in engines and eng == "new":
-                b1 = res["tables"][f"{name}, 1 thread(s)"]["base"]["steps_per_s"]
-                row["new_over_base_1_thread"] = round(one["steps_per_s"] / b1, 3)
-                if two:
-                    b2 = res["tables"][f"{name}, 2 thread(s)"]["base"]["steps_per_s"]
-                    row["new_over_base_2_threads"] = round(two["steps_per_s"] / b2, 3)
-            if one and name == "fluid" and res.get("celadro", {}).get("dt_steps_per_s"):
-                row["over_celadro_1_thread"] = round(one["steps_per_s"] / res["celadro"]["dt_steps_per_s"], 2)
+                row["two_over_one"] = _median_ratio(two["all_steps_per_s"], one["all_steps_per_s"])
+            if "base" in engines and eng == "new":
+                for th_key, label in (("1 thread(s)", "new_over_base_1_thread"), ("2 thread(s)", "new_over_base_2_threads")):
+                    t = res["tables"].get(f"{name}, {th_key}")
+                    if t:
+                        row[label] = _median_ratio(t["new"]["all_steps_per_s"], t["base"]["all_steps_per_s"])
+            if one and name == "fluid" and cel:
+                c = [x.get("dt_steps_per_s") for x in cel]
+                row["over_celadro_1_thread"] = _median_ratio(one["all_steps_per_s"], c)
             summary[f"{name} / {eng}"] = row
     res["summary"] = summary
     text = json.dumps(res, indent=1)
