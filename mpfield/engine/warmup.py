@@ -38,7 +38,7 @@ def run_kernels(cfg=None) -> list:
     if cfg.model.velocity == "pressure":
         kernels += [fields.interaction_terms, fields.pressure_rhs]
     else:
-        kernels.append(fields.rhs)
+        kernels.append(fields.rhs_cell if cfg.model.velocity == "cell" else fields.rhs_local)
     kernels.append(boxmoves.adapt_plan if cfg.box.auto else boxmoves.recentre_plan)
     if cfg.model.D_phi > 0:
         kernels.append(fields.interface_noise)

@@ -35,7 +35,7 @@ def test_a_warm_cache_compiles_nothing_and_says_nothing():
 
 @pytest.mark.parametrize("switches, kernel", [
     ({"model": {"velocity": "pressure"}}, "pressure_rhs"), ({"model": {"D_phi": 0.01}}, "interface_noise"),
-    ({"box": {"size": 40}}, "recentre_plan"), ({}, "adapt_plan")])
+    ({"box": {"size": 40}}, "recentre_plan"), ({}, "adapt_plan"), ({"model": {"velocity": "cell"}}, "rhs_cell")])
 def test_a_cache_without_the_kernels_of_this_config_counts_as_cold(switches, kernel, monkeypatch):
     """A cache filled by local-velocity, noiseless, adaptive-box runs must not hide a pressure, noisy
     or fixed-box run's compile (it would take ~20 s in silence)."""
@@ -49,8 +49,11 @@ def test_a_cache_without_the_kernels_of_this_config_counts_as_cold(switches, ker
 
 def test_a_run_checks_only_the_kernels_it_calls():
     default = [d.py_func.__name__ for d in warmup.run_kernels(Config.from_dict({"cells": {"nx": 2, "ny": 2}}))]
-    assert "rhs" in default and "adapt_plan" in default
-    assert not {"pressure_rhs", "interaction_terms", "interface_noise", "recentre_plan"} & set(default)
+    assert "rhs_local" in default and "adapt_plan" in default
+    assert not {"rhs_cell", "pressure_rhs", "interaction_terms", "interface_noise", "recentre_plan"} & set(default)
+    cell = [d.py_func.__name__ for d in warmup.run_kernels(Config.from_dict({"cells": {"nx": 2, "ny": 2},
+                                                                             "model": {"velocity": "cell"}}))]
+    assert "rhs_cell" in cell and "rhs_local" not in cell
 
 
 @pytest.mark.slow

@@ -307,6 +307,14 @@ def _interactions(i, phi, origin, shape, pe, params, u, sum2, pad, P2, Y, T):
 def _mu_cell(i, shape, params, area_i, pad, P2, T, mu, need_y):
     """mu_i on cell i's box (MODEL §3) into ``mu`` from the zero-ringed field ``pad``, P2_i and, if
     need_y, T = S^nLS^n Y_i (2-D arrays as in :func:`_interactions`); A_i = ``area_i``."""
+    _mu_or_rhs(i, shape, params, area_i, pad, P2, T, mu, need_y, False, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _mu_or_rhs(i, shape, params, area_i, pad, P2, T, out, need_y, local_rhs, J0v, inv_xi):
+    """mu_i into ``out`` (``local_rhs`` False) or, in the same pass, the "local" RHS
+    -J0 mu_i - mu_i |grad phi_i|^2 / xi (True; mu itself is not stored). ``local_rhs`` is a constant
+    at each call."""
     sx, sy = shape[i, 0], shape[i, 1]
     lam = params.lam
     a0 = params.area0
@@ -319,19 +327,26 @@ def _mu_cell(i, shape, params, area_i, pad, P2, T, mu, need_y):
     c_rep = 4.0 * params.kappa / lam
     c_adh = 2.0 * lam
     if not need_y:
-        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, False, FORM_LINEAR)
+        _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, False, FORM_LINEAR,
+                 local_rhs, J0v, inv_xi)
     elif form == FORM_REGULARISED:
-        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_REGULARISED)
+        _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_REGULARISED,
+                 local_rhs, J0v, inv_xi)
     elif form == FORM_SQUARED:
-        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_SQUARED)
+        _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_SQUARED,
+                 local_rhs, J0v, inv_xi)
     else:
-        _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_LINEAR)
+        _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, True, FORM_LINEAR,
+                 local_rhs, J0v, inv_xi)
 
 
 @njit(cache=True, inline="always")
-def _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form):
-    """The loops of :func:`_mu_cell`, one row at a time with 0-based inner indices (so LLVM drops the
-    negative-index checks and vectorises them); ``need_y`` and ``form`` are constants at each call."""
+def _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form, local_rhs, J0v,
+             inv_xi):
+    """The loops of :func:`_mu_or_rhs`, one row at a time with 0-based inner indices (so LLVM drops
+    the negative-index checks and vectorises them); ``need_y``, ``form`` and ``local_rhs`` are
+    constants at each call. With ``local_rhs`` the row gets -J0v m - m |grad phi|^2 inv_xi of mu's
+    value m instead of m."""
     for a in range(sx):
         up, dn = pad[a, 1:sy + 1], pad[a + 2, 1:sy + 1]
         cm, c0, cp = pad[a + 1, 0:sy], pad[a + 1, 1:sy + 1], pad[a + 1, 2:sy + 2]
@@ -342,17 +357,29 @@ def _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, 
                 p = c0[b]
                 lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
                 m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
-                mr[b] = m - c_adh * adhesion_db_select(p, form, c) * tr[b]
+                m = m - c_adh * adhesion_db_select(p, form, c) * tr[b]
+                if local_rhs:
+                    gx = 0.5 * (dn[b] - up[b])
+                    gy = 0.5 * (cp[b] - cm[b])
+                    mr[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+                else:
+                    mr[b] = m
         else:
             for b in range(sy):
                 p = c0[b]
                 lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
-                mr[b] = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
+                m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
+                if local_rhs:
+                    gx = 0.5 * (dn[b] - up[b])
+                    gy = 0.5 * (cp[b] - cm[b])
+                    mr[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+                else:
+                    mr[b] = m
 
 
-@njit(cache=True, parallel=True)
 def rhs(phi, origin, shape, pe, params, work, out, threads):
-    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3).
+    """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), readings "local" (:func:`rhs_local`) and
+    "cell" (:func:`rhs_cell`): one kernel per reading, so that a run compiles only its own.
 
     The cells are taken in contiguous chunks, one per thread, each with its own scratch (``work.tpad``,
     ``tP2``, ``tY``, ``tT``, ``tmu``: the per-cell intermediates stay in one thread's cache instead of
@@ -366,57 +393,70 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
         ``boxmaps.interaction_edges``).
     params : Params.  work : Work, with ``u``, ``area`` (:func:`prepare`) and ``sum2``
         (:func:`scatter_sum` of the squares) filled for this ``phi``.
-    Readings "local" (0) and "cell" (1); "pressure" is :func:`interaction_terms` + :func:`scatter_sum`
-    + :func:`pressure_rhs`. The "cell" velocities go to ``work.vel``.
+    "pressure" is :func:`interaction_terms` + :func:`scatter_sum` + :func:`pressure_rhs`. The "cell"
+    velocities go to ``work.vel``.
     out : (n_cells, Mx, My) float64, written on each window.
     threads : the number of chunks of cells (``numba.get_num_threads()``; a parallel function that
         asks numba itself cannot be cached).
     """
+    kernel = rhs_cell if params.velocity == VELOCITY_CELL else rhs_local
+    kernel(phi, origin, shape, pe, params, work, out, threads)
+
+
+@njit(cache=True, parallel=True)
+def rhs_local(phi, origin, shape, pe, params, work, out, threads):
+    """:func:`rhs` of the "local" reading: -J0 mu_i - mu_i |grad phi_i|^2 / xi, made in mu's pass."""
     n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
-    cell_mode = params.velocity == VELOCITY_CELL
+    nt = max(1, min(threads, work.tpad.shape[0], n))
+    for tt in prange(nt):
+        t = np.int64(tt)
+        pd, P2, Y, T = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t]
+        for i in range(t * n // nt, (t + 1) * n // nt):
+            need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
+            _mu_or_rhs(i, shape, params, work.area[i], pd, P2, T, out[i], need_y, True, J0v, inv_xi)
+
+
+@njit(cache=True, parallel=True)
+def rhs_cell(phi, origin, shape, pe, params, work, out, threads):
+    """:func:`rhs` of the "cell" reading: the rigid velocity v_i = (1/xi) sum_x mu_i grad phi_i (into
+    ``work.vel``), then -J0 mu_i - v_i . grad phi_i."""
+    n = phi.shape[0]
+    J0v = params.J0
+    inv_xi = 1.0 / params.xi
     vel = work.vel
     nt = max(1, min(threads, work.tpad.shape[0], n))
     for tt in prange(nt):
         t = np.int64(tt)
         pd, P2, Y, T, m_i = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t], work.tmu[t]
         for i in range(t * n // nt, (t + 1) * n // nt):
-            _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, out[i], J0v, inv_xi,
-                      cell_mode, vel)
+            _rhs_cell_velocity(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, out[i], J0v,
+                               inv_xi, vel)
 
 
 @njit(cache=True, inline="always")
-def _rhs_cell(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, o_i, J0v, inv_xi, cell_mode, vel):
-    """RHS of cell i into o_i, with pad, P2, Y, T and mu in the given 2-D scratch arrays."""
+def _rhs_cell_velocity(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, o_i, J0v, inv_xi, vel):
+    """The "cell" RHS of cell i into o_i, with pad, P2, Y, T and mu in the given 2-D scratch arrays
+    (inlined: the Work and Partners structs are not copied per cell)."""
     sx, sy = shape[i, 0], shape[i, 1]
     need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
     _mu_cell(i, shape, params, work.area[i], pd, P2, T, m_i, need_y)
-    if cell_mode:
-        vx = 0.0
-        vy = 0.0
-        for a in range(sx):
-            for b in range(sy):
-                gx, gy = _grad_at(pd, a + 1, b + 1)
-                vx += m_i[a, b] * gx
-                vy += m_i[a, b] * gy
-        vx *= inv_xi
-        vy *= inv_xi
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        for a in range(sx):
-            for b in range(sy):
-                gx, gy = _grad_at(pd, a + 1, b + 1)
-                o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
-    else:
-        for a in range(sx):
-            up, dn, cm, cp = pd[a, 1:sy + 1], pd[a + 2, 1:sy + 1], pd[a + 1, 0:sy], pd[a + 1, 2:sy + 2]
-            mr, orow = m_i[a, 0:sy], o_i[a, 0:sy]
-            for b in range(sy):
-                gx = 0.5 * (dn[b] - up[b])
-                gy = 0.5 * (cp[b] - cm[b])
-                m = mr[b]
-                orow[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+    vx = 0.0
+    vy = 0.0
+    for a in range(sx):
+        for b in range(sy):
+            gx, gy = _grad_at(pd, a + 1, b + 1)
+            vx += m_i[a, b] * gx
+            vy += m_i[a, b] * gy
+    vx *= inv_xi
+    vy *= inv_xi
+    vel[i, 0] = vx
+    vel[i, 1] = vy
+    for a in range(sx):
+        for b in range(sy):
+            gx, gy = _grad_at(pd, a + 1, b + 1)
+            o_i[a, b] = -J0v * m_i[a, b] - (vx * gx + vy * gy)
 
 
 @njit(cache=True, parallel=True)
