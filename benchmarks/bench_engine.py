@@ -4,9 +4,9 @@ The paper system (10 x 10 cells, 150 x 130, dt = 0.2, tau = 1e3, default adaptiv
 states, each relaxed ``--relax`` (1000) time units from the hexagonal start: the fluid (sigma = 1.1),
 sigma = 1.5 and the solid (sigma = 0.1). For each state and thread count, the engine of the working
 tree and the baseline engine (``--baseline REF``: that commit's ``mpfield/`` package, imported as
-``mpfield_base`` in this same process) advance copies of the same state, alternating block by block
-(base, new, base, new, ...) so that a machine whose speed drifts — these do — hits both alike;
-the thread counts are interleaved the same way, and celadro's 100-cell runcard
+``mpfield_base`` in this same process) advance copies of the same state, one block per (threads,
+engine) in each repeat, the order reversed every other repeat, so that a machine whose speed drifts —
+these do — hits all alike; and celadro's 100-cell runcard
 (``../shared/peer/celadro-bench.sh``, one thread) runs once per repeat of the fluid state, after its
 blocks. Every ratio (two threads over one, new over base, mpfield over celadro) is the median over
 repeats of the ratio within a repeat (:func:`time_state`), with the per-repeat values beside it.
@@ -124,7 +124,8 @@ def time_state(engines: dict, state: dict, sigma: float, steps: int, repeats: in
 
 
 def _median_ratio(a: list, b: list):
-    """Median over repeats of a[r] / b[r] (None when either is missing)."""
+    """Median over repeats of a[r] / b[r], the repeats where either is missing (a failed celadro run)
+    left out; None when none is left."""
     r = [x / y for x, y in zip(a, b) if x and y]
     return {"median": round(statistics.median(r), 3), "per_repeat": [round(x, 3) for x in r]} if r else None
 
@@ -142,6 +143,7 @@ def main(argv=None):
                     help="celadro-bench.sh to run (empty: skip)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
+    args.states = list(dict.fromkeys(args.states))     # a state named twice would pair celadro runs wrongly
 
     import numba
     import numpy as np

@@ -13,12 +13,15 @@ from mpfield.engine import kernels as K
 from mpfield.engine.kernels import boxmoves, fields
 
 
-@pytest.fixture(scope="module")
-def stepped():
-    """A 4 x 4 tissue with adhesion and adaptive boxes after 400 steps, its stepper and partner edges."""
+@pytest.fixture(scope="module", params=["local", "cell"])
+def stepped(request):
+    """A 4 x 4 tissue with adhesion and adaptive boxes after 400 steps, its stepper and partner edges,
+    the stepper's kernel parameters set to each velocity reading with an RHS kernel of its own
+    (fields.rhs_local, fields.rhs_cell; the state is the local reading's, where cells have partners)."""
     sim = new_sim(make_cfg({"box.size": "auto", "adhesion.sigma": 1.1, "adhesion.tau": 100.0}))
     sim.advance(400)
     stp, st = sim._stepper, sim._state
+    stp.params = stp.params._replace(velocity=K.VELOCITY_CODES[request.param])
     stp.fit(st.phi.shape[1], st.phi.shape[2])
     edges = stp.edges(st.origin, st.shape)
     _, ap, ao = stp.partners(st.pairs, st.omega, st.step, st.alive)
@@ -138,11 +141,15 @@ def test_select_forms_equal_the_branches(form):
     code = K.FORM_CODES[form]
     c = 0.3
     kinks = np.array([0.0, 1.0, 1.0 + c])
-    p = np.concatenate([np.linspace(-0.5, 1.8, 2301), kinks, np.nextafter(kinks, -1.0), np.nextafter(kinks, 2.0)])
+    p = np.concatenate([np.linspace(-0.5, 1.8, 2301), kinks, np.nextafter(kinks, -1.0), np.nextafter(kinks, 2.0),
+                        [-0.0, np.inf, -np.inf]])
     b = np.array([fields.adhesion_b(x, code, c) for x in p])
     bs = np.array([fields.adhesion_b_select(x, code, c) for x in p])
     db = np.array([fields.adhesion_db(x, code, c) for x in p])
     dbs = np.array([fields.adhesion_db_select(x, code, c) for x in p])
     assert b.tobytes() == bs.tobytes() and db.tobytes() == dbs.tobytes()
+    # b's select also keeps NaN's branch (every comparison false: 1 + cap for the regularised form)
+    nan_b, nan_bs = fields.adhesion_b(np.nan, code, c), fields.adhesion_b_select(np.nan, code, c)
+    assert np.array([nan_b]).tobytes() == np.array([nan_bs]).tobytes()
     if form == "regularised":
         assert b.max() == 1.0 + c and b.min() == 0.0 and len(np.unique(b)) > 1000

@@ -39,12 +39,13 @@ Work = namedtuple("Work", [
     "pm",     # (n, Mx, My) phi_i mu_i^int ("pressure" reading)
     "press",  # (Lx, Ly) interaction pressure P = sum_m phi_m mu_m^int on the lattice ("pressure")
     "vel",    # (n, 2) rigid cell velocities of the last RHS ("cell" and "pressure")
-    # one thread's scratch of fields.rhs (leading axis: the most threads numba may run)
+    # one thread's scratch of the RHS kernels (fields.rhs_local, rhs_cell; leading axis: the most
+    # threads numba may run)
     "tpad",   # (threads, Mx + 2, My + 2) as pad
     "tP2",    # (threads, Mx, My) as P2
     "tY",     # (threads, Mx + 2h, My + 2h) as Y
     "tT",     # (threads, Mx + 2h, My + 2h) as T
-    "tmu",    # (threads, Mx, My) as mu
+    "tmu",    # (threads, Mx, My) as mu (the "cell" reading; the "local" one does not store mu)
 ])
 
 Partners = namedtuple("Partners", ["start", "nbr", "omega", "xp", "nxp", "yp", "nyp"])

@@ -10,13 +10,15 @@ extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box ind
 Every per-step loop over cells is a ``prange`` (the per-frame ``energy_terms`` and
 ``chemical_potential`` are serial: a parallel region costs seconds of compile); each iteration
 writes only its own cell's slices and sums over its own window in a fixed serial order, so results
-depend neither on the number of threads nor on the size of the buffer. :func:`rhs` ranges over one
+depend neither on the number of threads nor on the size of the buffer. The RHS kernels
+(:func:`rhs_local`, :func:`rhs_cell`, one per velocity reading behind :func:`rhs`) range over one
 contiguous chunk of cells per thread instead, each chunk with its own scratch (``Work.t*``), which
 every cell overwrites before it reads it: the same independence, with a cell's intermediates kept in
 one thread's cache. Passes that write a field also make what the next pass needs of it (b(phi),
-A_i, the summed-area tables, the box statistics), in the order the separate passes used. The loop index is cast to int64 (``i = np.int64(ii)``) before any
-use: numba types a prange body with an int64 index and then again, after the parfor pass, with a
-uint64 one, so every helper called with the bare index was compiled twice.
+A_i, the summed-area tables, the box statistics), in the order the separate passes used. The loop
+index is cast to int64 (``i = np.int64(ii)``) before any use: numba types a prange body with an
+int64 index and then again, after the parfor pass, with a uint64 one, so every helper called with
+the bare index was compiled twice.
 """
 
 import math
@@ -341,16 +343,16 @@ def _mu_or_rhs(i, shape, params, area_i, pad, P2, T, out, need_y, local_rhs, J0v
 
 
 @njit(cache=True, inline="always")
-def _mu_rows(pad, P2, T, mu, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form, local_rhs, J0v,
+def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form, local_rhs, J0v,
              inv_xi):
     """The loops of :func:`_mu_or_rhs`, one row at a time with 0-based inner indices (so LLVM drops
     the negative-index checks and vectorises them); ``need_y``, ``form`` and ``local_rhs`` are
-    constants at each call. With ``local_rhs`` the row gets -J0v m - m |grad phi|^2 inv_xi of mu's
-    value m instead of m."""
+    constants at each call. ``out`` gets mu's value m, or with ``local_rhs``
+    -J0v m - m |grad phi|^2 inv_xi."""
     for a in range(sx):
         up, dn = pad[a, 1:sy + 1], pad[a + 2, 1:sy + 1]
         cm, c0, cp = pad[a + 1, 0:sy], pad[a + 1, 1:sy + 1], pad[a + 1, 2:sy + 2]
-        p2, mr = P2[a, 0:sy], mu[a, 0:sy]
+        p2, mr = P2[a, 0:sy], out[a, 0:sy]
         if need_y:
             tr = T[a + h, h:h + sy]
             for b in range(sy):
@@ -381,10 +383,10 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
     """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), readings "local" (:func:`rhs_local`) and
     "cell" (:func:`rhs_cell`): one kernel per reading, so that a run compiles only its own.
 
-    The cells are taken in contiguous chunks, one per thread, each with its own scratch (``work.tpad``,
-    ``tP2``, ``tY``, ``tT``, ``tmu``: the per-cell intermediates stay in one thread's cache instead of
-    streaming through n_cells arrays); every cell's result is computed from its inputs alone, so it
-    does not depend on the chunk, the thread or the thread count.
+    The kernels take the cells in contiguous chunks, one per thread, each with its own scratch
+    (``work.tpad``, ``tP2``, ``tY``, ``tT``, and ``tmu`` for "cell": the per-cell intermediates stay in
+    one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
+    from its inputs alone, so it does not depend on the chunk, the thread or the thread count.
 
     Parameters
     ----------
@@ -396,8 +398,8 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
     "pressure" is :func:`interaction_terms` + :func:`scatter_sum` + :func:`pressure_rhs`. The "cell"
     velocities go to ``work.vel``.
     out : (n_cells, Mx, My) float64, written on each window.
-    threads : the number of chunks of cells (``numba.get_num_threads()``; a parallel function that
-        asks numba itself cannot be cached).
+    threads : the number of chunks of cells (``numba.get_num_threads()``, passed in: a parallel kernel
+        that asks numba itself cannot be cached).
     """
     kernel = rhs_cell if params.velocity == VELOCITY_CELL else rhs_local
     kernel(phi, origin, shape, pe, params, work, out, threads)
