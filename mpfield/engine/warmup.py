@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: What compiling a cold cache takes for the quickstart on a 2-core AMD EPYC (2026-12-20, a fresh virtual
-#: environment, to the end of the run: 26.5-31.3 s late in the evening, 42 s earlier that day, against 62 s
-#: compiling in one process before); slower CPUs take proportionally longer.
+#: What compiling a cold cache takes for the quickstart on a 2-core AMD EPYC (a fresh virtual environment,
+#: to the end of the run: 26.5-31.3 s on 2026-12-20, 26.5-27.6 s on 2026-12-21, against 62 s compiling in
+#: one process before); slower CPUs take proportionally longer.
 COLD_SECONDS = 30
 
 
