@@ -343,6 +343,17 @@ def _mu_or_rhs(i, shape, params, area_i, pad, P2, T, out, need_y, local_rhs, J0v
 
 
 @njit(cache=True, inline="always")
+def _mu_or_rhs_value(m, up, dn, cm, cp, local_rhs, J0v, inv_xi):
+    """mu's value m, or with ``local_rhs`` the local RHS -J0v m - m |grad phi|^2 inv_xi from the four
+    neighbours of the site (``local_rhs`` a constant at each call)."""
+    if local_rhs:
+        gx = 0.5 * (dn - up)
+        gy = 0.5 * (cp - cm)
+        return -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+    return m
+
+
+@njit(cache=True, inline="always")
 def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c, need_y, form, local_rhs, J0v,
              inv_xi):
     """The loops of :func:`_mu_or_rhs`, one row at a time with 0-based inner indices (so LLVM drops
@@ -360,23 +371,13 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
                 lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
                 m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
                 m = m - c_adh * adhesion_db_select(p, form, c) * tr[b]
-                if local_rhs:
-                    gx = 0.5 * (dn[b] - up[b])
-                    gy = 0.5 * (cp[b] - cm[b])
-                    mr[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
-                else:
-                    mr[b] = m
+                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, inv_xi)
         else:
             for b in range(sy):
                 p = c0[b]
                 lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
                 m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
-                if local_rhs:
-                    gx = 0.5 * (dn[b] - up[b])
-                    gy = 0.5 * (cp[b] - cm[b])
-                    mr[b] = -J0v * m - m * (gx * gx + gy * gy) * inv_xi
-                else:
-                    mr[b] = m
+                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, inv_xi)
 
 
 def rhs(phi, origin, shape, pe, params, work, out, threads):
