@@ -31,14 +31,14 @@ def run_kernels(cfg=None) -> list:
     process's share (a share that was interrupted leaves its files out) and those only some configs
     call: the right-hand side of cfg's velocity reading, the box plan of its box mode, the interface
     noise when D_phi > 0. Without cfg: those of every run."""
-    from .kernels import boxmaps, boxmoves, fields
+    from .kernels import VELOCITY_CODES, boxmaps, boxmoves, fields
     kernels = [fields.heun_correct, fields.energy_terms, boxmaps.interaction_edges, boxmoves.apply_plan]
     if cfg is None:
         return kernels
     if cfg.model.velocity == "pressure":
         kernels += [fields.interaction_terms, fields.pressure_rhs]
     else:
-        kernels.append(fields.rhs_cell if cfg.model.velocity == "cell" else fields.rhs_local)
+        kernels.append(fields.rhs_kernel(VELOCITY_CODES[cfg.model.velocity]))
     kernels.append(boxmoves.adapt_plan if cfg.box.auto else boxmoves.recentre_plan)
     if cfg.model.D_phi > 0:
         kernels.append(fields.interface_noise)

@@ -402,8 +402,19 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
     threads : the number of chunks of cells (``numba.get_num_threads()``, passed in: a parallel kernel
         that asks numba itself cannot be cached).
     """
-    kernel = rhs_cell if params.velocity == VELOCITY_CELL else rhs_local
-    kernel(phi, origin, shape, pe, params, work, out, threads)
+    rhs_kernel(params.velocity)(phi, origin, shape, pe, params, work, out, threads)
+
+
+def rhs_kernel(velocity):
+    """The RHS kernel of a velocity reading's code (``Params.velocity``; not "pressure"): :func:`rhs_cell`
+    for "cell", else :func:`rhs_local`. The one place that choice is made (the warm-up asks it too)."""
+    return rhs_cell if velocity == VELOCITY_CELL else rhs_local
+
+
+@njit(cache=True, inline="always")
+def _n_chunks(threads, work, n):
+    """How many chunks the RHS kernels split n cells into: one per thread, at most one per scratch."""
+    return max(1, min(threads, work.tpad.shape[0], n))
 
 
 @njit(cache=True, parallel=True)
@@ -412,7 +423,7 @@ def rhs_local(phi, origin, shape, pe, params, work, out, threads):
     n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
-    nt = max(1, min(threads, work.tpad.shape[0], n))
+    nt = _n_chunks(threads, work, n)
     for tt in prange(nt):
         t = np.int64(tt)
         pd, P2, Y, T = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t]
@@ -429,7 +440,7 @@ def rhs_cell(phi, origin, shape, pe, params, work, out, threads):
     J0v = params.J0
     inv_xi = 1.0 / params.xi
     vel = work.vel
-    nt = max(1, min(threads, work.tpad.shape[0], n))
+    nt = _n_chunks(threads, work, n)
     for tt in prange(nt):
         t = np.int64(tt)
         pd, P2, Y, T, m_i = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t], work.tmu[t]
