@@ -90,6 +90,30 @@ def test_tau_rule_is_provisional_while_runs_are_missing():
     assert d.verdict == "agrees" and d.provisional and "10 of 15" in d.reading
 
 
+def test_tau_rule_zero_error_and_an_end_maximum():
+    # every seed equal at every tau (a frozen tissue): no combined error, and no difference: undecided
+    d = st.tau_shape(TAUS, [S(0.0, 0.0, 0.0)] * 5, 15, 15)
+    assert d.verdict == "undecided" and "0.0" in d.reading
+    # zero error but a real interior maximum: decided
+    d = st.tau_shape(TAUS, [S(1.0, 1.0), S(2.0, 2.0), S(3.0, 3.0), S(2.0, 2.0), S(1.0, 1.0)], 15, 15)
+    assert d.verdict == "agrees" and "τ = 1000" in d.reading
+    # U-shaped: the maximum is at the largest tau, but the curve is not monotonic
+    sts = [S(4.9, 5.0, 5.1), S(0.9, 1.0, 1.1), S(0.9, 1.0, 1.1), S(0.9, 1.0, 1.1), S(5.9, 6.0, 6.1)]
+    d = st.tau_shape(TAUS, sts, 15, 15)
+    assert d.verdict == "differs" and d.reading.startswith("the maximum is at the largest τ = 10000")
+    assert "monotonic" not in d.reading
+
+
+def test_boundary_bounds_come_from_the_solid_and_fluid_points_not_the_mixed():
+    sig = [0.5, 0.7, 0.9, 1.1]
+    d = st.boundary(sig, ["solid", "solid", "mixed", "mixed"], 12, 12)
+    assert d.verdict == "undecided" and "above σ = 0.7" in d.reading
+    d = st.boundary(sig, ["mixed", "mixed", "fluid", "fluid"], 12, 12)
+    assert d.verdict == "undecided" and "below σ = 0.9" in d.reading
+    d = st.boundary(sig, ["mixed"] * 4, 12, 12)
+    assert d.verdict == "undecided" and "every point is mixed" in d.reading
+
+
 def test_phase_and_boundary():
     assert st.phase(0.0, 0.99) == "solid" and st.phase(1.3e-3, 0.1) == "fluid"
     assert st.phase(1e-3, 0.8) == "mixed" and st.phase(1e-5, 0.3) == "mixed"
@@ -213,6 +237,55 @@ def test_report_with_too_few_records_says_so(tmp_path):
     assert res["verdicts"]["tau_D_diff"]["verdict"] == "undecided"
     assert "1 of 9 runs recorded" in res["verdicts"]["tau_D_diff"]["reading"]
     assert "core tier: 1 of 9 runs recorded" in (c.out / "report.md").read_text()
+
+
+def test_report_counts_and_averages_planned_runs_only(tmp_path):
+    c = _campaign(tmp_path, [("tau", "core", [1.1], [100.0, 1000.0, 10000.0], [0, 1]),
+                             ("sig", "core", [0.5], [1000.0], [0, 1])])
+    for tau, D in ((100.0, 1e-5), (1000.0, 3e-3), (10000.0, 1.5e-3)):
+        for seed, f in ((0, 0.95), (1, 1.05)):
+            if (tau, seed) != (100.0, 1):
+                r = _record(1.1, tau, seed, D * f, 100 * D / 3e-3, 0.1)
+                rec.write(c.records / f"{r['id']}.json", r)
+    stray = _record(1.1, 100.0, 5, 1.0, 1e4, 0.1)             # a seed no spec plans, far off
+    rec.write(c.records / f"{stray['id']}.json", stray)
+    for seed in (0, 1):                                        # sigma = 0.5: D_diff unknown, the rest known
+        r = _record(0.5, 1000.0, seed, 1e-5, 0.5, 0.9)
+        r["summary"]["D_diff"] = None
+        rec.write(c.records / f"{r['id']}.json", r)
+    res = report.compute(c, rec.load_all(c.records))
+    v = res["verdicts"]["tau_D_diff"]
+    assert v["points"][0]["n"] == 1 and v["points"][0]["mean"] == pytest.approx(0.95e-5)   # the stray is not averaged
+    assert v["verdict"] == "undecided" and "5 of 6 runs recorded" in v["reading"]
+    assert res["stray_records"] == [stray["id"]]
+    b = res["verdicts"]["boundary"]
+    assert "8 of 8" not in b["reading"] and b["verdict"] == "located"                    # both sigma = 0.5 runs count
+    assert res["verdicts"]["sigma_growth_1000"]["verdict"] == "undecided"              # no D_diff at sigma = 0.5
+
+
+def test_report_marks_partial_timing_and_provisional_s2(tmp_path):
+    c = _campaign(tmp_path, [("s2", "second", [1.5], [10000.0], [0, 1, 2])])
+    r = _record(1.5, 10000.0, 0, 5e-3, 300.0, 0.05, beta=1.05)
+    r["timing"].update(steps=219950, wall_seconds=2592.0, complete_timing=False)
+    rec.write(c.records / f"{r['id']}.json", r)
+    report.write(c)
+    res = json.loads((c.out / "report.json").read_text())
+    p = res["verdicts"]["s2"]["points"][0]
+    assert p["verdict"] == "agrees" and p["provisional"] and p["n"] == 1 and p["n_planned"] == 3
+    md = (c.out / "report.md").read_text()
+    assert "**agrees** (provisional: seeds missing)" in md
+    assert "≥ 0.72 (partial: 219 950 of 1 050 000 steps)" in md
+
+
+def test_the_boundary_figure_is_stale_when_a_threshold_changes(tmp_path, monkeypatch):
+    c = _campaign(tmp_path, [("sig", "core", [0.5, 1.1], [1000.0], [0])])
+    for sigma, dN, psi6 in ((0.5, 1.0, 0.9), (1.1, 180.0, 0.1)):
+        r = _record(sigma, 1000.0, 0, 1e-4, dN, psi6)
+        rec.write(c.records / f"{r['id']}.json", r)
+    report.write(c)
+    assert report.stale(c) == []
+    monkeypatch.setattr(st, "RATE", 5e-3)
+    assert "boundary_sigma.png" in {Path(b).name for b in report.stale(c)}
 
 
 # ---- records end to end --------------------------------------------------------------------------

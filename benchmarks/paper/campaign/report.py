@@ -58,15 +58,15 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
     for part, p in planned:
         v = dict(p.values)
         plan_keys.setdefault((float(v["adhesion.sigma"]), float(v["adhesion.tau"])), []).append((part.tier, p.seed))
-    rows = [_row(r) for r in recs]
-    by = st.seed_stats(rows, METRICS)
     def key(sigma, tau, seed):
         return (float(sigma), float(tau), int(seed))
-    rec_keys = {key(r["sigma"], r["tau"], r["seed"]): r["id"] for r in recs}
     plan_all = {}
     for part, p in planned:
         v = dict(p.values)
         plan_all[key(v["adhesion.sigma"], v["adhesion.tau"], p.seed)] = part.tier
+    rec_keys = {key(r["sigma"], r["tau"], r["seed"]): r["id"] for r in recs}
+    # the statistics are over the planned runs only; a record no spec plans is listed, not averaged
+    by = st.seed_stats([_row(r) for r in recs if key(r["sigma"], r["tau"], r["seed"]) in plan_all], METRICS)
     progress = {tier: {"planned": sum(t == tier for t in plan_all.values()),
                        "recorded": sum(t == tier and k in rec_keys for k, t in plan_all.items())} for tier in c.tiers}
     stray = sorted(i for k, i in rec_keys.items() if k not in plan_all)
@@ -75,7 +75,8 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
         return sum(len(plan_keys.get(k, ())) for k in keys)
 
     def n_recorded(keys):
-        return sum(by[k]["D_diff"].n for k in keys if k in by)
+        ks = set(keys)
+        return sum(1 for k in plan_all if k[:2] in ks and k in rec_keys)
 
     verdicts = {}
     # non-monotonicity in tau at sigma = 1.1, for D_diff and <dN_i>
@@ -103,7 +104,7 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
                    for g, p, k in zip(core_sig, phases, ckeys)]}
     for tau, sig in ((TAU_SIGMA, sigmas), (TAU_S2, sorted(g for g, t in plan_keys if t == TAU_S2))):
         ks = [(g, tau) for g in sig]
-        means = [by[k]["D_diff"].mean for k in ks if k in by]
+        means = [by[k]["D_diff"].mean for k in ks if k in by and by[k]["D_diff"].n]
         complete = n_recorded(ks) == n_planned(ks)
         if len(means) < len(ks) or not ks:
             v, reading = st.UNDECIDED, f"undecided: {st.runs_recorded(n_recorded(ks), n_planned(ks))}"
@@ -126,7 +127,7 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
         paper = S2_PAPER.get(g)
         v = st.UNDECIDED if b.n == 0 or paper is None else ("agrees" if abs(b.mean - paper) <= BETA_TOL else "differs")
         s2.append({"sigma": g, "beta": b.mean, "sem": b.sem, "n": b.n, "n_planned": len(plan_keys[k]),
-                   "paper": paper, "verdict": v})
+                   "paper": paper, "verdict": v, "provisional": v != st.UNDECIDED and b.n < len(plan_keys[k])})
     verdicts["s2"] = {"statement": f"MSD exponent β at τ = 1e4 against the paper's Fig. S2 (|β − β_paper| ≤ {BETA_TOL})",
                       "points": s2}
     k = (1.5, TAU_S2)
@@ -144,7 +145,9 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
     return {"progress": progress, "stray_records": stray, "points": pts, "verdicts": verdicts,
             "runs": [{**_row(r), "id": r["id"], "part": r["part"], "tier": r["tier"],
                       "beta_stderr_lsq": r["summary"]["beta_stderr_lsq"], "steps_per_second": r["timing"]["steps_per_second"],
-                      "wall_seconds": r["timing"]["wall_seconds"], "cpu": r["stack"].get("cpu_model"),
+                      "wall_seconds": r["timing"]["wall_seconds"], "complete_timing": r["timing"].get("complete_timing", True),
+                      "timed_steps": r["timing"].get("steps"), "n_steps": r["timing"].get("n_steps"),
+                      "cpu": r["stack"].get("cpu_model"),
                       "commits": r["timing"]["git_commits"], "mpfield": r["stack"].get("mpfield_version"),
                       "digest": r["last_frame"]["sha256"], "frame_spacing": r["summary"]["frame_spacing"]}
                      for r in recs]}
@@ -160,6 +163,20 @@ def _verdict_line(v: dict) -> str:
     prov = " (provisional: runs missing)" if v.get("provisional") else ""
     reading = v["reading"].removeprefix(f"{v['verdict']}: ")
     return f"{v['statement']}: **{v['verdict']}**{prov} — {reading}"
+
+
+def _prov(p: dict) -> str:
+    return " (provisional: seeds missing)" if p.get("provisional") else ""
+
+
+def _wall(r: dict) -> str:
+    """A run's wall time [h]; a lower bound, with the steps it covers, when its timing is partial."""
+    if not r["wall_seconds"]:
+        return "—"
+    h = _f(r["wall_seconds"] / 3600, ".2f")
+    if r.get("complete_timing", True):
+        return h
+    return f"≥ {h} (partial: {r['timed_steps']:,} of {r['n_steps']:,} steps)".replace(",", " ")
 
 
 def _tau_table(v: dict, label: str) -> str:
@@ -193,7 +210,7 @@ def render_md(res: dict, figs: list[str]) -> str:
     out += [f"- {s2['statement']}:", "", "| σ | β (seed mean) | standard error | seeds | β (paper) | verdict |",
             "|---|---|---|---|---|---|"]
     out += [f"| {p['sigma']:g} | {_f(p['beta'], '.3f')} | {_f(p['sem'], '.3f')} | {p['n']} of {p['n_planned']} | "
-            f"{_f(p['paper'])} | **{p['verdict']}** |" for p in s2["points"]]
+            f"{_f(p['paper'])} | **{p['verdict']}**{_prov(p)} |" for p in s2["points"]]
     out += ["", f"- {_verdict_line(vs['four_r'])}", ""]
     out += ["## Every point (seed mean ± standard error)", "",
             "| σ | τ | seeds | D_diff | β | final ⟨ΔN_i⟩ | ⟨ΔN_i⟩/T | final \\|ψ6\\| | shape index q | removals per run | "
@@ -208,10 +225,9 @@ def render_md(res: dict, figs: list[str]) -> str:
             "steps/s | wall [h] | CPU | mpfield, commits | last frame sha256 |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["runs"]:
-        wall = r["wall_seconds"] / 3600 if r["wall_seconds"] else None
         out.append(f"| {r['sigma']:g} | {r['tau']:g} | {r['seed']} | {_f(r['D_diff'])} | {_f(r['beta'], '.3f')} ± "
                    f"{_f(r['beta_stderr_lsq'], '.3f')} | {_f(r['dN_final'])} | {_f(r['psi6_final'])} | {_f(r['shape_index'])} | "
-                   f"{r['n_extruded']:g} | {_f(r['frame_spacing'], 'g')} | {_f(r['steps_per_second'], '.0f')} | {_f(wall, '.2f')} | "
+                   f"{r['n_extruded']:g} | {_f(r['frame_spacing'], 'g')} | {_f(r['steps_per_second'], '.0f')} | {_wall(r)} | "
                    f"{r['cpu']} | {r['mpfield']}, {' '.join(x[:7] for x in r['commits']) or 'unknown'} | `{r['digest'][:16]}` |")
     out += ["", "## Figures", ""]
     out += [f"![{f}]({f})" for f in figs] or ["No record yet: no figure."]
@@ -238,7 +254,7 @@ def blocks(res: dict, figs: list[str]) -> dict:
     s2 = ["### At the paper's scale: the campaign (τ = 1e4, T = 1.8e5)", "",
           "| σ | β (seed mean ± s.e.) | seeds | β (paper) | verdict |", "|---|---|---|---|---|"]
     s2 += [f"| {p['sigma']:g} | {_f(p['beta'], '.3f')} ± {_f(p['sem'], '.3f')} | {p['n']} of {p['n_planned']} | "
-           f"{_f(p['paper'])} | **{p['verdict']}** |" for p in vs["s2"]["points"]]
+           f"{_f(p['paper'])} | **{p['verdict']}**{_prov(p)} |" for p in vs["s2"]["points"]]
     s2 += ["", "![Fig. S2 at paper scale](campaign/figS2_msd.png)" if "figS2_msd.png" in figs else "(No record at τ = 1e4 yet: no figure.)"]
     statements = [f"| (campaign, {link}) {vs['four_r']['statement']} | {vs['four_r']['reading']} | "
                   f"**{vs['four_r']['verdict']}**{' (provisional)' if vs['four_r']['provisional'] else ''} |",
@@ -276,8 +292,9 @@ def figure_data(res: dict, recs: list[dict]) -> dict:
         out["figS1_lines.png"] = lines
     bpts = sorted((p for p in pts if p["tau"] == TAU_SIGMA), key=lambda p: p["sigma"])
     if len(bpts) >= 2:
-        out["boundary_sigma.png"] = [[p["sigma"], p["dN_rate"]["mean"], p["dN_rate"]["sem"], p["psi6_final"]["mean"],
-                                      p["psi6_final"]["sem"]] for p in bpts]
+        out["boundary_sigma.png"] = {"rate": st.RATE, "psi6": st.PSI6,      # the dashed thresholds are drawn too
+                                     "points": [[p["sigma"], p["dN_rate"]["mean"], p["dN_rate"]["sem"],
+                                                 p["psi6_final"]["mean"], p["psi6_final"]["sem"]] for p in bpts]}
     msd = {}
     for r in recs:
         if r["tau"] == TAU_S2:
@@ -352,14 +369,15 @@ def draw(name: str, data, path: Path) -> None:
         fig.suptitle("campaign: seed mean ± standard error")
     elif name == "boundary_sigma.png":
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        s = [r[0] for r in data]
+        rows = data["points"]
+        s = [r[0] for r in rows]
         for ax, i, label in ((axes[0], 1, "⟨ΔN_i⟩(T) / T [per cell per unit time]"), (axes[1], 3, "final |ψ6|")):
-            ax.errorbar(s, [r[i] for r in data], yerr=[0 if r[i + 1] is None or math.isnan(r[i + 1]) else r[i + 1] for r in data],
+            ax.errorbar(s, [r[i] for r in rows], yerr=[0 if r[i + 1] is None or math.isnan(r[i + 1]) else r[i + 1] for r in rows],
                         marker="o", capsize=3)
             ax.set_xlabel("σ")
             ax.set_ylabel(label)
-        axes[0].axhline(st.RATE, ls="--", c="grey")
-        axes[1].axhline(st.PSI6, ls="--", c="grey")
+        axes[0].axhline(data["rate"], ls="--", c="grey")
+        axes[1].axhline(data["psi6"], ls="--", c="grey")
         fig.suptitle(f"campaign, τ = {TAU_SIGMA:g}: the solid/fluid thresholds dashed")
     elif name == "figS2_msd.png":
         fig, ax = plt.subplots(figsize=(6, 4.5))

@@ -1,15 +1,17 @@
 """The campaign's statistics and verdict rules: pure functions of numbers (no files).
 
-The rules, fixed on 2026-12-20 before any campaign run had finished:
+The rules, fixed on 2026-12-20 before any campaign run had finished (amended on 2026-12-21, with 4 of
+the 24 core runs recorded and no verdict of theirs changed: the zero-error case of the τ rule, the
+words for a maximum at an end, and the bounds the boundary rule gives when some points are mixed):
 
 - **Seed statistics** (:func:`seed_stats`): per point (σ, τ) the mean over its recorded seeds and the
   standard error s = std(ddof = 1) / √n (NaN with one seed).
 - **Non-monotonic in τ** (:func:`tau_shape`, for D_diff and the final ⟨ΔN_i⟩ at σ = 1.1): with means m_k and
   standard errors s_k on the τ grid τ_0 < … < τ_K, and the combined error c(i, j) = √(s_i² + s_j²):
   *non-monotonic* (agrees with the paper) if some interior τ_k has m_k − m_0 > 2 c(k, 0) and
-  m_k − m_K > 2 c(k, K); *monotonic* (differs) if one end e has m_e − m_k > 2 c(e, k) for every interior k
-  (the maximum is at that end); else *undecided*. It is decided only when every τ of the grid has at
-  least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
+  m_k − m_K > 2 c(k, K); *maximum at an end* (differs) if one end e has m_e − m_k > 2 c(e, k) for every
+  interior k; else *undecided*. A difference over a combined error of 0 counts as infinitely many errors
+  only when it is positive. It is decided only when every τ of the grid has at least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
   provisional while planned runs are missing.
 - **Solid or fluid** (:func:`phase`, per point from its seed means): with the neighbour-change rate
   r = ⟨ΔN_i⟩(T) / T [changes per cell per unit time] and the final |ψ6|: *solid* if r < :data:`RATE`
@@ -17,8 +19,9 @@ The rules, fixed on 2026-12-20 before any campaign run had finished:
   τ = 1e3) and |ψ6| ≥ :data:`PSI6`; *fluid* if r ≥ RATE and |ψ6| < PSI6; else *mixed*.
 - **The boundary along σ** (:func:`boundary`, at τ = 1e3): the σ ordered; if every solid point lies below
   every fluid one, the boundary lies between the largest solid σ and the smallest fluid σ (mixed points
-  between them are named); all solid: above the largest σ measured; all fluid: below the smallest; a
-  solid above a fluid: undecided. "located" needs a solid and a fluid point and every planned σ recorded.
+  between them are named); no fluid point: above the largest solid σ; no solid point: below the smallest
+  fluid σ; every point mixed, or a solid above a fluid: undecided. "located" needs a solid and a fluid point
+  and every planned σ recorded.
 """
 
 from __future__ import annotations
@@ -85,6 +88,15 @@ def _c(a: Stat, b: Stat) -> float:
     return math.sqrt(a.sem ** 2 + b.sem ** 2)
 
 
+def _z(a: Stat, b: Stat) -> float:
+    """(a.mean - b.mean) in combined standard errors; with a combined error of 0, +inf for a positive
+    difference, -inf for a negative one and 0 for none (equal means are not "more than" anything)."""
+    d, c = a.mean - b.mean, _c(a, b)
+    if c > 0:
+        return d / c
+    return math.inf if d > 0 else (-math.inf if d < 0 else 0.0)
+
+
 def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decision:
     """The non-monotonicity rule of the module docstring on the means along ``taus`` (ascending)."""
     count = runs_recorded(n_recorded, n_planned)
@@ -98,9 +110,8 @@ def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decis
     best = None
     for k in range(1, len(taus) - 1):
         s = stats[k]
-        z = min((s.mean - first.mean) / _c(s, first) if _c(s, first) > 0 else math.copysign(math.inf, s.mean - first.mean),
-                (s.mean - last.mean) / _c(s, last) if _c(s, last) > 0 else math.copysign(math.inf, s.mean - last.mean))
-        if best is None or z > best[1]:
+        z = min(_z(s, first), _z(s, last))
+        if best is None or z > best[1] or (z == best[1] and s.mean > stats[best[0]].mean):   # ties: the larger mean
             best = (k, z)
     k, z = best
     if z > 2:
@@ -108,11 +119,10 @@ def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decis
                                 f"the combined standard error ({z:.1f} of them at the nearer end; {count})", provisional)
     for e, name in ((len(taus) - 1, "largest"), (0, "smallest")):
         end = stats[e]
-        margins = [(end.mean - stats[k].mean) / _c(end, stats[k]) if _c(end, stats[k]) > 0
-                   else math.copysign(math.inf, end.mean - stats[k].mean) for k in range(1, len(taus) - 1)]
-        if min(margins) > 2:
-            return Decision(DIFFERS, f"monotonic: the {name} τ = {taus[e]:g} exceeds every interior τ by more than "
-                                     f"twice the combined standard error ({min(margins):.1f} of them; {count})",
+        margin = min(_z(end, stats[k]) for k in range(1, len(taus) - 1))
+        if margin > 2:
+            return Decision(DIFFERS, f"the maximum is at the {name} τ = {taus[e]:g}, which exceeds every interior τ "
+                                     f"by more than twice the combined standard error ({margin:.1f} of them; {count})",
                             provisional)
     return Decision(UNDECIDED, f"undecided: no interior τ exceeds both ends, and no end every interior τ, by more than "
                                f"twice the combined standard error (best interior τ = {taus[k]:g}: {z:.1f}; {count})",
@@ -139,10 +149,12 @@ def boundary(sigmas, phases, n_recorded: int, n_planned: int) -> Decision:
     fluid = [g for g, p in zip(sigmas, phases) if p == "fluid"]
     if solid and fluid and max(solid) > min(fluid):
         return Decision(UNDECIDED, f"undecided: a solid σ = {max(solid):g} above a fluid σ = {min(fluid):g} ({count})")
+    if not solid and not fluid:
+        return Decision(UNDECIDED, f"undecided: every point is mixed ({count})")
     if not fluid:
-        return Decision(UNDECIDED, f"not located: no fluid point, the boundary lies above σ = {max(sigmas):g} ({count})")
+        return Decision(UNDECIDED, f"not located: no fluid point, the boundary lies above σ = {max(solid):g} ({count})")
     if not solid:
-        return Decision(UNDECIDED, f"not located: no solid point, the boundary lies below σ = {min(sigmas):g} ({count})")
+        return Decision(UNDECIDED, f"not located: no solid point, the boundary lies below σ = {min(fluid):g} ({count})")
     lo, hi = max(solid), min(fluid)
     mixed = [f"{g:g}" for g, p in zip(sigmas, phases) if p == "mixed" and lo < g < hi]
     return Decision(LOCATED, f"between σ = {lo:g} (solid) and σ = {hi:g} (fluid)"
