@@ -58,25 +58,40 @@ def bench_inputs(cache: Path | None):
 
 
 def callers(kernel: str, stp, st, pe, threads: int):
-    """For a fields module, a function that runs ``kernel`` once into its own output, and that output."""
+    """make(module) -> (run once, outputs): ``run`` is what is timed, ``outputs()`` what is compared
+    (for the gather, each cell's Y on its own extended window, zeros for a cell without partners;
+    made once, outside the timing)."""
     from numba import njit
     w = stp.work.arrays
 
     def make(mod):
         if kernel == "rhs":
             out = np.zeros_like(stp.k1)
-            return (lambda: mod.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, out, threads)), out
+
+            def run():
+                mod.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, out, threads)
+            return run, lambda: out
         g = mod._gather_y
         h = stp.params.halo
 
         @njit
-        def every_cell(u, pe, shape, Y, outs):
+        def every_cell(u, pe, shape, Y):
             for i in range(shape.shape[0]):
                 g(i, u, pe, shape[i, 0] + 2 * h, shape[i, 1] + 2 * h, Y)
-                outs[i, :, :] = Y[:outs.shape[1], :outs.shape[2]]
+
+        @njit
+        def every_cell_kept(u, pe, shape, Y, outs):
+            for i in range(shape.shape[0]):
+                ex, ey = shape[i, 0] + 2 * h, shape[i, 1] + 2 * h
+                if g(i, u, pe, ex, ey, Y):
+                    outs[i, :ex, :ey] = Y[:ex, :ey]
         Y = np.zeros_like(w.tY[0])
-        out = np.zeros((st.phi.shape[0], *Y.shape))
-        return (lambda: every_cell(w.u, pe, st.shape, Y, out)), out
+
+        def outputs():
+            outs = np.zeros((st.phi.shape[0], *Y.shape))
+            every_cell_kept(w.u, pe, st.shape, Y, outs)
+            return outs
+        return (lambda: every_cell(w.u, pe, st.shape, Y)), outputs
     return make
 
 
@@ -96,8 +111,9 @@ def main(argv=None):
     numba.set_num_threads(args.threads)
     stp, st, pe = bench_inputs(args.cache)
     make = callers(args.kernel, stp, st, pe, args.threads)
-    (fa, oa), (fb, ob) = make(A), make(B)
+    (fa, outa), (fb, outb) = make(A), make(B)
     fa(), fb()
+    oa, ob = outa(), outb()
     same = np.array_equal(oa, ob)
     print("bitwise equal" if same else f"not bitwise equal: largest difference {np.abs(oa - ob).max():.3g} "
           f"(largest value {np.abs(oa).max():.3g})")

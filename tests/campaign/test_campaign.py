@@ -100,8 +100,11 @@ def test_tau_rule_zero_error_and_an_end_maximum():
     # U-shaped: the maximum is at the largest tau, but the curve is not monotonic
     sts = [S(4.9, 5.0, 5.1), S(0.9, 1.0, 1.1), S(0.9, 1.0, 1.1), S(0.9, 1.0, 1.1), S(5.9, 6.0, 6.1)]
     d = st.tau_shape(TAUS, sts, 15, 15)
-    assert d.verdict == "differs" and d.reading.startswith("the maximum is at the largest τ = 10000")
+    assert d.verdict == "differs" and d.reading.startswith("no interior maximum: the largest τ = 10000")
     assert "monotonic" not in d.reading
+    # the higher end is named when both ends exceed every interior tau
+    d = st.tau_shape(TAUS, sts[::-1], 15, 15)
+    assert d.verdict == "differs" and d.reading.startswith("no interior maximum: the smallest τ = 100")
 
 
 def test_boundary_bounds_come_from_the_solid_and_fluid_points_not_the_mixed():
@@ -261,6 +264,32 @@ def test_report_counts_and_averages_planned_runs_only(tmp_path):
     b = res["verdicts"]["boundary"]
     assert "8 of 8" not in b["reading"] and b["verdict"] == "located"                    # both sigma = 0.5 runs count
     assert res["verdicts"]["sigma_growth_1000"]["verdict"] == "undecided"              # no D_diff at sigma = 0.5
+    assert [p["n"] for p in b["points"]] == [2, 2]            # seeds recorded, not seeds with a D_diff
+    # a second record of a planned run (an older config's, say): the one with the planned run's id is
+    # used, the other listed, though it sorts first
+    pid = next(p.id for _, p in runs.points(c) if p.seed == 0 and dict(p.values)["adhesion.tau"] == 1000.0)
+    orig = json.loads((c.records / "sigma1.1_tau1000.0_s0-synthetic.json").read_text())
+    (c.records / "sigma1.1_tau1000.0_s0-synthetic.json").unlink()
+    orig["id"] = pid
+    rec.write(c.records / f"{pid}.json", orig)
+    dup = _record(1.1, 1000.0, 0, 9.0, 1e4, 0.1)
+    dup["id"] = "sigma1.1_tau1000.0_s0-0000older"
+    assert dup["id"] < pid
+    rec.write(c.records / f"{dup['id']}.json", dup)
+    res = report.compute(c, rec.load_all(c.records))
+    p = res["verdicts"]["tau_D_diff"]["points"][1]
+    assert p["n"] == 2 and p["mean"] == pytest.approx(3e-3) and dup["id"] in res["stray_records"]
+    assert "5 of 6 runs recorded" in res["verdicts"]["tau_D_diff"]["reading"]
+
+
+def test_the_s2_figure_uses_planned_records_only(tmp_path):
+    c = _campaign(tmp_path, [("s2", "second", [1.5], [10000.0], [0])])
+    for seed, beta in ((0, 1.0), (7, 2.0)):                    # seed 7 is not planned
+        r = _record(1.5, 10000.0, seed, 5e-3, 300.0, 0.05, beta=beta)
+        rec.write(c.records / f"{r['id']}.json", r)
+    texts, figs = report.outputs(c)
+    s2 = figs[c.out / "figS2_msd.png"]["1.5"]
+    assert s2["n"] == 1 and s2["beta"] == 1.0
 
 
 def test_report_marks_partial_timing_and_provisional_s2(tmp_path):

@@ -50,6 +50,27 @@ def _f(x, fmt=".3g"):
 
 
 # ---- the numbers ---------------------------------------------------------------------------------
+def _key(sigma, tau, seed) -> tuple[float, float, int]:
+    return (float(sigma), float(tau), int(seed))
+
+
+def planned_records(c: Campaign, recs: list[dict]) -> tuple[dict, list[str]]:
+    """({(sigma, tau, seed): record} of the planned runs, one record each, and the ids of the records left
+    out: no spec plans their run, or another record of the same run is used — the one whose id is the
+    planned run's id, else the first by id)."""
+    ids = {}
+    for _, p in points(c):
+        v = dict(p.values)
+        ids[_key(v["adhesion.sigma"], v["adhesion.tau"], p.seed)] = p.id
+    used = {}
+    for r in sorted(recs, key=lambda r: r["id"]):
+        k = _key(r["sigma"], r["tau"], r["seed"])
+        if k in ids and (k not in used or (r["id"] == ids[k] and used[k]["id"] != ids[k])):
+            used[k] = r
+    kept = {id(r) for r in used.values()}
+    return used, sorted(r["id"] for r in recs if id(r) not in kept)
+
+
 def compute(c: Campaign, recs: list[dict]) -> dict:
     """Everything the outputs show, as plain numbers and strings (report.json)."""
     from benchmarks.paper.report_verdicts import BETA_TOL, S2_PAPER
@@ -58,18 +79,18 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
     for part, p in planned:
         v = dict(p.values)
         plan_keys.setdefault((float(v["adhesion.sigma"]), float(v["adhesion.tau"])), []).append((part.tier, p.seed))
-    def key(sigma, tau, seed):
-        return (float(sigma), float(tau), int(seed))
+    key = _key
     plan_all = {}
     for part, p in planned:
         v = dict(p.values)
         plan_all[key(v["adhesion.sigma"], v["adhesion.tau"], p.seed)] = part.tier
-    rec_keys = {key(r["sigma"], r["tau"], r["seed"]): r["id"] for r in recs}
-    # the statistics are over the planned runs only; a record no spec plans is listed, not averaged
-    by = st.seed_stats([_row(r) for r in recs if key(r["sigma"], r["tau"], r["seed"]) in plan_all], METRICS)
+    # the statistics are over the planned runs only, one record each; the other records are listed
+    used, stray = planned_records(c, recs)
+    recs = [used[k] for k in sorted(used)]
+    rec_keys = {k: r["id"] for k, r in used.items()}
+    by = st.seed_stats([_row(r) for r in recs], METRICS)
     progress = {tier: {"planned": sum(t == tier for t in plan_all.values()),
                        "recorded": sum(t == tier and k in rec_keys for k, t in plan_all.items())} for tier in c.tiers}
-    stray = sorted(i for k, i in rec_keys.items() if k not in plan_all)
 
     def n_planned(keys):
         return sum(len(plan_keys.get(k, ())) for k in keys)
@@ -100,7 +121,7 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
         "statement": f"the solid/fluid boundary along σ at τ = {TAU_SIGMA:g} (neighbour-change rate, |ψ6|)",
         "verdict": d.verdict, "provisional": d.provisional, "reading": d.reading,
         "points": [{"sigma": g, "phase": p, "dN_rate": by[k]["dN_rate"].mean if k in by else None,
-                    "psi6": by[k]["psi6_final"].mean if k in by else None, "n": by[k]["D_diff"].n if k in by else 0}
+                    "psi6": by[k]["psi6_final"].mean if k in by else None, "n": n_recorded([k])}
                    for g, p, k in zip(core_sig, phases, ckeys)]}
     for tau, sig in ((TAU_SIGMA, sigmas), (TAU_S2, sorted(g for g, t in plan_keys if t == TAU_S2))):
         ks = [(g, tau) for g in sig]
@@ -134,10 +155,10 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
     r4 = by[k]["root_msd_R"] if k in by else st.stat([])
     npl = len(plan_keys.get(k, ()))
     if r4.n == 0:
-        v4, reading = st.UNDECIDED, f"undecided: {st.runs_recorded(0, npl)}"
+        v4, reading = st.UNDECIDED, f"undecided: {st.runs_recorded(n_recorded([k]), npl)}"
     else:
         v4 = "agrees" if r4.mean > 4 else "differs"
-        reading = f"√MSD(T)/R = {r4.text('.2f')} at T = 1.8e5 ({st.runs_recorded(r4.n, npl)})"
+        reading = f"√MSD(T)/R = {r4.text('.2f')} at T = 1.8e5 ({st.runs_recorded(n_recorded([k]), npl)})"
     verdicts["four_r"] = {"statement": "τ = 1e4, σ = 1.5: cells move more than two diameters, √MSD(T) > 4R",
                           "verdict": v4, "provisional": r4.n < npl and v4 != st.UNDECIDED, "reading": reading}
     pts = [{"sigma": g, "tau": t, **{m: {"mean": s.mean, "sem": s.sem, "n": s.n} for m, s in ms.items()},
@@ -176,6 +197,8 @@ def _wall(r: dict) -> str:
     h = _f(r["wall_seconds"] / 3600, ".2f")
     if r.get("complete_timing", True):
         return h
+    if r["timed_steps"] > r["n_steps"]:          # steps after a checkpoint of an interrupted segment run twice
+        return f"{h} ({r['timed_steps']:,} steps timed for {r['n_steps']:,}: some ran twice)".replace(",", " ")
     return f"≥ {h} (partial: {r['timed_steps']:,} of {r['n_steps']:,} steps)".replace(",", " ")
 
 
@@ -192,7 +215,8 @@ def render_md(res: dict, figs: list[str]) -> str:
            "[`records/`](records/) alone; do not edit (docs/campaign/README.md says how the records are made).", "",
            f"**Progress:** {_progress_line(res)}.", ""]
     if res["stray_records"]:
-        out += [f"Records of runs no spec plans (left out of nothing, listed): {', '.join(res['stray_records'])}.", ""]
+        out += [f"Records left out of every table and figure (no spec plans their run, or another record of the "
+                f"same run is used): {', '.join(res['stray_records'])}.", ""]
     out += ["## Verdicts", ""]
     vs = res["verdicts"]
     for key in ("tau_D_diff", "tau_dN_final"):
@@ -414,7 +438,8 @@ def outputs(c: Campaign):
     """(text files {path: content}, figure data {path: data}) the records give."""
     recs = load_all(c.records)
     res = compute(c, recs)
-    figdata = figure_data(res, recs)
+    used, _ = planned_records(c, recs)
+    figdata = figure_data(res, [used[k] for k in sorted(used)])
     figs = [f for f in FIGURES if f in figdata]
     texts = {c.out / "report.md": render_md(res, figs),
              c.out / "report.json": json.dumps(_no_nan(res), indent=1, ensure_ascii=False, allow_nan=False) + "\n"}

@@ -2,14 +2,14 @@
 
 The rules, fixed on 2026-12-20 before any campaign run had finished (amended on 2026-12-21, with 4 of
 the 24 core runs recorded and no verdict of theirs changed: the zero-error case of the τ rule, the
-words for a maximum at an end, and the bounds the boundary rule gives when some points are mixed):
+words for an end above every interior τ, and the bounds the boundary rule gives when some points are mixed):
 
 - **Seed statistics** (:func:`seed_stats`): per point (σ, τ) the mean over its recorded seeds and the
   standard error s = std(ddof = 1) / √n (NaN with one seed).
 - **Non-monotonic in τ** (:func:`tau_shape`, for D_diff and the final ⟨ΔN_i⟩ at σ = 1.1): with means m_k and
   standard errors s_k on the τ grid τ_0 < … < τ_K, and the combined error c(i, j) = √(s_i² + s_j²):
   *non-monotonic* (agrees with the paper) if some interior τ_k has m_k − m_0 > 2 c(k, 0) and
-  m_k − m_K > 2 c(k, K); *maximum at an end* (differs) if one end e has m_e − m_k > 2 c(e, k) for every
+  m_k − m_K > 2 c(k, K); *no interior maximum* (differs) if one end e has m_e − m_k > 2 c(e, k) for every
   interior k; else *undecided*. A difference over a combined error of 0 counts as infinitely many errors
   only when it is positive. It is decided only when every τ of the grid has at least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
   provisional while planned runs are missing.
@@ -117,11 +117,12 @@ def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decis
     if z > 2:
         return Decision(AGREES, f"non-monotonic: the mean at τ = {taus[k]:g} exceeds both ends' by more than twice "
                                 f"the combined standard error ({z:.1f} of them at the nearer end; {count})", provisional)
-    for e, name in ((len(taus) - 1, "largest"), (0, "smallest")):
+    ends = ((len(taus) - 1, "largest"), (0, "smallest"))
+    for e, name in sorted(ends, key=lambda en: -stats[en[0]].mean):     # the higher end first
         end = stats[e]
         margin = min(_z(end, stats[k]) for k in range(1, len(taus) - 1))
         if margin > 2:
-            return Decision(DIFFERS, f"the maximum is at the {name} τ = {taus[e]:g}, which exceeds every interior τ "
+            return Decision(DIFFERS, f"no interior maximum: the {name} τ = {taus[e]:g} exceeds every interior τ "
                                      f"by more than twice the combined standard error ({margin:.1f} of them; {count})",
                             provisional)
     return Decision(UNDECIDED, f"undecided: no interior τ exceeds both ends, and no end every interior τ, by more than "
