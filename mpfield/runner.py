@@ -99,6 +99,7 @@ class Progress:
     t_start: float
     t_end: float
     wall: float          # seconds since the loop started (after warm-up)
+    checkpoint_step: int = -1     # the step of the last checkpoint this loop wrote (-1: none yet)
 
     @property
     def phase(self) -> str:
@@ -486,7 +487,7 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
     def progress():
         if on_progress is not None:
             on_progress(Progress(sim.step_index, start_step, n_total, n_eq, sim.t, t_start, t_end,
-                                 time.monotonic() - wall0))
+                                 time.monotonic() - wall0, ckpt_step))
 
     progress()
     before = None

@@ -8,6 +8,7 @@ warm); the end-to-end sweeps are module fixtures shared by the tests that compar
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -415,6 +416,45 @@ def test_killed_runner_resumes_to_the_same_summary(local_sweep, tmp_path):
     assert all((o.stat().st_ino, o.stat().st_mtime_ns) == v for o, v in done.items())   # not run again
     sweep.analyse(d)
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
+
+
+def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
+    """SIGKILL gives a run no chance to write its timing line: the segment it left in timing.open.json
+    (rewritten after each checkpoint) is appended by the next attempt, marked killed, and with the
+    next attempt's segment covers every step of the run."""
+    d = tmp_path / "small"
+    rows = _plan_small(d)
+    rdir = d / "runs" / rows[0].id
+    side = rdir / "timing.open.json"
+    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run-one", str(d), "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:             # killed after its second checkpoint at least
+            try:
+                if json.loads(side.read_text())["end_step"] > 0 and (rdir / "out.ckpt.h5.prev").exists():
+                    break
+            except (FileNotFoundError, ValueError, KeyError):
+                pass
+            assert proc.poll() is None, "the run finished before it could be killed"
+            time.sleep(0.02)
+        else:
+            pytest.fail("the run never wrote its open segment after a checkpoint")
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (rdir / "timing.jsonl").exists() and side.exists()
+    out = sweep.run_one(d, 0, threads=1)
+    assert out.status == "complete", out
+    assert not side.exists()
+    lines = [json.loads(x) for x in (rdir / "timing.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 and lines[0]["killed"] is True and "killed" not in lines[1]
+    assert lines[0]["start_step"] == 0 and lines[0]["wall_seconds"] > 0
+    with open_trajectory(rdir / "out.h5") as tr:
+        n_total = int(tr.config.time.n_total)
+    assert 0 < lines[1]["start_step"] <= lines[0]["end_step"] < n_total == lines[1]["end_step"]
 
 
 def test_an_idle_pool_worker_survives_sigterm():

@@ -40,6 +40,8 @@ RUNS = "runs"                      # DIR/runs/<id>/: one directory per run
 OUT, CONFIG, ERROR = "out.h5", "config.toml", "error.txt"
 OVERRIDES = "overrides.toml"       # a run's own config changes (sweep run --set), kept on re-plan
 TIMING = "timing.jsonl"            # one JSON line per attempt at a run (run_one): steps, wall time, threads, CPU
+TIMING_OPEN = "timing.open.json"   # the attempt in progress, its line as if it ended now (rewritten after each
+                                   # checkpoint); an attempt killed outright leaves it, the next one appends it
 
 # ---- columns ------------------------------------------------------------------------------------
 MANIFEST_COLUMNS = ("index", "id", "seed", "status")     # around the swept keys: index, id, <keys>, seed, status

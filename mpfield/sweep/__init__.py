@@ -12,7 +12,9 @@ A sweep directory ``DIR`` holds::
     DIR/runs/<id>/overrides.toml  numerical settings changed on this run before it started or before
                                a retry (``run --set``, ``run --retry-failed --set``), kept on re-plan
     DIR/runs/<id>/timing.jsonl one JSON line per attempt at the run (start and end step, wall time of
-                               the step loop, numba threads, CPU, host, UTC start and end)
+                               the step loop, numba threads, CPU, host, UTC start and end); an attempt
+                               killed outright is appended, ``"killed": true``, by the next one from
+    DIR/runs/<id>/timing.open.json  the running attempt's line, rewritten after each checkpoint
     DIR/summary.csv            one row per complete run (``analyse``)
     DIR/summary_mean.csv       averages over seeds with standard errors (``analyse``)
     DIR/sweep.sbatch           the SLURM job array (``run --executor slurm``)

@@ -22,7 +22,8 @@ from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
 from ..machine import cores, max_threads
 from ..io.checkpoint import checkpoint_path
 from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, FAILED, INTERRUPTED, LOGS, MANIFEST, OUT, PENDING, RUNNING,
-                               SBATCH, STATUSES, TIMING, Row, atomic_write, read_manifest, round_sig, run_dir)
+                               SBATCH, STATUSES, TIMING, TIMING_OPEN, Row, atomic_write, read_manifest, round_sig,
+                               run_dir)
 from ..signals import StopSignals
 from .spec import (EXECUTORS, failure_reason, format_overrides, refresh_manifest, run_overrides, run_status,
                    write_manifest, write_overrides)
@@ -84,7 +85,8 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
         fresh = st == FAILED and out.exists()
         (rdir / ERROR).unlink(missing_ok=True)
         command = f"mpfield sweep run-one {directory} {row.index}"
-        segment = _Segment(on_progress)
+        recover_killed_segment(rdir)
+        segment = _Segment(on_progress, rdir / TIMING_OPEN)
         try:
             runner.run(cfg, out, resume=not fresh, force=fresh, base_dir=rdir, command=command,
                        handle_signals=handle_signals, on_progress=segment, threads=threads)
@@ -108,12 +110,21 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
 class _Segment:
     """on_progress wrapper of one attempt at a run: remembers the steps done and the wall time of
     the loop (after the JIT warm-up), which :meth:`append_to` adds as one JSON line to the run's
-    timing.jsonl (steps/s of each segment, also of one stopped by a signal or a failure)."""
+    timing.jsonl (steps/s of each segment, also of one stopped by a signal or a failure).
 
-    def __init__(self, on_progress=None):
+    While the loop runs, the line as it would read if the attempt ended now is rewritten into
+    ``open_path`` (``timing.open.json``) at its first progress and at the first progress after each
+    checkpoint, so that an attempt killed outright (SIGKILL, the machine lost) still leaves its
+    segment, marked ``"killed": true``: it reaches at least the checkpoint the next attempt resumes
+    from (its steps after that run twice), and misses the wall time since that write.
+    :func:`recover_killed_segment` appends it at the next attempt; :meth:`append_to` removes it.
+    """
+
+    def __init__(self, on_progress=None, open_path: Path | None = None):
         self.on_progress, self.first, self.last = on_progress, None, None
         self.started = _utc_now()
         self.threads = None              # numba threads of the loop, read while it runs
+        self.open_path, self.open_at = open_path, None     # the checkpoint step of the last write
 
     def __call__(self, p) -> None:
         if self.first is None:
@@ -121,22 +132,53 @@ class _Segment:
             self.first = p
             self.threads = numba.get_num_threads()
         self.last = p
+        ck = getattr(p, "checkpoint_step", -1)
+        if self.open_path is not None and (self.open_at is None or ck != self.open_at):
+            try:
+                atomic_write(self.open_path, json.dumps({**self.line(), "killed": True}) + "\n")
+            except OSError as e:          # (a full disk): the run matters more than its timing
+                logger.warning("could not write %s: %s", self.open_path, e)
+            self.open_at = ck
         if self.on_progress is not None:
             self.on_progress(p)
 
-    def append_to(self, path: Path) -> None:
-        if self.last is None:           # the run loop never started (complete already, or a config error)
-            return
+    def line(self) -> dict:
         import numba
 
         from ..machine import cpu_model
         p = self.last
-        line = {"started": self.started, "ended": _utc_now(), "start_step": int(p.start_step),
+        return {"started": self.started, "ended": _utc_now(), "start_step": int(p.start_step),
                 "end_step": int(p.step), "wall_seconds": round(float(p.wall), 3),
                 "threads": self.threads if self.threads is not None else numba.get_num_threads(),
                 "cpu_model": cpu_model(), "host": os.uname().nodename}
+
+    def append_to(self, path: Path) -> None:
+        if self.last is None:           # the run loop never started (complete already, or a config error)
+            return
         with open(path, "a") as fh:
-            fh.write(json.dumps(line) + "\n")
+            fh.write(json.dumps(self.line()) + "\n")
+        if self.open_path is not None:
+            self.open_path.unlink(missing_ok=True)
+
+
+def recover_killed_segment(rdir: Path) -> bool:
+    """Append the segment a killed attempt left in ``timing.open.json`` to ``timing.jsonl`` and remove
+    the file (call under the run's lock, before the next attempt). True if there was one."""
+    src = rdir / TIMING_OPEN
+    try:
+        text = src.read_text()
+    except FileNotFoundError:
+        return False
+    try:
+        line = json.loads(text)
+    except ValueError:                   # cannot happen with atomic_write; keep nothing rather than garbage
+        logger.warning("%s: unreadable, dropped", src)
+        src.unlink(missing_ok=True)
+        return False
+    with open(rdir / TIMING, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+    src.unlink(missing_ok=True)
+    return True
 
 
 def _utc_now() -> str:

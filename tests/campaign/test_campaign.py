@@ -318,6 +318,13 @@ def test_the_boundary_figure_is_stale_when_a_threshold_changes(tmp_path, monkeyp
 
 
 # ---- records end to end --------------------------------------------------------------------------
+def test_covered_steps_counts_each_step_once():
+    seg = lambda a, b: {"start_step": a, "end_step": b}        # noqa: E731
+    assert rec.covered_steps([seg(0, 400), seg(350, 1000)]) == 1000          # a killed attempt's steps run twice
+    assert rec.covered_steps([seg(350, 1000), seg(0, 300)]) == 950           # a segment missing
+    assert rec.covered_steps([seg(0, 1000), seg(100, 200)]) == 1000 and rec.covered_steps([]) == 0
+
+
 def test_digest_is_of_centres_and_omega():
     com, pairs, omega = np.zeros((3, 2)), np.array([[0, 1], [1, 2]]), np.array([0.5, -0.25])
     d = rec.last_frame_digest(com, pairs, omega)

@@ -75,6 +75,18 @@ def read_jsonl(path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+def covered_steps(segments: list[dict]) -> int:
+    """How many distinct steps the segments' [start_step, end_step) cover (a killed attempt's last steps
+    after its checkpoint are run again by the next one: counted once here)."""
+    n, end = 0, None
+    for a, b in sorted((x["start_step"], x["end_step"]) for x in segments):
+        if end is None or a >= end:
+            n, end = n + b - a, b
+        elif b > end:
+            n, end = n + b - end, b
+    return n
+
+
 def commit_of(segment: dict, log: list[dict]):
     """The git state of the latest campaign ``run`` started before ``segment`` (None: not started by it)."""
     before = [e for e in log if e["started"] <= segment["started"]]
@@ -86,7 +98,7 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
     from mpfield.analysis import analyse
     from mpfield.io import schema as S
     from mpfield.io.trajectory import open_trajectory
-    from mpfield.io.sweep_layout import OUT, TIMING
+    from mpfield.io.sweep_layout import OUT, TIMING, TIMING_OPEN
 
     with open_trajectory(rdir / OUT) as tr:
         if tr.run_state != "complete":
@@ -101,12 +113,14 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
         dt_frames = float(np.median(np.diff(tr.time))) if tr.n_frames > 1 else math.nan
         n_total = int(tr.config.time.n_total)
     segments = read_jsonl(rdir / TIMING)
+    if (rdir / TIMING_OPEN).exists():            # the last attempt was killed after its run completed
+        segments += read_jsonl(rdir / TIMING_OPEN)
     for seg in segments:
         g = commit_of(seg, log)
         seg["git_commit"] = g["commit"] if g else None
         seg["git_dirty"] = g["dirty"] if g else None
     wall = sum(x["wall_seconds"] for x in segments)
-    steps = sum(x["end_step"] - x["start_step"] for x in segments)
+    steps = sum(x["end_step"] - x["start_step"] for x in segments)    # steps run, those run twice included
     fit = s["fit"] or {}
     q = s["shape_index"] or {}
     T = s["T"]
@@ -126,10 +140,14 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
             "wall_seconds": round(wall, 1), "steps": int(steps),
             "steps_per_second": round(steps / wall, 1) if wall > 0 else None,
             "n_steps": n_total,
-            "complete_timing": steps == n_total,
-            "note": "wall time of each segment's step loop after the JIT warm-up (the sweep's timing.jsonl); "
-                    "complete_timing is false when segments are missing (a run not started by mpfield sweep, or "
-                    "steps after the last checkpoint of an interrupted segment counted twice)",
+            "complete_timing": covered_steps(segments) == n_total,
+            "note": "wall time of each segment's step loop after the JIT warm-up (the sweep's timing.jsonl; an "
+                    "attempt killed outright leaves its segment marked killed, up to its last checkpoint or a little past"
+                    " it, without the wall time since); steps counts "
+                    "the steps run, those after a killed attempt's last checkpoint run twice included; "
+                    "complete_timing is false when the segments do not cover every step (an attempt killed "
+                    "outright before 2026-12-21, when killed segments were first kept, or a run not started by "
+                    "mpfield sweep)",
             "git_commits": sorted({x["git_commit"] for x in segments if x.get("git_commit")}),
         },
         "summary": {

@@ -197,8 +197,8 @@ def _wall(r: dict) -> str:
     h = _f(r["wall_seconds"] / 3600, ".2f")
     if r.get("complete_timing", True):
         return h
-    if r["timed_steps"] > r["n_steps"]:          # steps after a checkpoint of an interrupted segment run twice
-        return f"{h} ({r['timed_steps']:,} steps timed for {r['n_steps']:,}: some ran twice)".replace(",", " ")
+    if r["timed_steps"] > r["n_steps"]:          # segments missing, and steps after a checkpoint run twice
+        return f"≥ {h} (partial: {r['timed_steps']:,} steps timed for {r['n_steps']:,}, some twice)".replace(",", " ")
     return f"≥ {h} (partial: {r['timed_steps']:,} of {r['n_steps']:,} steps)".replace(",", " ")
 
 
