@@ -90,7 +90,8 @@ def schedule(cfg: Config) -> list[Event]:
 
 @dataclass(frozen=True)
 class Progress:
-    """Passed to ``on_progress`` once after JIT warm-up and after every step."""
+    """Passed to ``on_progress`` once after JIT warm-up, after every chunk of steps and right after
+    each periodic checkpoint."""
     step: int
     start_step: int
     n_total: int
@@ -263,7 +264,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     resume : continue from the checkpoint (refused if the config differs other than time.duration
         extended); without a checkpoint the run starts afresh. A complete run is left untouched.
     force : overwrite an existing output.
-    on_progress : callable(Progress), called after JIT warm-up and after every step.
+    on_progress : callable(Progress), called after JIT warm-up, after every chunk of steps and right
+        after each periodic checkpoint.
     command : recorded in the file's ``command`` attribute.
     base_dir : directory that a relative ``[init] from`` is relative to (default: cwd).
     handle_signals : turn SIGTERM/SIGINT into a checkpoint and :class:`RunInterrupted`
@@ -510,6 +512,7 @@ def _loop(cfg: Config, text: str, sim: Simulation, writer: TrajectoryWriter, out
                 if time.monotonic() - last_ckpt >= every:
                     checkpoint(sim.state())
                     last_ckpt = time.monotonic()
+                    progress()        # at once with the new checkpoint_step (a killed run's timing reaches it)
                 # advance in chunks that end at the next frame (so no frame is written between the
                 # snapshot and a failure inside the chunk) and at most CHUNK steps (signals, progress)
                 stop = min(n_total, sim.step_index + CHUNK)

@@ -454,7 +454,8 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     assert lines[0]["start_step"] == 0 and lines[0]["wall_seconds"] > 0
     with open_trajectory(rdir / "out.h5") as tr:
         n_total = int(tr.config.time.n_total)
-    assert 0 < lines[1]["start_step"] <= lines[0]["end_step"] < n_total == lines[1]["end_step"]
+    # no gap, no overlap: the killed segment ends at the checkpoint the next attempt resumed from
+    assert 0 < lines[1]["start_step"] == lines[0]["end_step"] < n_total == lines[1]["end_step"]
 
 
 def test_an_idle_pool_worker_survives_sigterm():

@@ -113,10 +113,10 @@ class _Segment:
     timing.jsonl (steps/s of each segment, also of one stopped by a signal or a failure).
 
     While the loop runs, the line as it would read if the attempt ended now is rewritten into
-    ``open_path`` (``timing.open.json``) at its first progress and at the first progress after each
-    checkpoint, so that an attempt killed outright (SIGKILL, the machine lost) still leaves its
-    segment, marked ``"killed": true``: it reaches at least the checkpoint the next attempt resumes
-    from (its steps after that run twice), and misses the wall time since that write.
+    ``open_path`` (``timing.open.json``) at its first progress and at the progress the run loop reports
+    right after each checkpoint, so that an attempt killed outright (SIGKILL, the machine lost) still
+    leaves its segment, marked ``"killed": true``: it ends at the checkpoint the next attempt resumes
+    from, and misses the wall time since.
     :func:`recover_killed_segment` appends it at the next attempt; :meth:`append_to` removes it.
     """
 

@@ -142,8 +142,8 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
             "n_steps": n_total,
             "complete_timing": covered_steps(segments) == n_total,
             "note": "wall time of each segment's step loop after the JIT warm-up (the sweep's timing.jsonl; an "
-                    "attempt killed outright leaves its segment marked killed, up to its last checkpoint or a little past"
-                    " it, without the wall time since); steps counts "
+                    "attempt killed outright leaves its segment marked killed, up to its last checkpoint, without the "
+                    "wall time since); steps counts "
                     "the steps run, those after a killed attempt's last checkpoint run twice included; "
                     "complete_timing is false when the segments do not cover every step (an attempt killed "
                     "outright before 2026-12-21, when killed segments were first kept, or a run not started by "
