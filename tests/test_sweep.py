@@ -418,6 +418,18 @@ def test_killed_runner_resumes_to_the_same_summary(local_sweep, tmp_path):
     assert (d / "summary.csv").read_bytes() == (local_sweep / "summary.csv").read_bytes()
 
 
+def _signal_when(proc, ready, signum, what: str, poll: float = 0.05, timeout: float = 240) -> None:
+    """Send ``signum`` to ``proc`` as soon as ``ready()``; fail if it ends first or ``what`` never happens."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if ready():
+            proc.send_signal(signum)
+            return
+        assert proc.poll() is None, f"the process ended before {what}"
+        time.sleep(poll)
+    pytest.fail(f"never: {what}")
+
+
 def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     """SIGKILL gives a run no chance to write its timing line: the segment it left in timing.open.json
     (rewritten after each checkpoint) is appended by the next attempt, marked killed, and with the
@@ -428,19 +440,14 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     side = rdir / "timing.open.json"
     proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run-one", str(d), "0"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    def after_a_checkpoint():                          # killed after its second checkpoint at least
+        try:
+            return json.loads(side.read_text())["end_step"] > 0 and (rdir / "out.ckpt.h5.prev").exists()
+        except (FileNotFoundError, ValueError, KeyError):
+            return False
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:             # killed after its second checkpoint at least
-            try:
-                if json.loads(side.read_text())["end_step"] > 0 and (rdir / "out.ckpt.h5.prev").exists():
-                    break
-            except (FileNotFoundError, ValueError, KeyError):
-                pass
-            assert proc.poll() is None, "the run finished before it could be killed"
-            time.sleep(0.02)
-        else:
-            pytest.fail("the run never wrote its open segment after a checkpoint")
-        proc.send_signal(signal.SIGKILL)
+        _signal_when(proc, after_a_checkpoint, signal.SIGKILL, "the run wrote its open segment after a checkpoint",
+                     poll=0.02)
         proc.wait()
     finally:
         if proc.poll() is None:
@@ -487,16 +494,9 @@ def test_stopped_sweep_starts_no_further_run(tmp_path):
     outs = [d / "runs" / r.id / "out.h5" for r in rows]
     proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "1"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:          # the first run mid-way, with a checkpoint
-            if any(o.with_name("out.ckpt.h5").exists() for o in outs):
-                break
-            assert proc.poll() is None, "the sweep finished before it could be stopped"
-            time.sleep(0.05)
-        else:
-            pytest.fail("no run reached a checkpoint")
-        proc.send_signal(signal.SIGTERM)
+    try:                                            # the first run mid-way, with a checkpoint
+        _signal_when(proc, lambda: any(o.with_name("out.ckpt.h5").exists() for o in outs), signal.SIGTERM,
+                     "a run reached a checkpoint")
         text, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
