@@ -132,7 +132,7 @@ class _Segment:
             self.first = p
             self.threads = numba.get_num_threads()
         self.last = p
-        ck = getattr(p, "checkpoint_step", -1)
+        ck = p.checkpoint_step
         if self.open_path is not None and (self.open_at is None or ck != self.open_at):
             try:
                 atomic_write(self.open_path, json.dumps({**self.line(), "killed": True}) + "\n")
