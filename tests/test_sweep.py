@@ -465,6 +465,30 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     assert 0 < lines[1]["start_step"] == lines[0]["end_step"] < n_total == lines[1]["end_step"]
 
 
+def test_recover_killed_segment_appends_the_open_line_and_drops_garbage(tmp_path, caplog):
+    """The next attempt moves a killed attempt's line from timing.open.json to the end of timing.jsonl
+    unchanged; with no file it does nothing; a file that is not JSON (a damaged disk: atomic_write
+    never leaves a partial one) is dropped with a warning and timing.jsonl is left as it was."""
+    from mpfield.sweep.execute import recover_killed_segment
+    first = {"started": "a", "ended": "b", "start_step": 0, "end_step": 10, "wall_seconds": 1.0}
+    killed = {"started": "c", "ended": "d", "start_step": 10, "end_step": 50, "wall_seconds": 4.0,
+              "killed": True}
+    (tmp_path / "timing.jsonl").write_text(json.dumps(first) + "\n")
+    assert recover_killed_segment(tmp_path) is False
+    (tmp_path / "timing.open.json").write_text(json.dumps(killed) + "\n")
+    assert recover_killed_segment(tmp_path) is True
+    assert not (tmp_path / "timing.open.json").exists()
+    lines = [json.loads(x) for x in (tmp_path / "timing.jsonl").read_text().splitlines()]
+    assert lines == [first, killed]
+    before = (tmp_path / "timing.jsonl").read_bytes()
+    (tmp_path / "timing.open.json").write_text('{"started": "e", "end_st')
+    with caplog.at_level("WARNING"):
+        assert recover_killed_segment(tmp_path) is False
+    assert "unreadable" in caplog.text and "timing.open.json" in caplog.text
+    assert not (tmp_path / "timing.open.json").exists()
+    assert (tmp_path / "timing.jsonl").read_bytes() == before
+
+
 def test_an_idle_pool_worker_survives_sigterm():
     """The coordinator forwards SIGTERM to every worker; one between two runs must not die of it (that
     broke the pool and reported the other workers' checkpointing runs as "worker stopped")."""

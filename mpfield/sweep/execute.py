@@ -171,7 +171,7 @@ def recover_killed_segment(rdir: Path) -> bool:
         return False
     try:
         line = json.loads(text)
-    except ValueError:                   # cannot happen with atomic_write; keep nothing rather than garbage
+    except ValueError:                   # atomic_write leaves none; a damaged disk might: keep no garbage
         logger.warning("%s: unreadable, dropped", src)
         src.unlink(missing_ok=True)
         return False
