@@ -351,31 +351,61 @@ def data_sha(data) -> str:
     return hashlib.sha256(json.dumps(_no_nan(data), sort_keys=True).encode()).hexdigest()
 
 
+def _short(v, metric: str) -> str:
+    """A heat-map cell's label: 7.1e-6, 181, 0.80, 0.33."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if metric == "D_diff":
+        m, e = f"{v:.1e}".split("e")
+        return f"{m}e{int(e)}"
+    return {"dN_final": f"{v:.0f}", "psi6_final": f"{v:.2f}"}.get(metric, f"{v:.2g}")
+
+
+def _draw_heatmaps(fig, data, LogNorm) -> None:
+    """Fig. 3 style: one panel per metric on the grid of the measured τ (columns) and σ (rows), each
+    measured point a coloured cell labelled with its seed mean, the points not run left blank."""
+    import numpy as np
+    taus = sorted({p["tau"] for p in data})
+    sigmas = sorted({p["sigma"] for p in data})
+    panels = (("D_diff", "D_diff", "viridis"), ("dN_final", "final ⟨ΔN_i⟩", "viridis"),
+              ("psi6_final", "final |ψ6|", "viridis"), ("n_extruded", "removals per run", "Reds"))
+    axes = fig.subplots(1, len(panels))
+    for ax, (m, label, cmap) in zip(axes, panels):
+        grid = np.full((len(sigmas), len(taus)), np.nan)
+        for p in data:
+            v = p[m]
+            if v is not None and not (m == "D_diff" and v <= 0):
+                grid[sigmas.index(p["sigma"]), taus.index(p["tau"])] = v
+        finite = grid[np.isfinite(grid)]
+        kw = {}
+        if m == "D_diff" and finite.size:
+            kw["norm"] = LogNorm(vmin=finite.min(), vmax=max(finite.max(), finite.min() * 1.0001))
+        elif m == "n_extruded":            # counts from 0: no removal reads as the lightest colour
+            kw.update(vmin=0, vmax=max(1.0, float(finite.max()) if finite.size else 1.0))
+        im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap, **kw)
+        for p in data:
+            i, j = sigmas.index(p["sigma"]), taus.index(p["tau"])
+            v = grid[i, j]
+            light = np.isfinite(v) and sum(im.cmap(im.norm(v))[:3]) > 1.6
+            ax.text(j, i, _short(p[m], m), ha="center", va="center", fontsize=8, color="k" if light else "w")
+        ax.set_xticks(range(len(taus)), [f"{t:g}" for t in taus])
+        ax.set_yticks(range(len(sigmas)), [f"{g:g}" for g in sigmas])
+        ax.set_xlabel("τ")
+        ax.set_ylabel("σ")
+        ax.set_title(label)
+        ax.set_facecolor("0.93")          # the points not run
+        fig.colorbar(im, ax=ax)
+    fig.suptitle("campaign, 10 × 10 cells, T = 1.8e5: seed means of the measured points (grey: not run)")
+
+
 def draw(name: str, data, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
     if name == "fig3_heatmaps.png":
-        fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
-        for ax, (m, label, log) in zip(axes, (("D_diff", "D_diff", True), ("dN_final", "final ⟨ΔN_i⟩", False),
-                                              ("psi6_final", "final |ψ6|", False), ("n_extruded", "removals per run", False))):
-            xs = [math.log10(p["tau"]) for p in data]
-            ys = [p["sigma"] for p in data]
-            vals = [p[m] for p in data]
-            ok = [v is not None and (v > 0 or not log) for v in vals]
-            norm = LogNorm() if log and any(ok) else None
-            sc = ax.scatter([x for x, o in zip(xs, ok) if o], [y for y, o in zip(ys, ok) if o],
-                            c=[v for v, o in zip(vals, ok) if o], marker="s", s=500, cmap="viridis", norm=norm)
-            for x, y, v in zip(xs, ys, vals):
-                ax.annotate(_f(v, ".2g"), (x, y), ha="center", va="center", fontsize=6, color="w")
-            fig.colorbar(sc, ax=ax)
-            ax.set_xlabel("log10 τ")
-            ax.set_ylabel("σ")
-            ax.set_title(label)
-            ax.set_xlim(1.6, 4.4)
-            ax.set_ylim(0.3, 1.7)
-        fig.suptitle("campaign, 10 × 10 cells, T = 1.8e5: seed means of the measured points")
+        fig = plt.figure(figsize=(16, 4.2))
+        _draw_heatmaps(fig, data, LogNorm)
     elif name == "figS1_lines.png":
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
         for g, rows in data.items():
