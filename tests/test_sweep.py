@@ -23,6 +23,7 @@ import pytest
 from click.testing import CliRunner
 
 from mpfield import sweep
+from mpfield.config import Config
 from mpfield.cli import cli
 from mpfield.io.lock import holder
 from mpfield.io.trajectory import open_trajectory
@@ -440,11 +441,22 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     side = rdir / "timing.open.json"
     proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run-one", str(d), "0"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    def after_a_checkpoint():                          # killed after its second checkpoint at least
+    seen = []                                         # the open line's end steps once .prev exists
+
+    def after_a_checkpoint():
+        """After the open line was rewritten for the second checkpoint (out.ckpt.h5.prev appears with it):
+        not when .prev first appears, since the line is rewritten a moment after the checkpoint, and a
+        kill in between leaves it one checkpoint short (a real but millisecond window every
+        checkpoint_seconds; this test polls every 20 ms, two checkpoints a second)."""
         try:
-            return json.loads(side.read_text())["end_step"] > 0 and (rdir / "out.ckpt.h5.prev").exists()
+            if not (rdir / "out.ckpt.h5.prev").exists():
+                return False
+            step = json.loads(side.read_text())["end_step"]
         except (FileNotFoundError, ValueError, KeyError):
             return False
+        if step not in seen:
+            seen.append(step)
+        return len(seen) >= 2
     try:
         _signal_when(proc, after_a_checkpoint, signal.SIGKILL, "the run wrote its open segment after a checkpoint",
                      poll=0.02)
@@ -453,6 +465,9 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert not (rdir / "timing.jsonl").exists() and side.exists()
+    killed_at = json.loads(side.read_text())["end_step"]
+    shown = invoke("sweep", "status", d).stdout           # the step the killed run will resume from
+    assert f"  {rows[0].id}: " in shown and f"step {killed_at:,} of ".replace(",", " ") in shown, shown
     out = sweep.run_one(d, 0, threads=1)
     assert out.status == "complete", out
     assert not side.exists()
@@ -463,6 +478,37 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
         n_total = int(tr.config.time.n_total)
     # no gap, no overlap: the killed segment ends at the checkpoint the next attempt resumed from
     assert 0 < lines[1]["start_step"] == lines[0]["end_step"] < n_total == lines[1]["end_step"]
+
+
+def test_run_progress_reads_the_attempt_in_progress_else_the_last_line(tmp_path):
+    """``sweep status``'s progress line: the step of the attempt in progress (timing.open.json, its last
+    checkpoint) with its rate and the time left at that rate, else the end of the last attempt; no
+    line for a run never started or with unreadable timing."""
+    from mpfield.sweep.spec import run_progress
+    d = tmp_path / "small"
+    rows = _plan_small(d)
+    rdir = d / "runs" / rows[0].id
+    n_total = Config.from_toml(rdir / "config.toml").time.n_total
+    assert run_progress(rdir) is None                               # never started
+    seg = {"started": "2026-12-21T05:00:00+00:00", "ended": "2026-12-21T05:30:09+00:00", "start_step": 0,
+           "end_step": n_total // 4, "wall_seconds": 2.5}
+    (rdir / "timing.jsonl").write_text(json.dumps(seg) + "\n")
+    p = run_progress(rdir)
+    assert (p.step, p.n_total, p.at) == (n_total // 4, n_total, seg["ended"])
+    assert p.rate == pytest.approx((n_total // 4) / 2.5)
+    def n(k):
+        return f"{k:,}".replace(",", " ")                             # 1 050 000
+    assert p.text(False) == f"step {n(n_total // 4)} of {n(n_total)} ({100 * (n_total // 4) / n_total:.0f} %) at 05:30 UTC"
+    now = {**seg, "ended": "2026-12-21T06:01:00+00:00", "start_step": n_total // 4, "end_step": n_total // 2,
+           "wall_seconds": 60.0, "killed": True}
+    (rdir / "timing.open.json").write_text(json.dumps(now) + "\n")
+    p = run_progress(rdir)
+    assert (p.step, p.at) == (n_total // 2, now["ended"]) and p.rate == pytest.approx((n_total // 2 - n_total // 4) / 60.0)
+    left = (n_total - n_total // 2) / p.rate / 60
+    assert p.text(True) == (f"step {n(n_total // 2)} of {n(n_total)} ({100 * (n_total // 2) / n_total:.0f} %) at its last checkpoint, 06:01 UTC; "
+                            f"{p.rate:.0f} steps/s, about {round(left)} min left")
+    (rdir / "timing.open.json").write_text("{not json")
+    assert run_progress(rdir) is None
 
 
 def test_recover_killed_segment_appends_the_open_line_and_drops_garbage(tmp_path, caplog):

@@ -10,10 +10,11 @@ import click
 
 from ..config import parse_override
 from ..errors import ConfigError
-from ..io.sweep_layout import COMPLETE, FAILED, INTERRUPTED, METRICS, PEAK, SUMMARY, SUMMARY_MEAN, run_dir
+from ..io.sweep_layout import (COMPLETE, FAILED, INTERRUPTED, METRICS, PEAK, RUNNING, SUMMARY, SUMMARY_MEAN,
+                                run_dir)
 from ..sweep.execute import run, run_one, select, status
 from ..sweep.peak import PEAK_COLUMNS, peaks
-from ..sweep.spec import EXECUTORS, plan, run_status
+from ..sweep.spec import EXECUTORS, plan, run_progress, run_status
 from ..sweep.summary import analyse
 from ._common import cli_errors, setup_logging
 
@@ -135,8 +136,15 @@ def run_one_cmd(directory, index, threads, retry_failed):
 @click.argument("directory", metavar="DIR", type=click.Path(path_type=Path))
 @cli_errors
 def status_cmd(directory):
-    """Count the runs of DIR by status (from their files) and rewrite the manifest."""
-    click.echo(status(directory).summary())
+    """Count the runs of DIR by status (from their files) and rewrite the manifest; then one line per
+    started, unfinished run: the step it has reached and, while it runs, its steps/s and the time left."""
+    rep = status(directory)
+    click.echo(rep.summary())
+    for rid, st in rep.statuses.items():
+        if st in (RUNNING, INTERRUPTED):
+            p = run_progress(run_dir(directory, rid))
+            if p is not None:
+                click.echo(f"  {rid}: {st}, {p.text(st == RUNNING)}")
 
 
 @sweep_cli.command("analyse")

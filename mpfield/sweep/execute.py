@@ -116,7 +116,8 @@ class _Segment:
     ``open_path`` (``timing.open.json``) at its first progress and at the progress the run loop reports
     right after each checkpoint, so that an attempt killed outright (SIGKILL, the machine lost) still
     leaves its segment, marked ``"killed": true``: it ends at the checkpoint the next attempt resumes
-    from, and misses the wall time since.
+    from, and misses the wall time since. (A kill in the milliseconds between a checkpoint and that
+    rewrite leaves the segment one checkpoint short of the resume point, a gap in its coverage.)
     :func:`recover_killed_segment` appends it at the next attempt; :meth:`append_to` removes it.
     """
 

@@ -19,7 +19,7 @@ from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, 
 from ..errors import ConfigError, SchemaError
 from ..io.sweep_layout import (CONFIG, ERROR, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
                                SIG_DIGITS, SPEC_COPY, Row, atomic_write, canonical, csv_text, format_value,
-                               manifest_header, read_manifest, round_sig, run_dir)
+                               TIMING, TIMING_OPEN, manifest_header, read_manifest, round_sig, run_dir)
 
 logger = logging.getLogger(__name__)
 
@@ -214,6 +214,65 @@ def run_status(rdir) -> str:
     if locked():
         return RUNNING
     return FAILED if (rdir / ERROR).exists() else PENDING
+
+
+@dataclass(frozen=True)
+class RunProgress:
+    """How far a started run has got, from its timing files alone: ``step`` of ``n_total`` as of ``at``
+    (UTC, ISO 8601). While an attempt runs (or after one was killed outright) that is its last
+    checkpoint, what a kill keeps, and ``rate`` is the attempt's steps/s up to there (None before its
+    first checkpoint); after a stop, the end of the last attempt."""
+    step: int
+    n_total: int
+    at: str
+    rate: float | None
+
+    def text(self, running: bool) -> str:
+        """One line: with ``running``, the rate and the time left at that rate."""
+        frac = 100.0 * self.step / self.n_total if self.n_total else 100.0
+        clock = self.at[11:16] + " UTC" if len(self.at) >= 16 else self.at
+        where = f"step {self.step:,} of {self.n_total:,} ({frac:.0f} %)".replace(",", " ")
+        if not running:
+            return f"{where} at {clock}"
+        out = f"{where} at its last checkpoint, {clock}"
+        if self.rate:
+            left = (self.n_total - self.step) / self.rate
+            out += f"; {self.rate:.0f} steps/s, about {_duration(left)} left"
+        return out
+
+
+def _duration(seconds: float) -> str:
+    m = int(round(seconds / 60))
+    return f"{m} min" if m < 90 else f"{m / 60:.1f} h"
+
+
+def run_progress(rdir) -> RunProgress | None:
+    """The :class:`RunProgress` of one run (``timing.open.json`` while an attempt runs, else the last
+    line of ``timing.jsonl``); None when it never started, its timing is unreadable, or its config is."""
+    rdir = Path(rdir)
+    line = None
+    try:
+        line = json.loads((rdir / TIMING_OPEN).read_text())
+    except FileNotFoundError:
+        try:
+            lines = (rdir / TIMING).read_text().splitlines()
+            line = json.loads(lines[-1]) if lines else None
+        except FileNotFoundError:
+            pass
+        except ValueError:
+            return None
+    except ValueError:
+        return None
+    if not isinstance(line, dict) or "end_step" not in line:
+        return None
+    try:
+        n_total = Config.from_toml(rdir / CONFIG).time.n_total
+    except (ConfigError, OSError):
+        return None
+    done = int(line["end_step"]) - int(line.get("start_step", 0))
+    wall = float(line.get("wall_seconds", 0.0))
+    return RunProgress(int(line["end_step"]), int(n_total), str(line.get("ended", "")),
+                       done / wall if done > 0 and wall > 0 else None)
 
 
 def failure_reason(rdir) -> str:

@@ -25,6 +25,7 @@ class PointState:
     seed: int
     status: str          # the sweep's run status in this checkout (pending when not planned here)
     recorded: bool
+    progress: str = ""   # running / interrupted: the step reached (mpfield.sweep.spec.RunProgress)
 
     @property
     def state(self) -> str:
@@ -54,12 +55,17 @@ def _values(point) -> tuple[float, float]:
 
 def status(c: Campaign, tiers=None) -> list[PointState]:
     from mpfield.io.sweep_layout import run_dir
-    from mpfield.sweep.spec import run_status
+    from mpfield.io.sweep_layout import INTERRUPTED, RUNNING
+    from mpfield.sweep.spec import run_progress, run_status
     out = []
     for part, p in points(c, tiers):
         sigma, tau = _values(p)
-        st = run_status(run_dir(c.sweep_dir(part), p.id))
-        out.append(PointState(part.name, part.tier, p.id, sigma, tau, p.seed, st, (c.records / f"{p.id}.json").exists()))
+        rdir = run_dir(c.sweep_dir(part), p.id)
+        st = run_status(rdir)
+        recorded = (c.records / f"{p.id}.json").exists()
+        prog = run_progress(rdir) if st in (RUNNING, INTERRUPTED) and not recorded else None
+        out.append(PointState(part.name, part.tier, p.id, sigma, tau, p.seed, st, recorded,
+                              prog.text(st == RUNNING) if prog else ""))
     return out
 
 
@@ -75,6 +81,8 @@ def format_status(states: list[PointState]) -> str:
         for s in ts:
             if not s.recorded:
                 lines.append(f"  {s.part:<14} sigma = {s.sigma:<4g} tau = {s.tau:<7g} seed {s.seed}: {s.state}  ({s.id})")
+                if s.progress:
+                    lines.append(f"      {s.progress}")
     return "\n".join(lines)
 
 
