@@ -398,3 +398,15 @@ def test_selections_leave_out_the_recorded_runs():
     assert runs.selections(states) == [{"seed": 0, "adhesion.sigma": 1.1, "adhesion.tau": 1e3}, {"seed": 1}]
     states = [ps(1.1, 1e2, 0, True, "complete"), ps(1.1, 1e3, 0, False)]
     assert runs.selections(states) == [None]                       # a complete run is skipped by the sweep
+
+
+def test_status_shows_how_far_a_running_point_is():
+    """A running point's line is followed by its progress; a recorded one is not listed."""
+    line = "step 786 900 of 1 050 000 (75 %) at its last checkpoint, 05:35 UTC; 150 steps/s, about 29 min left"
+    states = [runs.PointState("p", "core", "a", 1.1, 1e3, 0, "running", False, line),
+              runs.PointState("p", "core", "b", 1.1, 1e3, 1, "pending", False),
+              runs.PointState("p", "core", "c", 1.1, 1e2, 0, "complete", True)]
+    text = runs.format_status(states).splitlines()
+    assert text[0] == "core tier: 1 of 3 runs recorded (1 done, 1 missing, 1 running)"
+    assert text[1].endswith("seed 0: running  (a)") and text[2] == "      " + line
+    assert text[3].endswith("seed 1: missing  (b)") and len(text) == 4
