@@ -436,27 +436,29 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
     (rewritten after each checkpoint) is appended by the next attempt, marked killed, and with the
     next attempt's segment covers every step of the run."""
     d = tmp_path / "small"
-    rows = _plan_small(d)
+    r = invoke("sweep", "plan", SMALL, "-d", d, "--set", "output.checkpoint_seconds=0.1")   # ~10 checkpoints
+    assert r.exit_code == 0, r.stderr
+    rows = sweep.read_manifest(d)[1]
     rdir = d / "runs" / rows[0].id
     side = rdir / "timing.open.json"
     proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run-one", str(d), "0"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    seen = []                                         # the open line's end steps once .prev exists
+    before_prev = []                                  # the open line's end step before the second checkpoint
 
     def after_a_checkpoint():
-        """After the open line was rewritten for the second checkpoint (out.ckpt.h5.prev appears with it):
-        not when .prev first appears, since the line is rewritten a moment after the checkpoint, and a
-        kill in between leaves it one checkpoint short (a real but millisecond window every
-        checkpoint_seconds; this test polls every 20 ms, two checkpoints a second)."""
+        """Right after the open line was rewritten for the second checkpoint or a later one: it changes
+        from the value it had before out.ckpt.h5.prev appeared. Not as soon as .prev appears: the line
+        is rewritten a moment after each checkpoint, and a kill in between leaves it one checkpoint
+        short (a real window of milliseconds every checkpoint_seconds)."""
         try:
-            if not (rdir / "out.ckpt.h5.prev").exists():
-                return False
+            prev = (rdir / "out.ckpt.h5.prev").exists()
             step = json.loads(side.read_text())["end_step"]
         except (FileNotFoundError, ValueError, KeyError):
             return False
-        if step not in seen:
-            seen.append(step)
-        return len(seen) >= 2
+        if not prev:
+            before_prev[:] = [step]
+            return False
+        return bool(before_prev) and step != before_prev[0]
     try:
         _signal_when(proc, after_a_checkpoint, signal.SIGKILL, "the run wrote its open segment after a checkpoint",
                      poll=0.02)
@@ -482,33 +484,58 @@ def test_an_attempt_killed_outright_keeps_its_timing_segment(tmp_path):
 
 def test_run_progress_reads_the_attempt_in_progress_else_the_last_line(tmp_path):
     """``sweep status``'s progress line: the step of the attempt in progress (timing.open.json, its last
-    checkpoint) with its rate and the time left at that rate, else the end of the last attempt; no
-    line for a run never started or with unreadable timing."""
+    checkpoint) with its rate and when it should end at that rate, else the end of the last attempt;
+    a run whose checkpoints stopped coming is flagged; no line (and no exception) for a run never
+    started or with damaged timing."""
+    import datetime
     from mpfield.sweep.spec import run_progress
     d = tmp_path / "small"
     rows = _plan_small(d)
     rdir = d / "runs" / rows[0].id
-    n_total = Config.from_toml(rdir / "config.toml").time.n_total
+    cfg = Config.from_toml(rdir / "config.toml")
+    n_total, every = cfg.time.n_total, cfg.output.checkpoint_seconds
     assert run_progress(rdir) is None                               # never started
-    seg = {"started": "2026-12-21T05:00:00+00:00", "ended": "2026-12-21T05:30:09+00:00", "start_step": 0,
-           "end_step": n_total // 4, "wall_seconds": 2.5}
-    (rdir / "timing.jsonl").write_text(json.dumps(seg) + "\n")
-    p = run_progress(rdir)
-    assert (p.step, p.n_total, p.at) == (n_total // 4, n_total, seg["ended"])
-    assert p.rate == pytest.approx((n_total // 4) / 2.5)
+
     def n(k):
         return f"{k:,}".replace(",", " ")                             # 1 050 000
-    assert p.text(False) == f"step {n(n_total // 4)} of {n(n_total)} ({100 * (n_total // 4) / n_total:.0f} %) at 05:30 UTC"
-    now = {**seg, "ended": "2026-12-21T06:01:00+00:00", "start_step": n_total // 4, "end_step": n_total // 2,
+    utc = datetime.timezone.utc
+    seg = {"started": "2026-12-21T05:00:00+00:00", "ended": "2026-12-21T05:30:09+00:00", "start_step": 0,
+           "end_step": n_total // 4, "wall_seconds": 2.5}
+    (rdir / "timing.jsonl").write_text(json.dumps(seg) + "\n" + '{"started": "2026-12-21T05:3')  # torn last line
+    p = run_progress(rdir)
+    assert (p.step, p.n_total, p.checkpoint_seconds) == (n_total // 4, n_total, every)
+    assert p.at == datetime.datetime(2026, 12, 21, 5, 30, 9, tzinfo=utc)
+    assert p.rate == pytest.approx((n_total // 4) / 2.5)
+    pct = int(100 * (n_total // 4) / n_total)
+    same_day = datetime.datetime(2026, 12, 21, 9, 0, tzinfo=utc)
+    assert p.text(False, now=same_day) == f"step {n(n_total // 4)} of {n(n_total)} ({pct} %) at 05:30 UTC"
+    assert p.text(False, now=same_day + datetime.timedelta(days=2)).endswith("at 2026-12-21 05:30 UTC")
+    # the attempt in progress: its open line wins; an offset other than UTC is converted
+    now = {**seg, "ended": "2026-12-21T07:01:00+01:00", "start_step": n_total // 4, "end_step": n_total // 2,
            "wall_seconds": 60.0, "killed": True}
     (rdir / "timing.open.json").write_text(json.dumps(now) + "\n")
     p = run_progress(rdir)
-    assert (p.step, p.at) == (n_total // 2, now["ended"]) and p.rate == pytest.approx((n_total // 2 - n_total // 4) / 60.0)
-    left = (n_total - n_total // 2) / p.rate / 60
-    assert p.text(True) == (f"step {n(n_total // 2)} of {n(n_total)} ({100 * (n_total // 2) / n_total:.0f} %) at its last checkpoint, 06:01 UTC; "
-                            f"{p.rate:.0f} steps/s, about {round(left)} min left")
-    (rdir / "timing.open.json").write_text("{not json")
+    at = datetime.datetime(2026, 12, 21, 6, 1, tzinfo=utc)
+    assert (p.step, p.at) == (n_total // 2, at) and p.rate == pytest.approx((n_total // 2 - n_total // 4) / 60.0)
+    end = at + datetime.timedelta(seconds=(n_total - n_total // 2) / p.rate)
+    soon = at + datetime.timedelta(seconds=every)
+    assert p.text(True, now=soon) == (f"step {n(n_total // 2)} of {n(n_total)} ({int(100 * (n_total // 2) / n_total)} %)"
+                                      f" at its last checkpoint, 06:01 UTC; {p.rate:.3g} steps/s, done about "
+                                      f"{end.strftime('%H:%M')} UTC")
+    late = at + datetime.timedelta(seconds=2 * every + 61 + 3600)
+    assert p.text(True, now=late).endswith("; no checkpoint since, 61 min ago: is the run still alive?")
+    # damaged: not JSON, a null step, a directory; an older attempt's line is not shown instead
+    for bad in ("{not json", json.dumps({**now, "end_step": None})):
+        (rdir / "timing.open.json").write_text(bad)
+        assert run_progress(rdir) is None
+    (rdir / "timing.open.json").unlink()
+    (rdir / "timing.open.json").mkdir()
     assert run_progress(rdir) is None
+    (rdir / "timing.open.json").rmdir()
+    (rdir / "timing.jsonl").write_text(json.dumps({**seg, "wall_seconds": "x"}) + "\n")
+    assert run_progress(rdir) is None
+    (rdir / "timing.jsonl").write_text(json.dumps({**seg, "end_step": n_total - 1}) + "\n")
+    assert "(99 %)" in run_progress(rdir).text(False)               # not rounded up to 100 %
 
 
 def test_recover_killed_segment_appends_the_open_line_and_drops_garbage(tmp_path, caplog):

@@ -137,7 +137,7 @@ def run_one_cmd(directory, index, threads, retry_failed):
 @cli_errors
 def status_cmd(directory):
     """Count the runs of DIR by status (from their files) and rewrite the manifest; then one line per
-    started, unfinished run: the step it has reached and, while it runs, its steps/s and the time left."""
+    started, unfinished run: the step it has reached and, while it runs, its steps/s and when it should end."""
     rep = status(directory)
     click.echo(rep.summary())
     for rid, st in rep.statuses.items():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import itertools
 import json
@@ -18,8 +19,8 @@ import numpy as np
 from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
 from ..io.sweep_layout import (CONFIG, ERROR, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
-                               SIG_DIGITS, SPEC_COPY, Row, atomic_write, canonical, csv_text, format_value,
-                               TIMING, TIMING_OPEN, manifest_header, read_manifest, round_sig, run_dir)
+                               SIG_DIGITS, SPEC_COPY, TIMING, TIMING_OPEN, Row, atomic_write, canonical, csv_text,
+                               format_value, manifest_header, read_manifest, round_sig, run_dir)
 
 logger = logging.getLogger(__name__)
 
@@ -219,60 +220,96 @@ def run_status(rdir) -> str:
 @dataclass(frozen=True)
 class RunProgress:
     """How far a started run has got, from its timing files alone: ``step`` of ``n_total`` as of ``at``
-    (UTC, ISO 8601). While an attempt runs (or after one was killed outright) that is its last
-    checkpoint, what a kill keeps, and ``rate`` is the attempt's steps/s up to there (None before its
-    first checkpoint); after a stop, the end of the last attempt."""
+    (UTC; None if the line has no readable time). While an attempt runs (or after one was killed
+    outright) that is its last checkpoint, what a kill keeps, and ``rate`` is the attempt's steps/s up to
+    there (None before its first checkpoint); after a stop, the end of the last attempt.
+    ``checkpoint_seconds`` is the run's own, to tell a run whose checkpoints stopped coming."""
     step: int
     n_total: int
-    at: str
+    at: datetime.datetime | None
     rate: float | None
+    checkpoint_seconds: float
 
-    def text(self, running: bool) -> str:
-        """One line: with ``running``, the rate and the time left at that rate."""
-        frac = 100.0 * self.step / self.n_total if self.n_total else 100.0
-        clock = self.at[11:16] + " UTC" if len(self.at) >= 16 else self.at
-        where = f"step {self.step:,} of {self.n_total:,} ({frac:.0f} %)".replace(",", " ")
+    def text(self, running: bool, now: datetime.datetime | None = None) -> str:
+        """One line. With ``running``: the rate and when the run should end at that rate, or, when no
+        checkpoint came for more than two intervals (and a minute), how long ago the last one was."""
+        now = now or datetime.datetime.now(datetime.timezone.utc)
+        pct = 100 if self.step >= self.n_total else int(100 * self.step / self.n_total)
+        where = f"step {_spaced(self.step)} of {_spaced(self.n_total)} ({pct} %)"
+        clock = _clock(self.at, now)
         if not running:
-            return f"{where} at {clock}"
-        out = f"{where} at its last checkpoint, {clock}"
-        if self.rate:
-            left = (self.n_total - self.step) / self.rate
-            out += f"; {self.rate:.0f} steps/s, about {_duration(left)} left"
+            return f"{where}" + (f" at {clock}" if clock else "")
+        out = f"{where} at its last checkpoint" + (f", {clock}" if clock else "")
+        late = None if self.at is None else (now - self.at).total_seconds()
+        if late is not None and late > 2 * self.checkpoint_seconds + 60:
+            return out + f"; no checkpoint since, {_duration(late)} ago: is the run still alive?"
+        if self.rate and self.rate > 1e-6 and self.at is not None and self.step < self.n_total:
+            end = self.at + datetime.timedelta(seconds=(self.n_total - self.step) / self.rate)
+            out += f"; {self.rate:.3g} steps/s, done about {_clock(end, now)}"
         return out
 
 
+def _spaced(n: int) -> str:
+    return f"{n:,}".replace(",", " ")          # 1 050 000
+
+
+def _clock(t: datetime.datetime | None, now: datetime.datetime) -> str:
+    if t is None:
+        return ""
+    return t.strftime("%H:%M UTC" if t.date() == now.date() else "%Y-%m-%d %H:%M UTC")
+
+
 def _duration(seconds: float) -> str:
-    m = int(round(seconds / 60))
-    return f"{m} min" if m < 90 else f"{m / 60:.1f} h"
+    m = seconds / 60
+    return f"{m:.0f} min" if m < 90 else f"{m / 60:.1f} h" if m < 2880 else f"{m / 1440:.1f} days"
+
+
+def _utc(text) -> datetime.datetime | None:
+    """An ISO 8601 time as UTC (one without an offset taken as UTC); None if it is not one."""
+    try:
+        t = datetime.datetime.fromisoformat(str(text))
+    except ValueError:
+        return None
+    return t.replace(tzinfo=datetime.timezone.utc) if t.tzinfo is None else t.astimezone(datetime.timezone.utc)
+
+
+def _timing_line(text: str) -> dict | None:
+    """The last line of a timing file that is a segment (a JSON object with an integer end step)."""
+    for raw in reversed(text.splitlines()):
+        try:
+            line = json.loads(raw)
+            if isinstance(line, dict) and int(line["end_step"]) >= 0:
+                return line
+        except (ValueError, TypeError, KeyError):
+            continue
+    return None
 
 
 def run_progress(rdir) -> RunProgress | None:
     """The :class:`RunProgress` of one run (``timing.open.json`` while an attempt runs, else the last
-    line of ``timing.jsonl``); None when it never started, its timing is unreadable, or its config is."""
+    readable line of ``timing.jsonl``); None when it never started, or its timing or config cannot be
+    read. Never raises on damaged files: ``sweep status`` must work on any sweep."""
     rdir = Path(rdir)
     line = None
-    try:
-        line = json.loads((rdir / TIMING_OPEN).read_text())
-    except FileNotFoundError:
+    for name in (TIMING_OPEN, TIMING):  # a damaged open line is not replaced by an older attempt's
         try:
-            lines = (rdir / TIMING).read_text().splitlines()
-            line = json.loads(lines[-1]) if lines else None
+            line = _timing_line((rdir / name).read_text())
         except FileNotFoundError:
-            pass
-        except ValueError:
+            continue
+        except (OSError, UnicodeDecodeError):
             return None
-    except ValueError:
-        return None
-    if not isinstance(line, dict) or "end_step" not in line:
+        break
+    if line is None:
         return None
     try:
-        n_total = Config.from_toml(rdir / CONFIG).time.n_total
-    except (ConfigError, OSError):
+        cfg = Config.from_toml(rdir / CONFIG)
+        step, start = int(line["end_step"]), int(line.get("start_step") or 0)
+        wall = float(line.get("wall_seconds") or 0.0)
+    except (ConfigError, OSError, TypeError, ValueError):
         return None
-    done = int(line["end_step"]) - int(line.get("start_step", 0))
-    wall = float(line.get("wall_seconds", 0.0))
-    return RunProgress(int(line["end_step"]), int(n_total), str(line.get("ended", "")),
-                       done / wall if done > 0 and wall > 0 else None)
+    rate = (step - start) / wall if step > start and wall > 0 else None
+    return RunProgress(step, int(cfg.time.n_total), _utc(line.get("ended")), rate,
+                       float(cfg.output.checkpoint_seconds))
 
 
 def failure_reason(rdir) -> str:

@@ -410,3 +410,27 @@ def test_status_shows_how_far_a_running_point_is():
     assert text[0] == "core tier: 1 of 3 runs recorded (1 done, 1 missing, 1 running)"
     assert text[1].endswith("seed 0: running  (a)") and text[2] == "      " + line
     assert text[3].endswith("seed 1: missing  (b)") and len(text) == 4
+
+
+def test_status_reads_the_progress_of_running_points_only(tmp_path, monkeypatch):
+    """runs.status gives a running point the progress line of its timing files, and no line to a
+    pending point or a recorded one."""
+    import mpfield.sweep.spec as spec
+    from mpfield import sweep
+    from mpfield.io.sweep_layout import read_manifest, run_dir
+    c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0, 100.0], [0])])
+    d = c.sweep_dir(c.parts[0])
+    sweep.plan(c.parts[0].spec, d)
+    rows = read_manifest(d)[1]
+    line = {"started": "2026-12-21T05:00:00+00:00", "ended": "2026-12-21T05:10:00+00:00", "start_step": 0,
+            "end_step": 100, "wall_seconds": 10.0, "killed": True}
+    for r in rows:
+        (run_dir(d, r.id) / "timing.open.json").write_text(json.dumps(line))
+    c.records.mkdir()
+    (c.records / f"{rows[1].id}.json").write_text("{}")             # recorded: no progress looked up
+    monkeypatch.setattr(spec, "run_status", lambda rdir: "running")
+    by_id = {s.id: s for s in runs.status(c)}
+    assert by_id[rows[0].id].progress.startswith("step 100 of 350 (28 %) at its last checkpoint")
+    assert by_id[rows[1].id].progress == "" and by_id[rows[1].id].state == "done"
+    monkeypatch.setattr(spec, "run_status", lambda rdir: "pending")
+    assert all(s.progress == "" for s in runs.status(c))
