@@ -317,6 +317,19 @@ def test_the_boundary_figure_is_stale_when_a_threshold_changes(tmp_path, monkeyp
     assert "boundary_sigma.png" in {Path(b).name for b in report.stale(c)}
 
 
+def test_every_figure_is_stale_when_the_drawing_changes(tmp_path, monkeypatch):
+    """A change of the drawing code raises FIGURE_STYLE; the PNGs drawn before are then stale."""
+    c = _campaign(tmp_path, [("sig", "core", [0.5, 1.1], [1000.0], [0])])
+    for sigma, dN, psi6 in ((0.5, 1.0, 0.9), (1.1, 180.0, 0.1)):
+        r = _record(sigma, 1000.0, 0, 1e-4, dN, psi6)
+        rec.write(c.records / f"{r['id']}.json", r)
+    report.write(c)
+    pngs = {p.name for p in c.out.glob("*.png")}
+    assert report.stale(c) == [] and pngs
+    monkeypatch.setattr(report, "FIGURE_STYLE", report.FIGURE_STYLE + 1)
+    assert {Path(b).name for b in report.stale(c)} == pngs
+
+
 # ---- records end to end --------------------------------------------------------------------------
 def test_covered_steps_counts_each_step_once():
     seg = lambda a, b: {"start_step": a, "end_step": b}        # noqa: E731

@@ -347,24 +347,32 @@ def _no_nan(x):
     return x
 
 
+FIGURE_STYLE = 2          # raise when the drawing changes, so that report --check finds the old PNGs stale
+
+
 def data_sha(data) -> str:
-    return hashlib.sha256(json.dumps(_no_nan(data), sort_keys=True).encode()).hexdigest()
+    """The hash a PNG carries: of its numbers and of :data:`FIGURE_STYLE`."""
+    return hashlib.sha256(json.dumps([FIGURE_STYLE, _no_nan(data)], sort_keys=True).encode()).hexdigest()
 
 
 def _short(v, metric: str) -> str:
-    """A heat-map cell's label: 7.1e-6, 181, 0.80, 0.33."""
+    """A heat-map cell's label: 7.1e-6 (D_diff), 0.80 (|ψ6|), 1234, 181, 25.4, 0.333 (counts, seed means of counts)."""
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "—"
-    if metric == "D_diff":
+    if metric == "D_diff" and v != 0:
         m, e = f"{v:.1e}".split("e")
         return f"{m}e{int(e)}"
-    return {"dN_final": f"{v:.0f}", "psi6_final": f"{v:.2f}"}.get(metric, f"{v:.2g}")
+    if metric == "psi6_final":
+        return f"{v + 0.0:.2f}".replace("-0.00", "0.00")
+    return f"{v:.0f}" if abs(v) >= 100 else f"{v:.3g}"
 
 
 def _draw_heatmaps(fig, data, LogNorm) -> None:
     """Fig. 3 style: one panel per metric on the grid of the measured τ (columns) and σ (rows), each
-    measured point a coloured cell labelled with its seed mean, the points not run left blank."""
+    measured point a coloured cell labelled with its seed mean; a measured point without a value (None,
+    NaN, D_diff <= 0 on the log scale) hatched and labelled; the points not run left plain grey."""
     import numpy as np
+    from matplotlib.patches import Rectangle
     taus = sorted({p["tau"] for p in data})
     sigmas = sorted({p["sigma"] for p in data})
     panels = (("D_diff", "D_diff", "viridis"), ("dN_final", "final ⟨ΔN_i⟩", "viridis"),
@@ -386,16 +394,20 @@ def _draw_heatmaps(fig, data, LogNorm) -> None:
         for p in data:
             i, j = sigmas.index(p["sigma"]), taus.index(p["tau"])
             v = grid[i, j]
-            light = np.isfinite(v) and sum(im.cmap(im.norm(v))[:3]) > 1.6
-            ax.text(j, i, _short(p[m], m), ha="center", va="center", fontsize=8, color="k" if light else "w")
+            if not np.isfinite(v):              # measured, no value to colour
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//", ec="0.55", lw=0))
+            dark = np.isfinite(v) and sum(im.cmap(im.norm(v))[:3]) <= 1.6
+            ax.text(j, i, _short(p[m], m), ha="center", va="center", fontsize=8, color="w" if dark else "k")
         ax.set_xticks(range(len(taus)), [f"{t:g}" for t in taus])
         ax.set_yticks(range(len(sigmas)), [f"{g:g}" for g in sigmas])
         ax.set_xlabel("τ")
         ax.set_ylabel("σ")
         ax.set_title(label)
         ax.set_facecolor("0.93")          # the points not run
-        fig.colorbar(im, ax=ax)
-    fig.suptitle("campaign, 10 × 10 cells, T = 1.8e5: seed means of the measured points (grey: not run)")
+        if finite.size:
+            fig.colorbar(im, ax=ax)
+    fig.suptitle("campaign, 10 × 10 cells, T = 1.8e5: seed means of the measured points "
+                 "(grey: not run; hatched: run, no value)")
 
 
 def draw(name: str, data, path: Path) -> None:
