@@ -62,13 +62,27 @@ def test_sigma_growth_is_partial_with_a_missing_point_and_shows_seeds():
     assert v.verdict == "differs"
 
 
-def test_peak_rule_needs_seeds_and_a_sure_bootstrap():
-    nan = float("nan")
-    assert rv.peak_verdict(True, 0.9, 2, True) == "agrees"
-    assert rv.peak_verdict(True, nan, 1, False) == "partial"        # one seed: no bootstrap
-    assert rv.peak_verdict(True, 0.6, 2, True) == "undecided"
-    assert rv.peak_verdict(False, 0.1, 2, True) == "differs"
-    assert rv.peak_verdict(False, 0.1, 2, False) == "partial"
+def test_tau_rule_is_the_campaigns_on_seed_means_and_errors():
+    """The reduced scan's non-monotonicity is decided by the campaign's two-standard-error rule, not by
+    the seed bootstrap (which two seeds make meaningless); the numbers of the long scan at sigma = 1.1
+    (seeds like its own: a fall of about 1.2 combined errors from tau = 1e3 to 1e4) are undecided."""
+    taus = [100.0, 1000.0, 10000.0]
+    rows = [{"adhesion.sigma": "1.1", "adhesion.tau": str(t), "seed": str(k), "D_diff": str(d)}
+            for t, ds in zip(taus, ([1.33e-5, 1.66e-5], [1.98e-3, 3.72e-3], [2.02e-3, 1.34e-3]))
+            for k, d in enumerate(ds)]
+    stats = rv.seed_stats_along_tau(rows, 1.1, taus)
+    assert [s.n for s in stats] == [2, 2, 2] and abs(stats[1].mean - 2.85e-3) < 1e-12
+    verdict, why = rv.tau_verdict(taus, stats, True)
+    assert verdict == "undecided" and "best interior τ = 1000: 1.3" in why
+    assert rv.tau_verdict(taus, stats, False)[0] == "partial"
+    tight = [{**r, "D_diff": str({100.0: 1e-5, 1000.0: 3e-3, 10000.0: 1e-3}[float(r["adhesion.tau"])]
+                                 * (1 + 0.01 * int(r["seed"])))} for r in rows]
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(tight, 1.1, taus), True)[0] == "agrees"
+    rising = [{**r, "D_diff": str({100.0: 1e-5, 1000.0: 1e-4, 10000.0: 1e-3}[float(r["adhesion.tau"])]
+                                  * (1 + 0.01 * int(r["seed"])))} for r in rows]
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(rising, 1.1, taus), True)[0] == "differs"
+    one_seed = [r for r in rows if r["seed"] == "0"]
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(one_seed, 1.1, taus), True)[0] == "undecided"
 
 
 def test_stability_and_four_r_rules():

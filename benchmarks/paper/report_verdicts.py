@@ -13,10 +13,15 @@ and T = 2 tau runs had finished but before the long runs that landed in 2263927 
 - fluid (Fig. 2): |beta - 1| <= 0.15 and <dN_i>(t) ~ t^a over the second half with 0.8 <= a <= 1.2.
 - D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau; a
   planned point with no complete run makes it "partial"; the seeds behind each mean are shown.
-- non-monotonic in tau (`mpfield sweep analyse --peak`): "agrees" needs an interior maximum, every
-  tau with >= 2 complete seeds and the seed bootstrap's fraction of interior maxima >= 0.8; "differs"
-  needs no interior maximum on the complete grid with that fraction <= 0.2; else "partial" (runs
-  missing) or "undecided".
+- non-monotonic in tau: the rule of the paper-scale campaign (benchmarks/paper/campaign/stats.py,
+  `tau_shape`) on the seed means and standard errors of D_diff: "agrees" if an interior tau's mean exceeds
+  both ends' by more than twice the combined standard error, "differs" if one end exceeds every interior
+  tau's by that much, else "undecided"; "partial" while a planned run is missing. Amended on 2026-12-21
+  (issue 23's audit), after the runs: the rule of 2026-12-13 asked for >= 80 % of the seed-bootstrap
+  resamples (`mpfield sweep analyse --peak`) to have an interior maximum, but with two seeds per tau the
+  bootstrap takes only a few values (at sigma = 1.1: 15 of 16 seed combinations, because only seed 1
+  drawn twice at both tau = 1e3 and 1e4 gives no interior maximum), so its 94 % measured nothing. The
+  bootstrap and tau* are still reported beside the verdict.
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
   those rows are marked "biased, not evidence"). The dip at sigma = 1.3 (T = 10 tau, per estimator):
@@ -132,14 +137,24 @@ def seed_means(rows):
     return {k: (float(np.mean(list(v.values()))), len(v)) for k, v in per.items()}
 
 
-def peak_verdict(interior, p_interior, min_seeds, complete_grid):
-    """The non-monotonicity rule of the module docstring (p_interior NaN: one seed, no bootstrap)."""
-    sure = not math.isnan(p_interior) and min_seeds >= 2
-    if interior and sure and p_interior >= 0.8:
-        return "agrees"
-    if not interior and complete_grid and sure and p_interior <= 0.2:
-        return "differs"
-    return "partial" if not complete_grid or min_seeds < 2 else "undecided"
+def seed_stats_along_tau(rows, sigma, taus):
+    """The campaign's Stat (mean, standard error, seeds) of D_diff at each tau of ``taus``, at ``sigma``."""
+    from benchmarks.paper.campaign.stats import stat
+    per = {}
+    for r in rows:
+        if float(r["adhesion.sigma"]) == sigma:
+            per.setdefault(float(r["adhesion.tau"]), {})[int(r["seed"])] = float(r["D_diff"])
+    return [stat(per.get(t, {}).values()) for t in taus]
+
+
+def tau_verdict(taus, stats, complete_grid):
+    """The non-monotonicity rule of the module docstring: (verdict, the rule's reason)."""
+    from benchmarks.paper.campaign.stats import tau_shape
+    n = sum(s.n for s in stats)
+    d = tau_shape(taus, stats, n, n)
+    if not complete_grid:
+        return "partial", d.reading
+    return d.verdict, d.reading
 
 
 # ---- the statements ------------------------------------------------------------------------------
@@ -215,13 +230,16 @@ def fig3():
         complete_grid = all(n == plan_long[(t, sigma)] for t, n in zip(taus, seeds))
         interior, frac = _true(p["interior"]), float(p["p_interior"])
         band = "" if math.isnan(float(p["lo"])) else (f", seed bootstrap 16–84 %: {float(p['lo']):.2g} … "
-                                                       f"{float(p['hi']):.2g}, interior in {frac:.0%} of resamples")
-        ours = (f"σ = {sigma:g}: grid maximum at τ = {float(p['x_max']):g}"
+                                                       f"{float(p['hi']):.2g}, interior in {frac:.0%} of resamples "
+                                                       f"(not evidence with two seeds)")
+        stats = seed_stats_along_tau(long or [], sigma, taus)
+        verdict, reason = tau_verdict(taus, stats, complete_grid)
+        ours = (f"σ = {sigma:g}: D_diff " + ", ".join(f"{s.text()} at τ = {t:g}" for t, s in zip(taus, stats))
+                + f"; {reason}; grid maximum at τ = {float(p['x_max']):g}"
                 + (f", τ* = {float(p['estimate']):.2g} in ({float(p['bracket_lo']):g}, {float(p['bracket_hi']):g}){band}"
-                   if interior else " (an end of the grid)")
-                + "; seeds per τ: " + ", ".join(f"{t:g}: {n}/{plan_long[(t, sigma)]}" for t, n in zip(taus, seeds)))
-        out.append(Verdict("3", "D_diff non-monotonic in τ (long scan, T = 1e5)", ours,
-                           peak_verdict(interior, frac, min(seeds), complete_grid), "scan_long_6x6_peak.csv"))
+                   if interior else " (an end of the grid)"))
+        out.append(Verdict("3", "D_diff non-monotonic in τ (long scan, T = 1e5)", ours, verdict,
+                           "scan_long_6x6_summary.csv, scan_long_6x6_peak.csv"))
     return out
 
 
