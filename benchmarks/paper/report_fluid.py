@@ -27,7 +27,7 @@ RULE = ("the verdict is computed by the rule of `benchmarks/paper/report_verdict
         "exponent of ⟨ΔN_i⟩(t) over the second half of the run is within 0.8 … 1.2")
 state = "complete" if done else f"still running when this block was written: analysed to t = {T:.0f} of 180000 (the file is read while it is written; `mpfield run configs/paper_fluid.toml -o runs/paper_fluid.h5 --resume` continues it)"
 block = f"""<!-- fluid-full -->
-*Fluid*: `mpfield run configs/paper_fluid.toml` (box 60; 1.05e6 steps at 69–76 steps/s on one thread and 107–130 on two, about 4 h of one core, resumed from its checkpoints between commits 68f0f2a and c973c4d, 2026-12-13):
+*Fluid*: `mpfield run configs/paper_fluid.toml` (box 60; 1.05e6 steps at 69–72 steps/s on one thread and 107 on two, about 4.1 h of one core, resumed from its checkpoints between commits 68f0f2a and c973c4d, 2026-12-13):
 {state}. `mpfield analyse runs/paper_fluid.h5 --json docs/figures/paper_fluid.analysis.json --csv docs/figures/paper_fluid.series.csv` and `mpfield plot runs/paper_fluid.h5 -o docs/figures/fig2_fluid.png` (JSON: [`figures/paper_fluid.analysis.json`](figures/paper_fluid.analysis.json), time series: [`figures/paper_fluid.series.csv`](figures/paper_fluid.series.csv)):
 
 | | T analysed | D_diff | β (least-squares s.e.; bootstrap) | final ⟨ΔN_i⟩ | final \\|ψ6\\| | √MSD(T) |

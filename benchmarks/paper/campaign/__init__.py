@@ -1,5 +1,5 @@
 """The paper-scale campaign of issue 23: the tau-sigma points of Fig. 3 / S1 / S2 on the paper's own
-10 x 10 tissue and T = 1.8e5, three seeds per point, run through ``mpfield sweep``, each finished run
+10 x 10 tissue and T = 1.8e5, three seeds per point (one at sigma = 0.9, 1.3, tau = 1e4), run through ``mpfield sweep``, each finished run
 leaving a small committed record, and every table, figure and verdict rebuilt from those records.
 
     python -m benchmarks.paper.campaign status              # what is missing / running / done

@@ -264,7 +264,7 @@ def blocks(res: dict, figs: list[str]) -> dict:
     """The marked blocks of docs/reproduction.md."""
     vs = res["verdicts"]
     link = "[`campaign/report.md`](campaign/report.md)"
-    status = (f"**At the paper's scale** (the campaign of issue 23: 10 × 10 cells, T = 1.8e5, three seeds per point, "
+    status = (f"**At the paper's scale** (the campaign of issue 23: 10 × 10 cells, T = 1.8e5, three seeds per point (one at σ = 0.9, 1.3, τ = 1e4), "
               f"frames 1000 apart; {link}): {_progress_line(res)}. Items 3, 4 and 7 stand at paper scale once their "
               f"verdicts below are decided; until then they rest on the reduced 6 × 6 cross-checks.")
     fig3 = [f"### At the paper's scale: the campaign (10 × 10, T = 1.8e5, three seeds)", "",
