@@ -306,26 +306,28 @@ def test_report_marks_partial_timing_and_provisional_s2(tmp_path):
     assert "≥ 0.72 (partial: 219 950 of 1 050 000 steps)" in md
 
 
-def test_the_boundary_figure_is_stale_when_a_threshold_changes(tmp_path, monkeypatch):
+def _reported_solid_and_fluid(tmp_path) -> Campaign:
+    """A campaign with a solid (sigma = 0.5) and a fluid (1.1) record at tau = 1e3, reported, not stale."""
     c = _campaign(tmp_path, [("sig", "core", [0.5, 1.1], [1000.0], [0])])
     for sigma, dN, psi6 in ((0.5, 1.0, 0.9), (1.1, 180.0, 0.1)):
         r = _record(sigma, 1000.0, 0, 1e-4, dN, psi6)
         rec.write(c.records / f"{r['id']}.json", r)
     report.write(c)
     assert report.stale(c) == []
+    return c
+
+
+def test_the_boundary_figure_is_stale_when_a_threshold_changes(tmp_path, monkeypatch):
+    c = _reported_solid_and_fluid(tmp_path)
     monkeypatch.setattr(st, "RATE", 5e-3)
     assert "boundary_sigma.png" in {Path(b).name for b in report.stale(c)}
 
 
 def test_every_figure_is_stale_when_the_drawing_changes(tmp_path, monkeypatch):
     """A change of the drawing code raises FIGURE_STYLE; the PNGs drawn before are then stale."""
-    c = _campaign(tmp_path, [("sig", "core", [0.5, 1.1], [1000.0], [0])])
-    for sigma, dN, psi6 in ((0.5, 1.0, 0.9), (1.1, 180.0, 0.1)):
-        r = _record(sigma, 1000.0, 0, 1e-4, dN, psi6)
-        rec.write(c.records / f"{r['id']}.json", r)
-    report.write(c)
+    c = _reported_solid_and_fluid(tmp_path)
     pngs = {p.name for p in c.out.glob("*.png")}
-    assert report.stale(c) == [] and pngs
+    assert pngs
     monkeypatch.setattr(report, "FIGURE_STYLE", report.FIGURE_STYLE + 1)
     assert {Path(b).name for b in report.stale(c)} == pngs
 
