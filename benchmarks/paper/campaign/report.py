@@ -54,12 +54,13 @@ def _key(sigma, tau, seed) -> tuple[float, float, int]:
     return (float(sigma), float(tau), int(seed))
 
 
-def planned_records(c: Campaign, recs: list[dict]) -> tuple[dict, list[str]]:
+def planned_records(c: Campaign, recs: list[dict], planned=None) -> tuple[dict, list[str]]:
     """({(sigma, tau, seed): record} of the planned runs, one record each, and the ids of the records left
     out: no spec plans their run, or another record of the same run is used — the one whose id is the
-    planned run's id, else the first by id)."""
+    planned run's id, else the first by id). ``planned``: the (part, point) list of :func:`points`, if
+    the caller has it (the specs are then not read again)."""
     ids = {}
-    for _, p in points(c):
+    for _, p in (points(c) if planned is None else planned):
         v = dict(p.values)
         ids[_key(v["adhesion.sigma"], v["adhesion.tau"], p.seed)] = p.id
     used = {}
@@ -71,10 +72,11 @@ def planned_records(c: Campaign, recs: list[dict]) -> tuple[dict, list[str]]:
     return used, sorted(r["id"] for r in recs if id(r) not in kept)
 
 
-def compute(c: Campaign, recs: list[dict]) -> dict:
-    """Everything the outputs show, as plain numbers and strings (report.json)."""
+def compute(c: Campaign, recs: list[dict], planned=None) -> dict:
+    """Everything the outputs show, as plain numbers and strings (report.json); ``planned`` as in
+    :func:`planned_records`."""
     from benchmarks.paper.report_verdicts import BETA_TOL, S2_PAPER
-    planned = [(part, p) for part, p in points(c)]
+    planned = list(points(c)) if planned is None else planned
     plan_keys = {}
     for part, p in planned:
         v = dict(p.values)
@@ -85,7 +87,7 @@ def compute(c: Campaign, recs: list[dict]) -> dict:
         v = dict(p.values)
         plan_all[key(v["adhesion.sigma"], v["adhesion.tau"], p.seed)] = part.tier
     # the statistics are over the planned runs only, one record each; the other records are listed
-    used, stray = planned_records(c, recs)
+    used, stray = planned_records(c, recs, planned)
     recs = [used[k] for k in sorted(used)]
     rec_keys = {k: r["id"] for k, r in used.items()}
     by = st.seed_stats([_row(r) for r in recs], METRICS)
@@ -479,8 +481,9 @@ def png_text(path: Path) -> dict:
 def outputs(c: Campaign):
     """(text files {path: content}, figure data {path: data}) the records give."""
     recs = load_all(c.records)
-    res = compute(c, recs)
-    used, _ = planned_records(c, recs)
+    planned = points(c)                          # the specs, read once
+    res = compute(c, recs, planned)
+    used, _ = planned_records(c, recs, planned)
     figdata = figure_data(res, [used[k] for k in sorted(used)])
     figs = [f for f in FIGURES if f in figdata]
     texts = {c.out / "report.md": render_md(res, figs),
