@@ -8,7 +8,8 @@ still queued) is "not run", never guessed. `--check` writes nothing and exits 1 
 file differs from what the inputs give (tests/test_report_verdicts.py runs this).
 
 The rules (one place; tolerances fixed on 2026-12-13 in commits 6b0c7ad and c8fe363, after the Fig. 2
-and T = 2 tau runs had finished but before the long runs that landed in 2263927 ... 6e7bc1b had):
+and T = 2 tau runs had finished and seed 0's long sigma = 1.1 runs had been seen (c973c4d), but before the
+other long runs that landed in 2263927 ... 6e7bc1b; the tau rule amended on 2026-12-21, below):
 - solid (Fig. 2): no neighbour change, |psi6| >= 0.9, bounded MSD (beta < 0.3), sqrt(MSD(T)) < R.
 - fluid (Fig. 2): |beta - 1| <= 0.15 and <dN_i>(t) ~ t^a over the second half with 0.8 <= a <= 1.2.
 - D_diff grows with sigma: the seed mean of D_diff strictly increases with sigma at every tau; a
@@ -16,12 +17,14 @@ and T = 2 tau runs had finished but before the long runs that landed in 2263927 
 - non-monotonic in tau: the rule of the paper-scale campaign (benchmarks/paper/campaign/stats.py,
   `tau_shape`) on the seed means and standard errors of D_diff: "agrees" if an interior tau's mean exceeds
   both ends' by more than twice the combined standard error, "differs" if one end exceeds every interior
-  tau's by that much, else "undecided"; "partial" while a planned run is missing. Amended on 2026-12-21
-  (issue 23's audit), after the runs: the rule of 2026-12-13 asked for >= 80 % of the seed-bootstrap
-  resamples (`mpfield sweep analyse --peak`) to have an interior maximum, but with two seeds per tau the
-  bootstrap takes only a few values (at sigma = 1.1: 15 of 16 seed combinations, because only seed 1
-  drawn twice at both tau = 1e3 and 1e4 gives no interior maximum), so its 94 % measured nothing. The
-  bootstrap and tau* are still reported beside the verdict.
+  tau's by that much, else "undecided"; "partial" while a planned run is missing. Amended on 2026-12-21,
+  after all 12 long runs had been analysed, when an audit of the report (issue 23) asked for this rule:
+  the rule of 2026-12-13 asked for >= 80 % of the seed-bootstrap resamples (`mpfield sweep analyse
+  --peak`) to have an interior maximum, but with two seeds per tau the bootstrap takes only a few values
+  (at sigma = 1.1 its exact probability is 15/16: only seed 1 drawn twice at both tau = 1e3 and 1e4 gives
+  no interior maximum), fixed by the two observed values, with none of their sampling uncertainty. The
+  change moved sigma = 1.1 from "agrees" and sigma = 0.5 from "differs" to "undecided". The bootstrap
+  and tau* are still reported beside the verdict.
 - MSD exponents (Fig. S2): |beta - beta_paper| <= 0.15 (the fluid rule's tolerance), per estimator
   (MSD from t = 0; time-averaged MSD) and length (T = 2 tau is biased by persistence, see the report:
   those rows are marked "biased, not evidence"). The dip at sigma = 1.3 (T = 10 tau, per estimator):
@@ -147,11 +150,11 @@ def seed_stats_along_tau(rows, sigma, taus):
     return [stat(per.get(t, {}).values()) for t in taus]
 
 
-def tau_verdict(taus, stats, complete_grid):
+def tau_verdict(taus, stats, complete_grid, n_planned=None):
     """The non-monotonicity rule of the module docstring: (verdict, the rule's reason)."""
     from benchmarks.paper.campaign.stats import tau_shape
     n = sum(s.n for s in stats)
-    d = tau_shape(taus, stats, n, n)
+    d = tau_shape(taus, stats, n, n_planned if n_planned is not None else n)
     if not complete_grid:
         return "partial", d.reading
     return d.verdict, d.reading
@@ -233,7 +236,7 @@ def fig3():
                                                        f"{float(p['hi']):.2g}, interior in {frac:.0%} of resamples "
                                                        f"(not evidence with two seeds)")
         stats = seed_stats_along_tau(long or [], sigma, taus)
-        verdict, reason = tau_verdict(taus, stats, complete_grid)
+        verdict, reason = tau_verdict(taus, stats, complete_grid, sum(plan_long[(t, sigma)] for t in taus))
         ours = (f"σ = {sigma:g}: D_diff " + ", ".join(f"{s.text()} at τ = {t:g}" for t, s in zip(taus, stats))
                 + f"; {reason}; grid maximum at τ = {float(p['x_max']):g}"
                 + (f", τ* = {float(p['estimate']):.2g} in ({float(p['bracket_lo']):g}, {float(p['bracket_hi']):g}){band}"
