@@ -72,17 +72,17 @@ def test_tau_rule_is_the_campaigns_on_seed_means_and_errors():
             for k, d in enumerate(ds)]
     stats = rv.seed_stats_along_tau(rows, 1.1, taus)
     assert [s.n for s in stats] == [2, 2, 2] and abs(stats[1].mean - 2.85e-3) < 1e-12
-    verdict, why = rv.tau_verdict(taus, stats, True)
+    verdict, why = rv.tau_verdict(taus, stats, True, 6)
     assert verdict == "undecided" and "best interior τ = 1000: 1.3" in why
-    assert rv.tau_verdict(taus, stats, False)[0] == "partial"
+    assert rv.tau_verdict(taus, stats, False, 6)[0] == "partial"
     tight = [{**r, "D_diff": str({100.0: 1e-5, 1000.0: 3e-3, 10000.0: 1e-3}[float(r["adhesion.tau"])]
                                  * (1 + 0.01 * int(r["seed"])))} for r in rows]
-    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(tight, 1.1, taus), True)[0] == "agrees"
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(tight, 1.1, taus), True, 6)[0] == "agrees"
     rising = [{**r, "D_diff": str({100.0: 1e-5, 1000.0: 1e-4, 10000.0: 1e-3}[float(r["adhesion.tau"])]
                                   * (1 + 0.01 * int(r["seed"])))} for r in rows]
-    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(rising, 1.1, taus), True)[0] == "differs"
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(rising, 1.1, taus), True, 6)[0] == "differs"
     one_seed = [r for r in rows if r["seed"] == "0"]
-    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(one_seed, 1.1, taus), True)[0] == "undecided"
+    assert rv.tau_verdict(taus, rv.seed_stats_along_tau(one_seed, 1.1, taus), True, 6)[0] == "undecided"
 
 
 def test_stability_and_four_r_rules():

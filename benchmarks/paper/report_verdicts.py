@@ -150,11 +150,11 @@ def seed_stats_along_tau(rows, sigma, taus):
     return [stat(per.get(t, {}).values()) for t in taus]
 
 
-def tau_verdict(taus, stats, complete_grid, n_planned=None):
+def tau_verdict(taus, stats, complete_grid, n_planned):
     """The non-monotonicity rule of the module docstring: (verdict, the rule's reason)."""
     from benchmarks.paper.campaign.stats import tau_shape
     n = sum(s.n for s in stats)
-    d = tau_shape(taus, stats, n, n_planned if n_planned is not None else n)
+    d = tau_shape(taus, stats, n, n_planned)
     if not complete_grid:
         return "partial", d.reading
     return d.verdict, d.reading

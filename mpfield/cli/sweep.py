@@ -10,11 +10,10 @@ import click
 
 from ..config import parse_override
 from ..errors import ConfigError
-from ..io.sweep_layout import (COMPLETE, FAILED, INTERRUPTED, METRICS, PEAK, RUNNING, SUMMARY, SUMMARY_MEAN,
-                                run_dir)
+from ..io.sweep_layout import COMPLETE, FAILED, INTERRUPTED, METRICS, PEAK, SUMMARY, SUMMARY_MEAN, run_dir
 from ..sweep.execute import run, run_one, select, status
 from ..sweep.peak import PEAK_COLUMNS, peaks
-from ..sweep.spec import EXECUTORS, plan, run_progress, run_status
+from ..sweep.spec import EXECUTORS, plan, progress_text, run_status
 from ..sweep.summary import analyse
 from ._common import cli_errors, setup_logging
 
@@ -141,10 +140,9 @@ def status_cmd(directory):
     rep = status(directory)
     click.echo(rep.summary())
     for rid, st in rep.statuses.items():
-        if st in (RUNNING, INTERRUPTED):
-            p = run_progress(run_dir(directory, rid))
-            if p is not None:
-                click.echo(f"  {rid}: {st}, {p.text(st == RUNNING)}")
+        line = progress_text(run_dir(directory, rid), st)
+        if line:
+            click.echo(f"  {rid}: {st}, {line}")
 
 
 @sweep_cli.command("analyse")

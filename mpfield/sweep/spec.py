@@ -249,6 +249,15 @@ class RunProgress:
         return out
 
 
+def progress_text(rdir, status: str) -> str:
+    """The progress line of a run in ``status`` (running or interrupted; '' for any other status, or
+    when its timing cannot be read): :meth:`RunProgress.text` of :func:`run_progress`."""
+    if status not in (RUNNING, INTERRUPTED):
+        return ""
+    p = run_progress(rdir)
+    return p.text(status == RUNNING) if p is not None else ""
+
+
 def _spaced(n: int) -> str:
     return f"{n:,}".replace(",", " ")          # 1 050 000
 

@@ -55,17 +55,15 @@ def _values(point) -> tuple[float, float]:
 
 def status(c: Campaign, tiers=None) -> list[PointState]:
     from mpfield.io.sweep_layout import run_dir
-    from mpfield.io.sweep_layout import INTERRUPTED, RUNNING
-    from mpfield.sweep.spec import run_progress, run_status
+    from mpfield.sweep.spec import progress_text, run_status
     out = []
     for part, p in points(c, tiers):
         sigma, tau = _values(p)
         rdir = run_dir(c.sweep_dir(part), p.id)
         st = run_status(rdir)
         recorded = (c.records / f"{p.id}.json").exists()
-        prog = run_progress(rdir) if st in (RUNNING, INTERRUPTED) and not recorded else None
         out.append(PointState(part.name, part.tier, p.id, sigma, tau, p.seed, st, recorded,
-                              prog.text(st == RUNNING) if prog else ""))
+                              "" if recorded else progress_text(rdir, st)))
     return out
 
 
