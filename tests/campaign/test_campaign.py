@@ -447,5 +447,30 @@ def test_status_reads_the_progress_of_running_points_only(tmp_path, monkeypatch)
     by_id = {s.id: s for s in runs.status(c)}
     assert by_id[rows[0].id].progress.startswith("step 100 of 350 (28 %) at its last checkpoint")
     assert by_id[rows[1].id].progress == "" and by_id[rows[1].id].state == "done"
+    assert by_id[rows[0].id].steps_left == 250 and by_id[rows[1].id].steps_left == 0
     monkeypatch.setattr(spec, "run_status", lambda rdir: "pending")
     assert all(s.progress == "" for s in runs.status(c))
+    (run_dir(d, rows[0].id) / "timing.open.json").unlink()                # never started: the whole run left
+    assert {s.id: s.steps_left for s in runs.status(c)} == {rows[0].id: 350, rows[1].id: 0}
+
+
+def test_remaining_counts_the_steps_left_and_times_them_at_the_records_median_rate(tmp_path):
+    """The campaign's last status line: runs and steps not yet run, and the machine time at the median
+    steps/s of the records whose timing is complete, ``jobs`` runs side by side."""
+    def ps(left, recorded=False):
+        return runs.PointState("p", "core", str(left), 1.1, 1e3, 0, "pending", recorded, "", left)
+    states = [ps(1_050_000), ps(525_000), ps(0, recorded=True)]
+    assert runs.remaining_text(states, []) == "left: 2 runs, 1 575 000 steps (no record with full timing yet: no estimate)"
+    text = runs.remaining_text(states, [(1.1, 100.0), (0.5, 150.0), (1.1, 500.0)], jobs=2)
+    # 1 575 000 steps at 150 steps/s per run, two at a time: 5250 s
+    assert text == ("left: 2 runs, 1 575 000 steps; at 150 steps/s per run (the median of the 3 records with full "
+                    "timing, σ = 0.5, 1.1), 2 side by side: about 1.5 h of this machine")
+    assert runs.remaining_text([ps(0, recorded=True)], [(1.1, 100.0)]) == "nothing left to run"
+    # the rates come only from records with complete timing; a damaged record is passed over
+    c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])
+    c.records.mkdir()
+    for name, sigma, rate, full in (("a", 1.1, 120.0, True), ("b", 0.5, 90.0, False)):
+        (c.records / f"{name}.json").write_text(json.dumps(
+            {"sigma": sigma, "timing": {"steps_per_second": rate, "complete_timing": full}}))
+    (c.records / "c.json").write_text("{not json")
+    assert runs.recorded_rates(c) == [(1.1, 120.0)]

@@ -39,7 +39,9 @@ def main(argv=None, campaign=PAPER) -> int:
     chosen = campaign.tiers if getattr(a, "tier", "all") == "all" else (a.tier,)
     try:
         if a.cmd == "status":
-            print(runs.format_status(runs.status(campaign, chosen)))
+            states = runs.status(campaign, chosen)
+            print(runs.format_status(states))
+            print(runs.remaining_text(states, runs.recorded_rates(campaign)))
         elif a.cmd == "run":
             reps = runs.run(campaign, chosen, jobs=a.jobs, threads=a.threads, record_done=not a.no_record,
                             dry_run=a.dry_run)

@@ -9,6 +9,8 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from . import Campaign, ROOT
 from . import records as rec
 
@@ -26,6 +28,7 @@ class PointState:
     status: str          # the sweep's run status in this checkout (pending when not planned here)
     recorded: bool
     progress: str = ""   # running / interrupted: the step reached (mpfield.sweep.spec.RunProgress)
+    steps_left: int = 0  # steps still to run (0 when recorded or complete; the whole run when not started)
 
     @property
     def state(self) -> str:
@@ -55,16 +58,52 @@ def _values(point) -> tuple[float, float]:
 
 def status(c: Campaign, tiers=None) -> list[PointState]:
     from mpfield.io.sweep_layout import run_dir
-    from mpfield.sweep.spec import progress_text, run_status
+    from mpfield.sweep.spec import progress_text, run_progress, run_status
     out = []
     for part, p in points(c, tiers):
         sigma, tau = _values(p)
         rdir = run_dir(c.sweep_dir(part), p.id)
         st = run_status(rdir)
         recorded = (c.records / f"{p.id}.json").exists()
+        left = 0
+        if not recorded and st != "complete":
+            prog = run_progress(rdir)
+            left = p.config.time.n_total if prog is None else max(0, prog.n_total - prog.step)
         out.append(PointState(part.name, part.tier, p.id, sigma, tau, p.seed, st, recorded,
-                              "" if recorded else progress_text(rdir, st)))
+                              "" if recorded else progress_text(rdir, st), left))
     return out
+
+
+def recorded_rates(c: Campaign) -> list[tuple[float, float]]:
+    """(sigma, steps/s) of every committed record whose timing covers every step of its run."""
+    out = []
+    for path in sorted(c.records.glob("*.json")):
+        try:
+            r = json.loads(path.read_text())
+            t = r["timing"]
+            if t.get("complete_timing") and float(t["steps_per_second"]) > 0:
+                out.append((float(r["sigma"]), float(t["steps_per_second"])))
+        except (OSError, ValueError, KeyError, TypeError):
+            continue                               # a damaged record is report's to complain about
+    return out
+
+
+def remaining_text(states: list[PointState], rates: list[tuple[float, float]], jobs: int = 2) -> str:
+    """One line: the runs and steps still to run and, from the median steps/s of the records with full
+    timing (``rates``, from :func:`recorded_rates`), about how long they take ``jobs`` side by side."""
+    todo = [s for s in states if s.steps_left > 0]
+    if not todo:
+        return "nothing left to run"
+    steps = sum(s.steps_left for s in todo)
+    spaced = f"{steps:,}".replace(",", " ")
+    out = f"left: {len(todo)} run{'s' * (len(todo) != 1)}, {spaced} steps"
+    if not rates:
+        return out + " (no record with full timing yet: no estimate)"
+    r = float(np.median([v for _, v in rates]))
+    sig = ", ".join(f"{g:g}" for g in sorted({g for g, _ in rates}))
+    hours = steps / (r * jobs) / 3600
+    return (out + f"; at {r:.0f} steps/s per run (the median of the {len(rates)} records with full timing, "
+            f"σ = {sig}), {jobs} side by side: about {hours:.1f} h of this machine")
 
 
 def format_status(states: list[PointState]) -> str:
