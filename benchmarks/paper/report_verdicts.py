@@ -132,22 +132,24 @@ def planned(path):
     return {(float(t), float(g)): n for t in sw["adhesion.tau"] for g in sw["adhesion.sigma"]}
 
 
-def seed_means(rows):
-    """{(tau, sigma): (mean D_diff over the seeds, number of seeds)} from summary rows."""
+def _d_diff_by_point(rows):
+    """{(tau, sigma): {seed: D_diff}} from summary rows (a seed listed twice: its last row)."""
     per = {}
     for r in rows:
         per.setdefault((float(r["adhesion.tau"]), float(r["adhesion.sigma"])), {})[int(r["seed"])] = float(r["D_diff"])
-    return {k: (float(np.mean(list(v.values()))), len(v)) for k, v in per.items()}
+    return per
+
+
+def seed_means(rows):
+    """{(tau, sigma): (mean D_diff over the seeds, number of seeds)} from summary rows."""
+    return {k: (float(np.mean(list(v.values()))), len(v)) for k, v in _d_diff_by_point(rows).items()}
 
 
 def seed_stats_along_tau(rows, sigma, taus):
     """The campaign's Stat (mean, standard error, seeds) of D_diff at each tau of ``taus``, at ``sigma``."""
     from benchmarks.paper.campaign.stats import stat
-    per = {}
-    for r in rows:
-        if float(r["adhesion.sigma"]) == sigma:
-            per.setdefault(float(r["adhesion.tau"]), {})[int(r["seed"])] = float(r["D_diff"])
-    return [stat(per.get(t, {}).values()) for t in taus]
+    per = _d_diff_by_point(rows)
+    return [stat(per.get((float(t), float(sigma)), {}).values()) for t in taus]
 
 
 def tau_verdict(taus, stats, complete_grid, n_planned):
