@@ -269,3 +269,54 @@ def test_analyse_a_run_with_an_extrusion(tmp_path_factory, tmp_path):
         gone = tr.step >= 1686
     assert [int(r["n_alive"]) for r in rows] == [15 if g else 16 for g in gone]
     assert all(float(r["mean_dN_removal"]) == 0.0 for r, g in zip(rows, gone) if not g)
+
+
+def _digest(p):
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def test_analyse_never_writes_over_its_input_or_any_hdf5_file(quick, tmp_path):
+    """--json / --csv naming the trajectory itself, its checkpoint or any other HDF5 file (also one
+    with a user block, whose signature sits at byte 512) is refused in one line, exit 2, even with
+    --force, and the file is left byte for byte."""
+    import h5py
+    victim = tmp_path / "victim.h5"
+    shutil.copy(quick, victim)
+    ckpt = tmp_path / "victim.ckpt.h5"
+    shutil.copy(quick, ckpt)
+    other = tmp_path / "other.dat"                     # HDF5 under a name that does not say so
+    with h5py.File(other, "w", userblock_size=512) as f:
+        f["x"] = np.arange(3)
+    before = {p: _digest(p) for p in (victim, ckpt, other)}
+    for args in (["--json", victim], ["--csv", victim], ["--json", ckpt], ["--csv", ckpt, "--force"],
+                 ["--json", victim, "--force"], ["--json", other, "--force"]):
+        r = invoke("analyse", victim, *args)
+        assert r.exit_code == 2, (args, r.output)
+        assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("mpfield: error:"), r.stderr
+        assert "input" in r.stderr or "HDF5" in r.stderr
+    assert {p: _digest(p) for p in before} == before
+    assert not (tmp_path / "victim.analysis.json").exists()          # refused before any work
+
+
+def test_analyse_overwrites_only_its_own_outputs_unless_forced(quick, tmp_path):
+    """An existing --json / --csv that analyse wrote is replaced (a rerun); any other existing file needs
+    --force; one file for both options is refused."""
+    js, cs = tmp_path / "s.json", tmp_path / "s.csv"
+    assert invoke("analyse", quick, "--json", js, "--csv", cs).exit_code == 0
+    assert json.loads(js.read_text())["msd_origin"] == "first"
+    assert invoke("analyse", quick, "--json", js, "--csv", cs, "--window").exit_code == 0   # rerun: replaced
+    assert json.loads(js.read_text())["msd_origin"] == "window"
+    assert not list(tmp_path.glob(".*.tmp"))                          # no temporary file left behind
+    table = tmp_path / "cells.csv"
+    table.write_text("frame,cell,x,y\n0,0,1.0,2.0\n")
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"my": "notes"}\n')
+    for opt, p in (("--csv", table), ("--json", notes)):
+        keep = p.read_text()
+        r = invoke("analyse", quick, opt, p)
+        assert r.exit_code == 2 and "--force" in r.stderr and p.read_text() == keep, r.output
+    r = invoke("analyse", quick, "--csv", table, "--json", notes, "--force")
+    assert r.exit_code == 0, r.output
+    assert table.read_text().splitlines()[0] == ",".join(CSV_COLUMNS) and "run_state" in json.loads(notes.read_text())
+    r = invoke("analyse", quick, "--json", tmp_path / "same", "--csv", tmp_path / "same")
+    assert r.exit_code == 2 and "same file" in r.stderr and not (tmp_path / "same").exists()
