@@ -918,3 +918,49 @@ def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):
     assert sweep.run_one(d, 0).status == "complete"
     with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
         assert tr.attrs[S.A_INIT_FROM] == str(tmp_path / "eq.ckpt.h5") and tr.attrs[S.A_INIT_KIND] == "checkpoint"
+
+
+def test_a_replan_that_extends_the_duration_continues_the_complete_runs(tmp_path):
+    """docs/sweeps.md: a re-plan may extend time.duration, and the runs are then continued. A complete
+    run whose config.toml asks for more is 'extended': status and the manifest say so, sweep analyse
+    leaves it out, sweep run and run-one continue it, and the continued trajectory is the one a run of
+    the longer duration from the start writes (frames, times and neighbours, bitwise)."""
+    d = tmp_path / "ext"
+    plan = ["sweep", "plan", SMALL, "-d", d, "--set", "time.equilibrate=4"]
+    assert invoke(*plan, "--set", "time.duration=8").exit_code == 0
+    _, rows = sweep.read_manifest(d)
+    assert invoke("sweep", "run-one", d, 0, "--threads", "1").exit_code == 0
+    rdir = d / "runs" / rows[0].id
+    assert sweep.run_status(rdir) == "complete"
+    r = invoke(*plan, "--set", "time.duration=12")
+    assert r.exit_code == 0, r.stderr
+    assert sweep.run_status(rdir) == "extended"
+    assert "1 extended" in invoke("sweep", "status", d).stdout
+    assert [r.status for r in sweep.read_manifest(d)[1]][0] == "extended"
+    r = invoke("sweep", "run-one", d, 0, "--threads", "1")
+    assert r.exit_code == 0 and "already complete" not in r.stderr, r.stderr
+    assert sweep.run_status(rdir) == "complete"
+    with open_trajectory(rdir / "out.h5") as tr:
+        t, com, pairs = tr.time, tr.com, tr.pairs
+    assert t[-1] == 12.0
+    ref = tmp_path / "ref.h5"
+    assert invoke("run", rdir / "config.toml", "-o", ref, "--threads", "1", "--quiet").exit_code == 0
+    with open_trajectory(ref) as tr:
+        assert np.array_equal(tr.time, t) and np.array_equal(tr.com, com) and np.array_equal(tr.pairs, pairs)
+    # the other runs through the local executor; then every run extended again
+    assert invoke("sweep", "run", d, "--jobs", "1", "--threads", "1").exit_code == 0
+    assert invoke("sweep", "analyse", d).exit_code == 0
+    with open(d / "summary.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 4
+    assert invoke(*plan, "--set", "time.duration=16").exit_code == 0
+    assert [r.status for r in sweep.read_manifest(d)[1]] == ["extended"] * 4
+    r = invoke("sweep", "analyse", d)
+    assert r.exit_code == 0 and "4 runs are not complete" in r.stderr, r.stderr
+    with open(d / "summary.csv") as fh:
+        assert list(csv.DictReader(fh)) == []                  # no run of the shorter duration averaged in
+    r = invoke("sweep", "run", d, "--jobs", "1", "--threads", "1")
+    assert r.exit_code == 0, r.stderr
+    assert [r.status for r in sweep.read_manifest(d)[1]] == ["complete"] * 4
+    for row in rows:
+        with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
+            assert tr.time[-1] == 16.0

@@ -52,7 +52,8 @@ SEM_SUFFIX = "_sem"
 # ---- run status (the manifest's status column): a trajectory's run state, or pending -----------
 PENDING = "pending"
 RUNNING, INTERRUPTED, FAILED, COMPLETE = STATUS_RUNNING, RUN_INTERRUPTED, STATUS_FAILED, STATUS_COMPLETE
-STATUSES = (PENDING, RUNNING, INTERRUPTED, FAILED, COMPLETE)
+EXTENDED = "extended"              # complete, but a re-plan extended its time.duration: to be continued
+STATUSES = (PENDING, RUNNING, INTERRUPTED, EXTENDED, FAILED, COMPLETE)
 
 
 # ---- paths --------------------------------------------------------------------------------------

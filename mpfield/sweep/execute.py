@@ -21,7 +21,7 @@ from ..config import Config
 from ..errors import ConfigError, Interrupted, MpfieldError, SimulationError
 from ..machine import cores, max_threads
 from ..io.checkpoint import checkpoint_path
-from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, FAILED, INTERRUPTED, LOGS, MANIFEST, OUT, PENDING, RUNNING,
+from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, EXTENDED, FAILED, INTERRUPTED, LOGS, MANIFEST, OUT, PENDING, RUNNING,
                                SBATCH, STATUSES, TIMING, TIMING_OPEN, Row, atomic_write, read_manifest, round_sig,
                                run_dir)
 from ..signals import StopSignals
@@ -58,7 +58,7 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
             handle_signals: bool = True, on_progress=None) -> Outcome:
     """Run (or resume) one point of a planned sweep, under the run's lock. Never writes the manifest.
 
-    Complete runs are skipped, interrupted ones resumed from their checkpoint, failed ones left
+    Complete runs are skipped, interrupted and extended ones resumed from their checkpoint, failed ones left
     alone unless ``retry_failed`` (then started afresh). A run held by a live process is skipped.
     """
     from .. import machine, runner
@@ -341,7 +341,7 @@ def _todo(directory, rows: list[Row], retry_failed: bool) -> tuple[list[Row], li
     todo, skipped = [], []
     for r in rows:
         st = run_status(run_dir(directory, r.id))
-        if st in (PENDING, INTERRUPTED) or (st == FAILED and retry_failed):
+        if st in (PENDING, INTERRUPTED, EXTENDED) or (st == FAILED and retry_failed):
             todo.append(r)
         elif st == FAILED:
             skipped.append(Outcome(r.id, FAILED, failure_reason(run_dir(directory, r.id))

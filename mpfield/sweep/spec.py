@@ -10,6 +10,7 @@ import logging
 import math
 import os
 import re
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
-from ..io.sweep_layout import (CONFIG, ERROR, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
+from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, EXTENDED, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
                                SIG_DIGITS, SPEC_COPY, TIMING, TIMING_OPEN, Row, atomic_write, canonical, csv_text,
                                format_value, manifest_header, read_manifest, round_sig, run_dir)
 
@@ -196,8 +197,27 @@ def expand(spec: Spec) -> list[Point]:
 
 
 # ---- run status from files ---------------------------------------------------------------------
+def _config_duration(text: str) -> float | None:
+    try:
+        return float(tomllib.loads(text)["time"]["duration"])
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError):
+        return None
+
+
+def _extended(rdir: Path, stored_config: str) -> bool:
+    """True if the run's config.toml asks for a longer time.duration than the one its complete trajectory
+    was run with (a re-plan extended it: ``mpfield run --resume`` continues it)."""
+    try:
+        planned = _config_duration((rdir / CONFIG).read_text())
+    except (OSError, UnicodeDecodeError):
+        return False
+    ran = _config_duration(stored_config)
+    return planned is not None and ran is not None and planned > ran
+
+
 def run_status(rdir) -> str:
-    """Status of one run, from its own files only (trajectory status, lock, error.txt)."""
+    """Status of one run, from its own files only (trajectory status, lock, error.txt, config.toml): a
+    complete trajectory whose config.toml has since been extended (a re-plan) is ``extended``."""
     from ..io.lock import holder
     from ..io.trajectory import open_trajectory
     rdir = Path(rdir)
@@ -209,7 +229,10 @@ def run_status(rdir) -> str:
     if out.exists():
         try:
             with open_trajectory(out) as tr:
-                return tr.run_state
+                st = tr.run_state
+                if st == COMPLETE and _extended(rdir, tr.config_text):
+                    return EXTENDED
+                return st
         except (SchemaError, OSError, KeyError):
             return RUNNING if locked() else INTERRUPTED
     if locked():
