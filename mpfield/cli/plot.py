@@ -118,10 +118,18 @@ def plot(path, kind, frame, track, at, labels, out):
 
 
 # ---- movie --------------------------------------------------------------------------------------
+def _finite(param, value):
+    import math
+    if value is not None and not math.isfinite(value):
+        raise click.BadParameter(f"{value} is not a finite number", param=param)
+    return value
+
+
 @click.command()
 @click.argument("path", metavar="OUT.h5", type=click.Path(path_type=Path))
 @click.option("-o", "--out", type=click.Path(path_type=Path), help="movie file, .mp4 or .gif (default: <OUT>.mp4)")
-@click.option("--fps", type=float, default=10.0, show_default=True, help="frames per second")
+@click.option("--fps", type=click.FloatRange(min=0.0, min_open=True, max=1000.0), default=10.0, show_default=True,
+              callback=lambda ctx, param, v: _finite(param, v), help="frames per second (0 < FPS <= 1000)")
 @click.option("--track", type=int, metavar="CELL",
               help="cell to colour with its t = 0 neighbours (default: the most central; none for a T1 demo)")
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,

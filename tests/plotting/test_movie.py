@@ -60,6 +60,15 @@ def test_movie_mp4(tmp_path):
         assert rd.count_frames() == 3
 
 
+@pytest.mark.parametrize("fps", ["0", "-1", "nan", "inf", "1e9"])
+def test_movie_bad_fps_exit_2_before_any_work(tmp_path, fps):
+    """--fps outside (0, 1000] or not finite: click's usage error, exit 2, no traceback, nothing written."""
+    p = write_synthetic(tmp_path / "run.h5", n_frames=2)
+    r = invoke("movie", p, "-o", tmp_path / "m.gif", "--fps", fps)
+    assert r.exit_code == 2 and "--fps" in r.stderr and "Traceback" not in r.output + r.stderr, r.output
+    assert not (tmp_path / "m.gif").exists()
+
+
 def test_movie_bad_suffix_exit_2(tmp_path):
     p = write_synthetic(tmp_path / "run.h5", n_frames=2)
     r = invoke("movie", p, "-o", tmp_path / "m.avi")
