@@ -23,7 +23,9 @@ import numpy as np
 
 from ._util import check_array
 
-__all__ = ["power_law_fit", "power_law_fit_runs", "PowerLawFit", "PowerLawFitRuns"]
+__all__ = ["power_law_fit", "power_law_fit_runs", "power_law_doubt", "PowerLawFit", "PowerLawFitRuns"]
+
+FALL = 0.20                   # an MSD falling by more than this fraction in the fit range is no power law
 
 
 @dataclass(frozen=True)
@@ -245,3 +247,26 @@ def power_law_fit_runs(t, msds, t_min=None, t_max=None, **kwargs):
     std = float(np.std(beta, ddof=1))
     return PowerLawFitRuns(fits=fits, beta=beta, alpha=alpha, beta_mean=float(beta.mean()),
                            beta_std_seeds=std, beta_sem_seeds=std / math.sqrt(len(fits)))
+
+
+def power_law_doubt(t, msd, fit) -> str | None:
+    """Why the MSD is not a power law over the fit's range, or None.
+
+    A power law α t^β with β > 0 never falls, so a curve that falls by more than ``FALL`` (20 %)
+    below an earlier value inside ``[fit.t_min, fit.t_max]`` is not one (the wobble of a 16-cell
+    tissue's MSD, about 10 % in configs/quickstart.toml, is allowed); a fitted β <= 0 says the same.
+    """
+    t, m = np.asarray(t, float), np.asarray(msd, float)
+    sel = (t >= fit.t_min) & (t <= fit.t_max) & np.isfinite(m)
+    m = m[sel]
+    if len(m) < 3:
+        return None
+    peak = np.maximum.accumulate(m)
+    drop = 1.0 - m / np.where(peak > 0, peak, np.inf)
+    k = int(np.argmax(drop))
+    if drop[k] > FALL:
+        return (f"not a power law: the MSD falls by {100 * drop[k]:.0f} % (at t = {t[sel][k]:.3g}) "
+                "inside the fit range")
+    if not fit.beta > 0:
+        return f"not a power law: fitted β = {fit.beta:.3g} <= 0"
+    return None

@@ -24,7 +24,10 @@ Choices (all recorded in the summary):
 - The fit is :func:`~mpfield.analysis.power_law_fit` on ``t − t[0]`` over ``fit_range``
   (default: every frame but the first). Its error ``beta_stderr_lsq`` is the least-squares standard
   error (assumes independent points, usually too small for one MSD curve); a moving-block bootstrap
-  error ``beta_stderr_boot`` (``N_BOOT`` resamples, seed 0) is reported beside it.
+  error ``beta_stderr_boot`` (``N_BOOT`` resamples, seed 0) is reported beside it. When the MSD is
+  no power law over the fit's range (:func:`~mpfield.analysis.fit.power_law_doubt`: it falls by more
+  than 20 % below an earlier value there, or the fitted β ≤ 0), ``warnings`` says so; the numbers
+  are still reported, as ``mpfield plot`` draws the line dashed.
 - The shape index ``q = P / √A`` of every cell's φ = ½ contour
   (:mod:`~mpfield.analysis.shape`) is computed on the frames that store fields; its statistics
   (``shape_index``: mean, median, fraction with ``q > q_threshold``, histogram on the fixed bins
@@ -47,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fit import PowerLawFit, power_law_fit
+from .fit import PowerLawFit, power_law_doubt, power_law_fit
 from .hexatic import hexatic
 from .msd import d_diff, msd
 from .neighbours import _changes, check_alive
@@ -258,6 +261,9 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT,
         try:
             lo, hi = fit_range if fit_range is not None else (None, None)
             fit = power_law_fit(lag, fitted, lo, hi, n_boot=n_boot if n > 3 else 0, rng=0)
+            doubt = power_law_doubt(lag, fitted, fit)
+            if doubt:
+                warnings.append(f"MSD fit β = {fit.beta:.3g} on t = {fit.t_min:g}..{fit.t_max:g}: {doubt}")
         except ValueError as e:
             fit_error = str(e)
             warnings.append(f"no power-law fit: {e}")

@@ -13,6 +13,7 @@ import logging
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..analysis.fit import power_law_doubt
 from ._layout import MARKER, clear_legend
 
 logger = logging.getLogger(__name__)
@@ -33,7 +34,6 @@ PALETTE = {
 }
 
 LABEL_FONTSIZE = 9            # cell indices [points]: readable at the size the figures are shown
-FALL = 0.20                   # an MSD falling by more than this fraction in the fit range is no power law
 
 
 def tissue_colours(n_cells, *, track=None, neighbours=(), red=(), blue=(), pinned=(), extruded=()):
@@ -230,29 +230,6 @@ def snapshot_figure(fields, Lx, Ly, analysis=None, *, time=None, colours=None, p
         if ax.get_legend() is not None:
             clear_legend(ax, fontsize=7)
     return fig
-
-
-def power_law_doubt(t, msd, fit) -> str | None:
-    """Why the MSD is not a power law over the fit's range, or None.
-
-    A power law α t^β with β > 0 never falls, so a curve that falls by more than ``FALL`` (20 %)
-    below an earlier value inside ``[fit.t_min, fit.t_max]`` is not one (the wobble of a 16-cell
-    tissue's MSD, about 10 % in configs/quickstart.toml, is allowed); a fitted β <= 0 says the same.
-    """
-    t, m = np.asarray(t, float), np.asarray(msd, float)
-    sel = (t >= fit.t_min) & (t <= fit.t_max) & np.isfinite(m)
-    m = m[sel]
-    if len(m) < 3:
-        return None
-    peak = np.maximum.accumulate(m)
-    drop = 1.0 - m / np.where(peak > 0, peak, np.inf)
-    k = int(np.argmax(drop))
-    if drop[k] > FALL:
-        return (f"not a power law: the MSD falls by {100 * drop[k]:.0f} % (at t = {t[sel][k]:.3g}) "
-                "inside the fit range")
-    if not fit.beta > 0:
-        return f"not a power law: fitted β = {fit.beta:.3g} <= 0"
-    return None
 
 
 def msd_panel(ax, analysis, time=None):

@@ -320,3 +320,26 @@ def test_analyse_overwrites_only_its_own_outputs_unless_forced(quick, tmp_path):
     assert table.read_text().splitlines()[0] == ",".join(CSV_COLUMNS) and "run_state" in json.loads(notes.read_text())
     r = invoke("analyse", quick, "--json", tmp_path / "same", "--csv", tmp_path / "same")
     assert r.exit_code == 2 and "same file" in r.stderr and not (tmp_path / "same").exists()
+
+
+@pytest.mark.parametrize("dx, flagged", [([0, 1, 2, 3, 4, 1, 1.5, 2], True),     # MSD 16 -> 1: falls 94 %
+                                         ([0, 1, 1.4, 1.7, 2, 2.2, 2.4, 2.6], False)])  # MSD ~ t
+def test_analyse_warns_when_the_msd_is_no_power_law(tmp_path, dx, flagged):
+    """The summary's warnings (and the table) flag a fit over an MSD that falls by more than 20 % inside
+    the fit range, as mpfield plot does; a growing MSD is not flagged. Every cell is moved by dx(t)
+    along x, so MSD(t) = dx(t)^2."""
+    import h5py
+    p = write_synthetic(tmp_path / "f.h5", n_frames=len(dx), step=0.0)
+    with h5py.File(p, "r+") as f:
+        com = f[S.COM][...]
+        com[..., 0] += np.asarray(dx, float)[:, None]
+        f[S.COM][...] = com
+    r = invoke("analyse", p, "--json", tmp_path / "s.json")
+    assert r.exit_code == 0, r.output
+    w = json.loads((tmp_path / "s.json").read_text())["warnings"]
+    doubts = [x for x in w if "not a power law" in x]
+    if flagged:
+        assert len(doubts) == 1 and "falls by 94 %" in doubts[0] and doubts[0].startswith("MSD fit β = ")
+        assert "warning: MSD fit" in r.stdout
+    else:
+        assert doubts == [] and "not a power law" not in r.stdout
