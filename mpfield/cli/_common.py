@@ -73,9 +73,20 @@ def check_writable(path: Path, option: str) -> None:
         fail(f"{option} {path}: cannot write there ({e.strerror})", 2)
 
 
+PATH_KEYS = ("init.from", "output.path")   # keys whose value is a file path
+
+
 def load_config(config_path: Path, overrides) -> Config:
-    """Config.from_toml with ``--set KEY=VALUE`` overrides (validated the same way)."""
-    return Config.from_toml(config_path, dict(parse_override(s) for s in overrides))
+    """Config.from_toml with ``--set KEY=VALUE`` overrides (validated the same way). A relative path
+    given with ``--set`` (``init.from``, ``output.path``) is typed in the shell, so it is made absolute
+    against the current directory (as ``mpfield sweep plan --set`` does); paths written in the config
+    file stay relative to the file."""
+    items = dict(parse_override(s) for s in overrides)
+    for key in PATH_KEYS:
+        v = items.get(key)
+        if isinstance(v, str) and v and not Path(v).expanduser().is_absolute():
+            items[key] = str(Path.cwd() / v)
+    return Config.from_toml(config_path, items)
 
 
 SHIPPED_CONFIGS = Path(__file__).resolve().parents[2] / "configs"     # configs/ of a clone

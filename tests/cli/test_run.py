@@ -120,6 +120,27 @@ def test_output_path_rules(tmp_path):
     assert invoke("run", cfg2, "-o", tmp_path / "x.h5").exit_code == 0 and (tmp_path / "x.h5").exists()
 
 
+def test_relative_paths_given_with_set_are_relative_to_the_current_directory(tmp_path, monkeypatch):
+    """--set output.path / init.from are typed in the shell: relative to the current directory (as
+    mpfield sweep plan --set resolves them), not to the config's folder; written in the file, they stay
+    relative to the file."""
+    sub, here = tmp_path / "cfgs", tmp_path / "work"
+    sub.mkdir()
+    here.mkdir()
+    cfg = write_toml(sub / "a.toml", _tables())
+    monkeypatch.chdir(here)
+    assert invoke("run", cfg, "--set", "output.path=src.h5").exit_code == 0
+    assert (here / "src.h5").exists() and not (sub / "src.h5").exists()
+    r = invoke("run", cfg, "--set", "init.from=src.ckpt.h5", "-o", "b.h5")          # found here, not in cfgs/
+    assert r.exit_code == 0, r.stderr
+    with h5py.File(here / "b.h5", "r") as f:
+        assert f'from = "{here / "src.ckpt.h5"}"' in f.attrs[S.A_CONFIG]
+    r = invoke("run", cfg, "--set", "output.path=nodir/x.h5")
+    assert r.exit_code == 2 and str(here / "nodir") in r.stderr and str(sub) not in r.stderr, r.stderr
+    cfg2 = write_toml(sub / "c.toml", _tables(output={"path": "c_run.h5"}))          # in the file: beside it
+    assert invoke("run", cfg2).exit_code == 0 and (sub / "c_run.h5").exists()
+
+
 def test_resolved_config_reproduces_the_run(tmp_path):
     cfg = write_toml(tmp_path / "a.toml", _tables(adhesion={"sigma": 1.1}))
     assert invoke("run", cfg, "--set", "run.seed=7", "--quiet").exit_code == 0
