@@ -179,7 +179,7 @@ class Trajectory:
         a = self.attrs
         st = self.run_state
         lines = [f"file:        {self.path}",
-                 f"state:       {st}" + (f" ({self.status})" if st == S.STATUS_FAILED else "")]
+                 f"state:       " + (self.status if st == S.STATUS_FAILED else st)]      # "failed: step ..."
         n, t = self.n_frames, self.time
         rng = f"t = {t[0]:.6g} .. {t[-1]:.6g}" if n else "no frames yet"
         lines += [f"frames:      {n} ({rng}), {len(self.field_frames)} with fields",

@@ -26,6 +26,9 @@ def require_fields(tr, path) -> np.ndarray:
     are none."""
     ff = tr.field_frames
     if len(ff) == 0:
+        if tr.n_frames == 0:
+            why = tr.status if tr.run_state == "failed" else tr.run_state      # "failed: step 2 ...": as it is
+            raise ConfigError(f"{path} has no frame yet (run {why}): no tissue to draw")
         raise ConfigError(f"{path} stores no fields, no tissue to draw: rerun the simulation with fields stored, "
                           f"e.g. --set output.fields_every=1 (a frame with fields every N frames)")
     return ff

@@ -170,7 +170,7 @@ def test_info_reports_complete_failed_interrupted(tmp_path):
         r = invoke("run", bad)
     assert r.exit_code == 1 and r.stderr.strip().splitlines()[-1].startswith("mpfield: error: step")
     r = invoke("info", tmp_path / "bad.h5")
-    assert r.exit_code == 0 and "state:       failed (failed: step" in r.stdout
+    assert r.exit_code == 0 and "state:       failed: step" in r.stdout
     # interrupted = status running without a live lock holder; running = a live holder
     with h5py.File(tmp_path / "ok.h5", "r+") as f:
         f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)

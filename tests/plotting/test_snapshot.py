@@ -93,6 +93,17 @@ def test_plot_frame_without_fields(tmp_path):
     assert r.exit_code == 2 and "frame 1 has no stored fields" in r.stderr and "0, 2" in r.stderr
 
 
+@pytest.mark.parametrize("command", ["plot", "movie"])
+def test_a_run_that_failed_before_its_first_frame_is_told_so(tmp_path, command):
+    """No frame at all: the one line says so and why the run ended, not that fields_every should be set."""
+    p = write_synthetic(tmp_path / "f.h5", n_frames=0, status="failed: step 2 (t = -8): cell 0 blew up")
+    r = invoke(command, p, "-o", tmp_path / ("x.png" if command == "plot" else "x.gif"))
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "has no frame yet (run failed: step 2 (t = -8): cell 0 blew up)" in lines[0], lines
+    assert "fields_every" not in lines[0] and not list(tmp_path.glob("x.*"))
+
+
 @pytest.mark.parametrize("command", ["plot --frame 2", "movie"])
 def test_no_fields_exit_2_one_line(tmp_path, command):
     # plot without --frame draws the MSD and neighbour-change panels (tests/plotting/test_figures.py)
