@@ -251,6 +251,17 @@ def _warn_idle_pins(cfg: Config) -> None:
                            "[%g, %g)", list(p.cells), p.omega, p.start, p.end, t0, t1)
 
 
+def _warn_unframed_end(cfg: Config) -> None:
+    """Warn when time.duration is not a multiple of time.output_every: the run's end is in no frame."""
+    tm = cfg.time
+    n_out, n_meas = tm.steps(tm.output_every), tm.steps(tm.duration)
+    if n_out > 0 and n_meas % n_out:
+        logger.warning("time.duration = %g is not a multiple of time.output_every = %g: the last frame is at "
+                       "t = %g, and the state at t = %g is kept only in the checkpoint (analyse sees T = %g)",
+                       tm.duration, tm.output_every, (n_meas // n_out) * n_out / tm.substeps, tm.duration,
+                       (n_meas // n_out) * n_out / tm.substeps)
+
+
 def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
         command: str | None = None, base_dir=None, handle_signals: bool = True,
         threads: int | None = None) -> RunResult:
@@ -397,6 +408,7 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
         if ck is None:
             logger.warning("%s has no checkpoint: starting it again from the beginning", out)
     _warn_idle_pins(cfg)
+    _warn_unframed_end(cfg)
     init_state, init_attrs = (None, {})
     if ck is None and cfg.init.from_ is not None:
         init_state, init_attrs = initial_state(cfg, base_dir)

@@ -141,6 +141,23 @@ def test_extending_duration_equals_the_longer_run(tmp_path):
         assert tr.config.time.duration == 60.0 and tr.attrs[S.A_RESUMED]
 
 
+@pytest.mark.parametrize("duration, warned", [(15.0, True), (20.0, False)])
+def test_a_duration_that_is_no_multiple_of_output_every_is_reported(caplog, tmp_path, duration, warned):
+    """The end of the run is in no frame when time.duration is no multiple of output_every: said at
+    the start, with the time of the last frame, which is the T the trajectory ends at."""
+    base = tiny()
+    cfg = Config.from_dict({**base, "time": {**base["time"], "equilibrate": 0.0, "duration": duration,
+                                             "output_every": 10.0}})
+    with caplog.at_level("WARNING", logger="mpfield.runner"):
+        runner.run(cfg, tmp_path / "a.h5", handle_signals=False)
+    msgs = [r.getMessage() for r in caplog.records if "not a multiple" in r.getMessage()]
+    with open_trajectory(tmp_path / "a.h5") as tr:
+        assert tr.time[-1] == 10.0 if warned else tr.time[-1] == 20.0
+    assert len(msgs) == int(warned)
+    if warned:
+        assert "time.duration = 15 is not a multiple of time.output_every = 10: the last frame is at t = 10" in msgs[0]
+
+
 def test_pins_outside_the_run_are_reported(caplog, tmp_path):
     base = tiny()
     t0, t1 = -base["time"]["equilibrate"], base["time"]["duration"]
