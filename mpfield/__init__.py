@@ -8,14 +8,17 @@ Public API::
 __version__ = "0.1.0"
 
 from .errors import ConfigError, MpfieldError, SchemaError, SimulationError
-from .config import Config
 
 __all__ = ["__version__", "Config", "Simulation", "SimulationError", "ConfigError", "MpfieldError",
            "SchemaError", "open_trajectory"]
 
 
 def __getattr__(name):
-    # Lazy: importing mpfield must not compile kernels or import h5py.
+    # Lazy: importing mpfield must not compile kernels, import h5py or even numpy (the ``mpfield``
+    # command installs its start-up signal handlers first: :mod:`mpfield._entry`).
+    if name == "Config":
+        from .config import Config
+        return Config
     if name == "Simulation":
         from .engine.simulation import Simulation
         return Simulation

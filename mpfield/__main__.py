@@ -1,5 +1,5 @@
-"""``python -m mpfield``: the ``mpfield`` command (as ``python -m mpfield.cli``)."""
+"""``python -m mpfield``: the ``mpfield`` command."""
 
-from .cli import main
+from ._entry import main
 
 main()
