@@ -55,6 +55,9 @@ logger = logging.getLogger(__name__)
 RESUME_FREE_KEYS = ("output.checkpoint_seconds",)
 
 
+# how a stopped run continues, for an API caller; the command line and a sweep put their own command in
+RESUME_HINT = "mpfield run CONFIG -o {out} --resume"
+
 # steps per call of Simulation.advance in the run loop (between signal checks and progress updates)
 CHUNK = 25
 
@@ -64,7 +67,7 @@ class RunInterrupted(Interrupted):
 
     def __init__(self, signum: int, out: Path):
         self.out = out
-        super().__init__(signum, "run", f"mpfield run CONFIG -o {out} --resume")
+        super().__init__(signum, "run", RESUME_HINT.format(out=out))
 
 
 @dataclass(frozen=True)
@@ -451,7 +454,7 @@ def _write_error(out: Path, e: BaseException, ck=None, step: int | None = None) 
     from .io.checkpoint import latest_checkpoint as _latest
     ck = _latest(out) if ck is None else ck
     kept = (f"its checkpoint at step {int(ck.state['step'])} ({ck.counts.get('frames', 0)} frames) is intact; "
-            f"free space and continue with: mpfield run CONFIG -o {out} --resume") if ck is not None else \
+            f"free space and continue with: {RESUME_HINT.format(out=out)}") if ck is not None else \
         "no checkpoint was written yet: free space and start again with --force"
     at = f" at step {step}" if step is not None else ""
     return WriteError(f"run stopped{at}: cannot write {out}: {reason}; nothing more was written, {kept}")

@@ -604,6 +604,9 @@ def test_stopped_sweep_starts_no_further_run(tmp_path):
     assert len(started) == 1, [str(o.parent.name) for o in started]
     assert sweep.run_status(started[0].parent) == "interrupted"
     assert (text + err).count("not started: the sweep was stopped") == 7, text + err
+    # the stopped run names the command that continues it, not a placeholder
+    assert f"continue with: mpfield sweep run-one {d} {started[0].parent.name}" in text + err, text + err
+    assert "CONFIG" not in text + err
 
 
 # ---- slurm and run-one --------------------------------------------------------------------------

@@ -28,7 +28,7 @@ from ._common import ProgressReporter, check_writable, cli_errors, load_config, 
 def run(config_path, overrides, out, resume, force, threads, quiet):
     """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
     from .. import machine, runner
-    from ..errors import Interrupted
+    from ..errors import Interrupted, WriteError
     cfg = load_config(config_path, overrides)
     out = output_path(cfg, config_path, out)
     check_writable(out, "-o")
@@ -43,6 +43,9 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
         raise
     except runner.RunInterrupted as e:       # the hint with this run's real config, output and --set
         raise Interrupted(e.signum, "run", resume_command(config_path, overrides, out, quiet)) from None
+    except WriteError as e:                  # (a full disk): the same, in the message's hint
+        hint = runner.RESUME_HINT.format(out=out)
+        raise WriteError(str(e).replace(hint, resume_command(config_path, overrides, out, quiet))) from None
     finally:
         reporter.close()
     click.echo(f"mpfield: {result.summary()}", err=True)

@@ -95,8 +95,10 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
                 segment.append_to(rdir / TIMING)
             except OSError as e:          # (a full disk): the run's own outcome matters more
                 logger.warning("%s: could not append to %s: %s", row.id, TIMING, e)
-    except runner.RunInterrupted as e:
+    except runner.StartupInterrupted as e:
         return Outcome(row.id, INTERRUPTED, str(e))
+    except runner.RunInterrupted as e:        # the sweep's own command continues it (its lock, its timing)
+        return Outcome(row.id, INTERRUPTED, str(Interrupted(e.signum, "run", f"mpfield sweep run-one {directory} {row.id}")))
     except SimulationError as e:
         return Outcome(row.id, FAILED, str(e))
     except ConfigError as e:

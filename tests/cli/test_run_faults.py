@@ -53,6 +53,7 @@ def test_file_size_limit_ends_in_one_line_exit_1_and_resume_is_bitwise(tmp_path)
     assert r.returncode == 1, r.stderr
     line = one_error_line(r.stderr)
     assert "run stopped at step" in line and "File too large" in line and "--resume" in line, line
+    assert f"continue with: mpfield run {cfg_path} -o {out} --resume --quiet" in line, line   # not "CONFIG"
     ck = C.read_checkpoint(C.checkpoint_path(out))          # consistent: loads, digest checked
     assert not C.temp_path(out).exists() and not lock_path(out).exists()
     with_frames = invoke("info", out)
