@@ -405,7 +405,7 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
             check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
         if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
                 and old_text == text:
-            logger.info("%s is already complete; nothing to do", out)
+            logger.debug("%s is already complete; nothing to do", out)     # the caller reports the result
             return RunResult(out, S.STATUS_COMPLETE, ck.counts["frames"], ck.counts["fields"],
                              int(ck.state["step"]), int(ck.state["step"]), 0.0)
         if ck is None:

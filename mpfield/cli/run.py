@@ -28,10 +28,14 @@ from ._common import ProgressReporter, check_writable, cli_errors, load_config, 
 def run(config_path, overrides, out, resume, force, threads, quiet):
     """Run the simulation described by CONFIG (TOML) and write an HDF5 trajectory."""
     from .. import machine, runner
-    from ..errors import Interrupted, WriteError
+    from ..errors import ConfigError, Interrupted, WriteError
     cfg = load_config(config_path, overrides)
+    given = out is not None
     out = output_path(cfg, config_path, out)
-    check_writable(out, "-o")
+    label = f"-o {out}" if given else f"output.path = '{out}'"      # the errors name what the user gave
+    if not (resume or force) and (out.exists() or out.is_symlink()):
+        raise ConfigError(f"{label} exists; use --resume to continue it or --force to overwrite it")
+    check_writable(out, "-o" if given else "output.path =")
     machine.set_threads(threads)          # checked before anything is written
     bar = not quiet and sys.stderr.isatty()
     setup_logging(bar)

@@ -104,6 +104,12 @@ def test_output_exists_needs_resume_or_force(tmp_path):
     assert r.exit_code == 2 and "output.path" in r.stderr and "--resume" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert (tmp_path / "c.h5").read_bytes() == before
+    r = invoke("run", cfg, "-o", tmp_path / "c.h5")                   # the error names what was given
+    assert r.exit_code == 2 and r.stderr.startswith(f"mpfield: error: -o {tmp_path / 'c.h5'} exists"), r.stderr
+    r = invoke("run", cfg, "--resume")                                 # complete: said once
+    assert r.exit_code == 0 and r.stderr.count("already complete") == 1, r.stderr
+    r = invoke("run", cfg, "--set", "output.path=nodir/x.h5")
+    assert r.exit_code == 2 and r.stderr.startswith("mpfield: error: output.path = "), r.stderr
     assert invoke("run", cfg, "--force").exit_code == 0
 
 
