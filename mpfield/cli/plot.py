@@ -149,6 +149,7 @@ def movie(path, out, fps, track, every, width):
     out = out or path.with_suffix(".mp4")
     if out.suffix.lower() not in MOVIE_SUFFIXES:
         fail(f"-o {out}: the movie format must be one of {', '.join(MOVIE_SUFFIXES)}", 2)
+    check_writable(out, "-o")
     with open_trajectory(path) as tr:
         ff = every_nth(require_fields(tr, path), every)
         colours, track, caption = highlights(tr, track)

@@ -69,6 +69,13 @@ def test_movie_bad_fps_exit_2_before_any_work(tmp_path, fps):
     assert not (tmp_path / "m.gif").exists()
 
 
+def test_movie_into_a_missing_directory_exit_2_one_line(tmp_path):
+    p = write_synthetic(tmp_path / "run.h5", n_frames=2)
+    r = invoke("movie", p, "-o", tmp_path / "nodir" / "m.gif")
+    assert r.exit_code == 2 and r.stderr.strip() == f"mpfield: error: -o {tmp_path / 'nodir' / 'm.gif'}: directory " \
+        f"{tmp_path / 'nodir'} does not exist", r.stderr
+
+
 def test_movie_bad_suffix_exit_2(tmp_path):
     p = write_synthetic(tmp_path / "run.h5", n_frames=2)
     r = invoke("movie", p, "-o", tmp_path / "m.avi")
