@@ -45,19 +45,36 @@ def run_kernels(cfg=None) -> list:
     return kernels
 
 
+def missing_kernels(cfg=None) -> tuple[list[str], int]:
+    """The names of the kernels cfg's run calls (:func:`run_kernels`) that numba's cache does not hold
+    (their index files are missing), and how many it calls in all. If numba's internals moved, every
+    kernel counts as cached (nothing is said)."""
+    kernels = run_kernels(cfg)
+    missing = []
+    for disp in kernels:
+        try:
+            index = disp._cache._cache_file._index_path
+        except AttributeError:
+            return [], len(kernels)
+        if not os.path.exists(index):
+            missing.append(disp.py_func.__name__)
+    return missing, len(kernels)
+
+
+def compile_message(missing: list[str], n: int) -> str:
+    """The line said before compiling: the whole set (a fresh cache), or which kernels of ``n`` (a cache
+    filled by runs of another velocity reading, noise setting or box mode)."""
+    if len(missing) >= n:
+        return f"compiling kernels for this machine (first run only: about {COLD_SECONDS} s on a 2-core AMD EPYC)"
+    return (f"compiling {len(missing)} of the {n} kernels this config needs ({', '.join(missing)}; the others are "
+            f"cached): seconds, at most about {COLD_SECONDS} s")
+
+
 def kernels_cached(cfg=None) -> bool:
     """True when numba's cache holds the kernels cfg's run calls (:func:`run_kernels`; their index
     files exist): a run then loads its kernels in about a second instead of compiling them. A cache
     filled by runs of another velocity reading, box mode or noise setting is cold for this one."""
-    for disp in run_kernels(cfg):
-        try:
-            cache = disp._cache
-            index = cache._cache_file._index_path
-        except AttributeError:              # numba internals moved: assume cached, print nothing
-            return True
-        if not os.path.exists(index):
-            return False
-    return True
+    return not missing_kernels(cfg)[0]
 
 
 def tiny_config(cfg):
@@ -125,10 +142,11 @@ def compile_kernels(cfg, log=None) -> float:
     when it is warm). The child is ``python -m mpfield.engine.warmup`` on cfg's TOML text; if it
     cannot start or fails, this process compiles everything itself."""
     t0 = time.perf_counter()
-    if kernels_cached(cfg):
+    missing, n = missing_kernels(cfg)
+    if not missing:
         return 0.0
     if log is not None:
-        log(f"compiling kernels for this machine (first run only: about {COLD_SECONDS} s on a 2-core AMD EPYC)")
+        log(compile_message(missing, n))
     child = None
     try:
         child = subprocess.Popen([sys.executable, "-m", "mpfield.engine.warmup"], stdin=subprocess.PIPE,

@@ -45,6 +45,12 @@ def test_a_cache_without_the_kernels_of_this_config_counts_as_cold(switches, ker
     real_exists = os.path.exists
     monkeypatch.setattr(os.path, "exists", lambda p: False if kernel in str(p) else real_exists(p))
     assert not warmup.kernels_cached(cfg)
+    missing, n = warmup.missing_kernels(cfg)
+    assert kernel in missing and n == len(names)
+    if len(missing) < n:                 # some cached: the line names what is compiled, not a full compile
+        assert warmup.compile_message(missing, n).startswith(f"compiling {len(missing)} of the {n} kernels")
+        assert kernel in warmup.compile_message(missing, n)
+    assert warmup.compile_message(names, len(names)).startswith("compiling kernels for this machine (first run only")
 
 
 def test_a_run_checks_only_the_kernels_it_calls():
