@@ -2,7 +2,7 @@
 
 Top level: a module or package of mpfield imports only from strictly lower layers
 (errors, signals, geometry < config, machine < engine < io < initial_state, analysis < runner, plotting
-< sweep < cli < __init__).
+< sweep < cli < __init__, _entry (the script's entry point) < __main__).
 Inside a sub-package the same rule holds between its own modules (``SUBLAYERS``): the engine's
 kernels import nothing from mpfield but their own constants, and so on. The engine (everything
 ``Simulation`` needs) must not import h5py, click, tqdm or matplotlib.
@@ -19,7 +19,7 @@ PKG = Path(__file__).resolve().parents[1] / "mpfield"
 LAYERS = {
     "errors": 0, "signals": 0, "geometry": 0, "config": 1, "machine": 1, "engine": 2, "io": 3,
     "initial_state": 4, "analysis": 4, "runner": 5, "plotting": 5, "sweep": 6, "cli": 7, "__init__": 8,
-    "__main__": 8,
+    "_entry": 8, "__main__": 9,
 }
 # the same rule between the modules of one sub-package (missing packages: any order inside)
 SUBLAYERS = {
