@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -967,3 +968,33 @@ def test_a_replan_that_extends_the_duration_continues_the_complete_runs(tmp_path
     for row in rows:
         with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
             assert tr.time[-1] == 16.0
+
+
+def test_a_script_without_a_main_guard_runs_its_sweep_once(tmp_path):
+    """docs/sweeps.md: run(dir, executor="local") is a Python call. From a plain script (no
+    ``if __name__ == "__main__":``), the spawned workers imported the script again: each re-ran its top
+    level (here: the counter, the rmtree, the plan), multiprocessing refused to start a process during
+    bootstrapping, and every run stayed pending. Now the script runs once and its runs complete; the
+    script's __main__ is whole again after the call."""
+    spec = tmp_path / "one.toml"
+    spec.write_text(SMALL.read_text().replace('"adhesion.tau" = {log = [1e1, 1e3], num = 2}', '"adhesion.tau" = [10.0]')
+                    .replace('"adhesion.sigma" = [0.5, 1.5]', '"adhesion.sigma" = [0.5]'))
+    script = tmp_path / "plain.py"
+    script.write_text(textwrap.dedent(f"""
+        import shutil, sys
+        from pathlib import Path
+        from mpfield import sweep
+        with open({str(tmp_path / "count.txt")!r}, "a") as fh:
+            fh.write("top level\\n")
+        d = Path({str(tmp_path / "sw")!r})
+        shutil.rmtree(d, ignore_errors=True)
+        sweep.plan({str(spec)!r}, d, overrides={{"time.equilibrate": 4.0, "time.duration": 8.0}})
+        report = sweep.run(d, executor="local", jobs=1, threads=1)
+        print([o.status for o in report.outcomes], __file__ == {str(script)!r}, __spec__ is None)
+    """))
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                       env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "count.txt").read_text() == "top level\n", r.stderr
+    assert r.stdout.split("\n")[-2] == "['complete'] True True", (r.stdout, r.stderr)
+    assert [row.status for row in sweep.read_manifest(tmp_path / "sw")[1]] == ["complete"]

@@ -3,6 +3,7 @@ script (see :mod:`mpfield.sweep`; the analysis of the runs is :mod:`mpfield.swee
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import datetime
 import json
@@ -426,6 +427,29 @@ def _terminate_children() -> None:
             pass
 
 
+@contextlib.contextmanager
+def _main_hidden_from_new_workers():
+    """While the pool starts its worker processes: the caller's ``__main__`` without ``__file__`` and
+    ``__spec__``, so that a spawned worker does not import it again (what multiprocessing does for a
+    script, or ``python -m``). A script that calls :func:`run` at its top level, without an
+    ``if __name__ == "__main__":`` guard, had every worker run it again (its plan, its rmtree, its
+    run, refused: "bootstrapping phase"), and no run started. The workers need nothing of ``__main__``:
+    their task and initializer are this module's functions."""
+    main = sys.modules.get("__main__")
+    saved = {a: getattr(main, a) for a in ("__file__", "__spec__") if main is not None and hasattr(main, a)}
+    try:
+        if main is not None:
+            if "__file__" in saved:
+                del main.__file__
+            main.__spec__ = None
+        yield
+    finally:
+        for a, v in saved.items():
+            setattr(main, a, v)
+        if main is not None and "__spec__" not in saved:
+            del main.__spec__
+
+
 def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_failed: bool, done) -> int | None:
     import multiprocessing
     if not todo:
@@ -437,7 +461,8 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
                              initargs=(me, stopped))
     with StopSignals(on_signal=_stop_forwarder(stopped)) as stop:
         try:
-            futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
+            with _main_hidden_from_new_workers():        # the pool starts its workers as the tasks are queued
+                futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
             for f in as_completed(futs):
                 r = futs[f]
                 try:
