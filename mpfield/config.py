@@ -300,6 +300,8 @@ class InitParams:
     """[init]: where the initial tissue comes from."""
     from_: str | None = _f(None, "-", "start from this trajectory or checkpoint file (default: hexagonal lattice)", key="from")
     frame: int | None = _f(None, "frames", "frame of `from` to start from (default: last frame with fields)")
+    sha256: str | None = _f(None, "-", "sha256 of the state read from `from` (written by a run into its stored "
+                                       "config, and by sweep plan: a source that has changed since is refused)")
 
 
 _SECTIONS = {
@@ -438,6 +440,9 @@ class Config:
             if edge > bx.leak:
                 _fail("cells", "init_radius", r0, f"too large for box.size = {B}: the initial disc has "
                       f"phi = {edge:.2g} > box.leak on the box border")
+        sha = self.init.sha256
+        if sha is not None and not (len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
+            _fail("init", "sha256", sha, "must be 64 lower-case hex digits (a sha256)")
         if self.init.from_ is None:
             a0 = disc_area(r0, lam) / (math.pi * R * R)
             if self.cells.extrude_area >= a0:

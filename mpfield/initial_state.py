@@ -49,15 +49,24 @@ def _rebox(phi, origin, shape, cfg: Config, key: str):
                        key=key, source_shape=shape)
 
 
-def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
-    """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
+def state_digest(phi, origin, shape, pairs, omega) -> str:
+    """sha256 of a source state as read: phi and omega as little-endian float64, origin, shape and pairs
+    as little-endian int64, each with its shape, in that order (``[init] sha256``)."""
+    import hashlib
+    h = hashlib.sha256()
+    for x, dt in ((phi, "<f8"), (origin, "<i8"), (shape, "<i8"), (pairs, "<i8"), (omega, "<f8")):
+        a = np.ascontiguousarray(np.asarray(x, dtype=dt))
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
-    From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
-    stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
-    The clock restarts at step 0 and the generator at ``run.seed``. The boxes are kept when they
-    suit the config's box mode (:func:`_keeps_boxes`), else the fields are re-boxed for it
-    (:func:`_rebox`): fixed into adaptive boxes and back, or between box sizes.
-    """
+
+def _read_source(cfg: Config, base_dir: Path) -> dict:
+    """The state ``[init] from`` names, as read (before any re-boxing), with its provenance: ``phi``,
+    ``origin``, ``shape``, ``pairs``, ``omega``, ``src`` (absolute path), ``kind``, ``frame`` (-1 for a
+    checkpoint), ``src_text`` (its config), ``L`` (its lattice), ``src_cfg`` (None if unreadable),
+    ``sha256`` (:func:`state_digest`). ConfigError for a missing, damaged or foreign source, a bad frame,
+    or a state whose digest is not ``[init] sha256``."""
     src = Path(cfg.init.from_).expanduser()
     if not src.is_absolute():
         src = base_dir / src
@@ -70,7 +79,6 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
     if kind in ("damaged", "foreign"):
         raise ConfigError(f"{key} is invalid: {why}")
     fmt = {"checkpoint": S.CHECKPOINT_FORMAT, "trajectory": S.TRAJECTORY_FORMAT}.get(kind)
-    n, d = cfg.n_cells, cfg.domain
     if fmt == S.CHECKPOINT_FORMAT:
         if cfg.init.frame is not None:
             raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid: {src.name} is a checkpoint "
@@ -113,6 +121,44 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
                 src_cfg = None
     else:
         raise ConfigError(f"{key} is invalid: {src.name} is neither an mpfield trajectory nor a checkpoint")
+    digest = state_digest(phi, origin, shape, pairs, omega)
+    if cfg.init.sha256 is not None and digest != cfg.init.sha256:
+        where = f"frame {frame}" if kind == "trajectory" else "its state"
+        raise ConfigError(f"{key}: {where} of {src} has changed since this config was written ([init] sha256 = "
+                          f"{cfg.init.sha256[:12]}..., the file now gives {digest[:12]}...; it was rerun or "
+                          f"extended into?): remove [init] sha256 to start from the file as it is now, or "
+                          f"restore the source")
+    return {"phi": phi, "origin": origin, "shape": shape, "pairs": pairs, "omega": omega, "src": src,
+            "kind": kind, "frame": frame, "src_text": src_text, "L": L, "src_cfg": src_cfg, "sha256": digest,
+            "key": key}
+
+
+def source_pins(cfg: Config, base_dir: Path) -> dict:
+    """The dotted keys that pin ``[init] from`` to the state it names now: ``init.sha256`` and, for a
+    trajectory, ``init.frame`` (the frame read). A config with them starts from that state or not at
+    all (:func:`initial_state` refuses a changed source)."""
+    r = _read_source(cfg, base_dir)
+    pins = {"init.sha256": r["sha256"]}
+    if r["kind"] == "trajectory":
+        pins["init.frame"] = r["frame"]
+    return pins
+
+
+def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
+    """State dict (for Simulation.from_state) and provenance attrs of ``[init] from``.
+
+    From a checkpoint: its phi, origin, pairs and OU omega, exactly. From a trajectory: the frame's
+    stored float32 fields and origins, its geometric pairs and their omega as stored (pins applied).
+    The clock restarts at step 0 and the generator at ``run.seed``. The boxes are kept when they
+    suit the config's box mode (:func:`_keeps_boxes`), else the fields are re-boxed for it
+    (:func:`_rebox`): fixed into adaptive boxes and back, or between box sizes. With ``[init] sha256``
+    the state read must have that digest (:func:`state_digest`); the attrs carry the digest and the
+    frame read, which the run writes into its stored config (:func:`source_pins`).
+    """
+    r = _read_source(cfg, base_dir)
+    phi, origin, shape, pairs, omega = r["phi"], r["origin"], r["shape"], r["pairs"], r["omega"]
+    src, key, L, src_cfg = r["src"], r["key"], r["L"], r["src_cfg"]
+    n, d = cfg.n_cells, cfg.domain
     if phi.shape[0] != n or L != (d.Lx, d.Ly):
         raise ConfigError(f"{key} is invalid: the source has {phi.shape[0]} cells on {L[0]} x {L[1]}; "
                           f"this config needs {n} cells on {d.Lx} x {d.Ly}")
@@ -131,6 +177,6 @@ def initial_state(cfg: Config, base_dir: Path) -> tuple[dict, dict]:
              "pairs": np.asarray(pairs, np.int64).reshape(-1, 2), "omega": np.asarray(omega, np.float64),
              "step": np.int64(0), "t": np.float64(-cfg.time.equilibrate),
              "rng": rng_to_array(np.random.default_rng(cfg.run.seed))}
-    attrs = {S.A_INIT_FROM: str(src), S.A_INIT_KIND: kind, S.A_INIT_FRAME: frame,
-             S.A_INIT_SHA: sha256(src_text)}
+    attrs = {S.A_INIT_FROM: str(src), S.A_INIT_KIND: r["kind"], S.A_INIT_FRAME: r["frame"],
+             S.A_INIT_SHA: sha256(r["src_text"]), S.A_INIT_STATE_SHA: r["sha256"]}
     return state, attrs

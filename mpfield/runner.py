@@ -53,6 +53,7 @@ logger = logging.getLogger(__name__)
 
 # keys that may differ on --resume: run control that does not change any dataset
 RESUME_FREE_KEYS = ("output.checkpoint_seconds",)
+SOURCE_PIN_KEYS = ("init.frame", "init.sha256")    # written by a run (or sweep plan) that starts from [init] from
 
 
 # how a stopped run continues, for an API caller; the command line and a sweep put their own command in
@@ -159,7 +160,8 @@ def _root_attrs(cfg: Config, text: str, command: str | None, init_attrs: dict) -
          S.A_COMMAND: command if command is not None else "python: mpfield.runner.run",
          S.A_CREATED: _now(), S.A_N_CELLS: cfg.n_cells, S.A_BOX: cfg.box.size, S.A_LX: cfg.domain.Lx,
          S.A_LY: cfg.domain.Ly, S.A_DT: cfg.dt, S.A_EQ_FRAMES: cfg.output.equilibration_frames,
-         S.A_RESUMED: "", S.A_RESUMED_STEPS: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: ""}
+         S.A_RESUMED: "", S.A_RESUMED_STEPS: "", S.A_INIT_FROM: "", S.A_INIT_KIND: "", S.A_INIT_FRAME: -1, S.A_INIT_SHA: "",
+         S.A_INIT_STATE_SHA: ""}
     a.update(stack_attrs())
     a.update(init_attrs)
     return a
@@ -176,10 +178,26 @@ def config_differences(old: Config, new: Config) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
+def _with_source_pins_of(cfg: Config, old: Config) -> Config:
+    """``cfg`` with the ``[init] frame`` and ``sha256`` that the run's stored config ``old`` pinned, where
+    ``cfg`` leaves them open and names the same source (a run started from ``[init] from`` writes them:
+    resuming with the config it was started with must not count them as a change)."""
+    if cfg.init.from_ is None or cfg.init.from_ != old.init.from_:
+        return cfg
+    pins = {}
+    if cfg.init.frame is None and old.init.frame is not None:
+        pins["init.frame"] = old.init.frame
+    if cfg.init.sha256 is None and old.init.sha256 is not None:
+        pins["init.sha256"] = old.init.sha256
+    return cfg.replace(pins) if pins else cfg
+
+
 def check_resumable(old: Config, new: Config, out) -> None:
     """ConfigError unless ``new`` continues ``old``: only time.duration extended (and run-control
     keys such as output.checkpoint_seconds) may differ."""
-    diff = [k for k in config_differences(old, new) if k not in RESUME_FREE_KEYS]
+    fo = _flat(old)
+    diff = [k for k in config_differences(old, new) if k not in RESUME_FREE_KEYS
+            and not (k in SOURCE_PIN_KEYS and fo.get(k) is None)]    # a pin added to a run that had none
     bad = [k for k in diff if k != "time.duration"]
     if "time.duration" in diff and new.time.duration < old.time.duration:
         bad.append("time.duration")
@@ -308,6 +326,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         raise ConfigError(f"output.path = '{out}' exists; use --resume to continue it or --force to overwrite it")
     if cfg.init.frame is not None and cfg.init.from_ is None:
         raise ConfigError(f"[init] frame = {cfg.init.frame!r} is invalid without [init] from")
+    if cfg.init.sha256 is not None and cfg.init.from_ is None:
+        raise ConfigError(f"[init] sha256 = {cfg.init.sha256!r} is invalid without [init] from")
     _check_overwrite(out, resume)
     check_resources(cfg)
     import numba
@@ -402,7 +422,10 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
         ck = latest_checkpoint(out)
         old_text = ck.config_text if ck is not None else _file_config(out)
         if old_text is not None:
-            check_resumable(Config.from_toml_text(old_text, source=f"{out}:config"), cfg, out)
+            old = Config.from_toml_text(old_text, source=f"{out}:config")
+            cfg = _with_source_pins_of(cfg, old)
+            text = cfg.to_toml(include_output_path=False)
+            check_resumable(old, cfg, out)
         if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \
                 and old_text == text:
             logger.debug("%s is already complete; nothing to do", out)     # the caller reports the result
@@ -415,6 +438,11 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
     init_state, init_attrs = (None, {})
     if ck is None and cfg.init.from_ is not None:
         init_state, init_attrs = initial_state(cfg, base_dir)
+        pins = {"init.sha256": init_attrs[S.A_INIT_STATE_SHA]}
+        if init_attrs[S.A_INIT_KIND] == "trajectory":
+            pins["init.frame"] = int(init_attrs[S.A_INIT_FRAME])
+        cfg = cfg.replace(pins)            # the stored config names the very state it started from
+        text = cfg.to_toml(include_output_path=False)
     if ck is not None:
         sim = Simulation.from_state(cfg, ck.state)
     else:

@@ -234,3 +234,44 @@ def test_init_from_warns_of_pins_on_a_removed_cell(extruded, tmp_path, caplog):
         initial_state(cfg, tmp_path)
     said = [r.getMessage() for r in caplog.records if "has no effect" in r.getMessage()]
     assert len(said) == 1 and "the pin on cells [5, 6] has no effect: cell 5 was extruded" in said[0]
+
+
+def test_the_stored_config_pins_the_source_state_it_started_from(tmp_path):
+    """A run from [init] from writes the frame it read and the sha256 of that state into its stored
+    config: `info --config` then reproduces the run bitwise after the source trajectory has grown
+    (it used to start from the new last frame), a checkpoint source that has changed is refused in one
+    line, and --resume with the original, unpinned config is no change."""
+    src = tmp_path / "eq.h5"
+    base = tiny(time={"equilibrate": 0.0, "duration": 12.0, "output_every": 2.0}, output={"fields_every": 1})
+    runner.run(Config.from_dict(base), src)
+    cfg = Config.from_dict(tiny(init={"from": str(src)}, time={"equilibrate": 0.0, "duration": 4.0},
+                                output={"fields_every": 1, "equilibration_frames": False}))
+    runner.run(cfg, tmp_path / "b.h5")
+    with open_trajectory(tmp_path / "b.h5") as tr:
+        stored, a = tr.config, tr.attrs
+        frame0 = tr.boxes(0)
+    assert stored.init.frame == 6 == a[S.A_INIT_FRAME] and stored.init.sha256 == a[S.A_INIT_STATE_SHA]
+    assert len(stored.init.sha256) == 64
+    runner.run(cfg, tmp_path / "b.h5", resume=True)                  # the unpinned config continues it
+    runner.run(Config.from_dict(base).replace({"time.duration": 20.0}), src, resume=True)   # the source grows
+    runner.run(stored, tmp_path / "again.h5")
+    with open_trajectory(tmp_path / "again.h5") as tr:
+        np.testing.assert_array_equal(tr.boxes(0)[0], frame0[0])
+    with open_trajectory(tmp_path / "b.h5") as t1, open_trajectory(tmp_path / "again.h5") as t2:
+        np.testing.assert_array_equal(t1.com, t2.com)
+    # a checkpoint source: the pin is its state's digest
+    ck_src = C.checkpoint_path(src)
+    ck_cfg = cfg.replace({"init.from": str(ck_src)})
+    runner.run(ck_cfg, tmp_path / "c.h5")
+    with open_trajectory(tmp_path / "c.h5") as tr:
+        pinned = tr.config
+    assert pinned.init.frame is None and pinned.init.sha256 is not None
+    runner.run(Config.from_dict(base).replace({"time.duration": 24.0}), src, resume=True)   # new checkpoint
+    with pytest.raises(ConfigError, match=r"has changed since this config was written \(\[init\] sha256 = "):
+        runner.run(pinned, tmp_path / "d.h5")
+    assert not (tmp_path / "d.h5").exists()
+
+
+def test_a_malformed_init_sha256_is_refused():
+    with pytest.raises(ConfigError, match=r"\[init\] sha256 = 'abc' is invalid: must be 64 lower-case hex"):
+        Config.from_dict(tiny(init={"from": "x.h5", "sha256": "abc"}))

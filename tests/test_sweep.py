@@ -905,7 +905,7 @@ def test_heatmap_of_the_mean_shape_index(tmp_path):
     _not_blank(png, 0.3)
 
 
-def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):
+def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch, caplog):
     from mpfield import runner
     from mpfield.config import Config
     from mpfield.io import schema as S
@@ -922,6 +922,24 @@ def test_points_branch_from_one_equilibrated_tissue(tmp_path, monkeypatch):
     assert sweep.run_one(d, 0).status == "complete"
     with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
         assert tr.attrs[S.A_INIT_FROM] == str(tmp_path / "eq.ckpt.h5") and tr.attrs[S.A_INIT_KIND] == "checkpoint"
+        sha = tr.attrs[S.A_INIT_STATE_SHA]
+    # plan pinned every run to the state the checkpoint holds now: a source extended between two runs
+    # of the sweep fails the later run instead of branching it from another state
+    rows = sweep.read_manifest(d)[1]
+    assert all(f'sha256 = "{sha}"' in (d / "runs" / r.id / "config.toml").read_text() for r in rows)
+    runner.run(Config.from_toml(tmp_path / "b.toml").replace({"time.duration": 2 * Config.from_toml(
+        tmp_path / "b.toml").time.duration}), eq, resume=True)
+    o = sweep.run_one(d, 1)
+    assert o.status == "failed" and "has changed since this config was written" in o.message, o.message
+    # a run without the pin (planned before its source existed) starts from the new state: analyse says so
+    cpath = d / "runs" / rows[1].id / "config.toml"
+    cpath.write_text("\n".join(l for l in cpath.read_text().splitlines() if not l.startswith("sha256 = ")) + "\n")
+    (d / "runs" / rows[1].id / "error.txt").unlink()
+    assert sweep.run_one(d, 1).status == "complete"
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield"):
+        sweep.analyse(d)
+    assert "began from 2 different states of it" in caplog.text and rows[1].id in caplog.text, caplog.text
 
 
 def test_a_replan_that_extends_the_duration_continues_the_complete_runs(tmp_path):

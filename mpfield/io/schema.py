@@ -70,6 +70,7 @@ A_INIT_FROM = "init_from"         # absolute path of the [init] from source ("" 
 A_INIT_KIND = "init_kind"         # "trajectory" / "checkpoint" / ""
 A_INIT_FRAME = "init_frame"       # frame index of the source (-1 for a checkpoint or none)
 A_INIT_SHA = "init_config_sha256"  # sha256 of the source's config text ("" when none)
+A_INIT_STATE_SHA = "init_state_sha256"  # sha256 of the state read from the source ([init] sha256; "" when none)
 VERSION_ATTRS = ("python_version", "numpy_version", "numba_version", "h5py_version", "hdf5_version")
 STACK_ATTRS = (A_VERSION, A_CPU) + VERSION_ATTRS   # a resume on a different stack warns
 

@@ -419,6 +419,28 @@ class PlanResult:
         return s
 
 
+def _pin_sources(configs: dict) -> dict:
+    """Every config with ``[init] from`` pinned to the state its source holds now (``init.sha256`` and,
+    for a trajectory, the frame read; :func:`mpfield.initial_state.source_pins`, read once per source):
+    the runs of a sweep branched from one state then start from that state or fail, never from a
+    source that was extended or rerun between them."""
+    from ..initial_state import source_pins
+    cache, out = {}, {}
+    for rid, cfg in configs.items():
+        if cfg.init.from_ is None or cfg.init.sha256 is not None:
+            out[rid] = cfg
+            continue
+        key = (cfg.init.from_, cfg.init.frame)
+        if key not in cache:
+            try:
+                cache[key] = source_pins(cfg, Path.cwd())        # init.from is absolute here (_resolve_init)
+            except ConfigError as e:     # not there yet (an equilibration still to run): each run pins its own
+                logger.warning("%s: not pinned now (%s); each run records the state it starts from", key[0], e)
+                cache[key] = None
+        out[rid] = cfg if cache[key] is None else cfg.replace(cache[key])
+    return out
+
+
 def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     """Expand the spec, validate every point, then write DIR/runs/<id>/config.toml and DIR/manifest.csv.
 
@@ -438,6 +460,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         except ConfigError as e:
             raise ConfigError(f"sweep point {p.index} ({p.describe()}), run {p.id}: its recorded overrides "
                               f"({format_overrides(ov)}, in {OVERRIDES}) no longer apply: {e}") from None
+    configs = _pin_sources(configs)
     for p in points:
         cpath = run_dir(directory, p.id) / CONFIG
         text = configs[p.id].to_toml(include_output_path=True)

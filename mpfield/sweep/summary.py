@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SchemaError
 from ..io.sweep_layout import (COMPLETE, METRICS, N_SEEDS, OUT, PEAK, SEM_SUFFIX, SUMMARY, SUMMARY_MEAN,
                                atomic_write, canonical, csv_text, parse_cell, read_manifest, run_dir)
 from .spec import LEGACY_METRICS, format_overrides, run_overrides, run_status
@@ -105,6 +105,20 @@ def read_kept_rows(directory, path) -> dict:
     return kept
 
 
+def _start_state(out: Path):
+    """(source path, sha256 of the state read) of a run that started from ``[init] from``, else None
+    (also for files written before the digest was recorded)."""
+    from ..io import schema as S
+    from ..io.trajectory import open_trajectory
+    try:
+        with open_trajectory(out) as tr:
+            a = tr.attrs
+            src, sha = a.get(S.A_INIT_FROM), a.get(S.A_INIT_STATE_SHA)
+    except (SchemaError, OSError, KeyError):
+        return None
+    return (str(src), str(sha)) if src and sha else None
+
+
 def analyse(directory, *, keep=None) -> Summary:
     """Analyse every complete run; write DIR/summary.csv (one row per run, with the config changes
     of a run that changed its numerical settings (``run --set``) in its ``overrides`` column) and DIR/summary_mean.csv
@@ -121,6 +135,7 @@ def analyse(directory, *, keep=None) -> Summary:
     keys, rows = read_manifest(directory)
     kept = read_kept_rows(directory, keep) if keep is not None else {}
     out, missing, carried, differ, not_carried = [], [], [], [], []
+    starts: dict = {}                  # [init] from source -> {state sha256: [run ids]}
     for r in rows:
         rdir = run_dir(directory, r.id)
         if run_status(rdir) != COMPLETE:
@@ -134,6 +149,9 @@ def analyse(directory, *, keep=None) -> Summary:
             continue
         d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
              "overrides": format_overrides(run_overrides(rdir)), "source": "run"}
+        src = _start_state(rdir / OUT)
+        if src is not None:
+            starts.setdefault(src[0], {}).setdefault(src[1], []).append(r.id)
         if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in (*kept[r.id]["_metrics"], "overrides")):
             differ.append(r.id)
         out.append(d)
@@ -153,6 +171,11 @@ def analyse(directory, *, keep=None) -> Summary:
     atomic_write(directory / SUMMARY, csv_text(h1, [[d[k] for k in h1] for d in out]))
     h2 = [*keys, N_SEEDS, *[x for q in METRICS for x in (q, q + SEM_SUFFIX)]]
     atomic_write(directory / SUMMARY_MEAN, csv_text(h2, [[d[k] for k in h2] for d in means]))
+    for src, by in starts.items():
+        if len(by) > 1:
+            logger.warning("the runs started from %s began from %d different states of it (init_state_sha256): %s; "
+                           "the file changed between them, so their means mix starting states", src, len(by),
+                           "; ".join(f"{h[:12]}...: {', '.join(ids)}" for h, ids in by.items()))
     if missing:
         logger.warning("%d runs are not complete and were left out of %s", len(missing), SUMMARY)
     if carried:
