@@ -2,7 +2,7 @@
 ``mpfield plot``'s snapshot of the same frame.
 
     mpfield run configs/extrusion_demo.toml
-    python docs/gen_export_figure.py configs/extrusion_demo.h5 --frame 30
+    python docs/gen_export_figure.py extrusion_demo.h5 --frame 30      # the run writes it in the current directory
 
 ``mpfield export --xdmf`` writes the frame to a temporary directory; VTK's XDMF reader (the one
 ParaView builds on) reads it back and renders the exported ``cell_id`` field off screen, with the

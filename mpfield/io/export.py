@@ -132,6 +132,18 @@ def _short(a) -> str:
 
 
 # ---- outputs: checked first, written under temporary names, renamed when complete -----------------
+def _is_hdf5_not_export(p: Path) -> bool:
+    """True for an HDF5 file whose ``format`` attribute is not the export's (a run's trajectory or
+    checkpoint, a user's own file), which even --force must not overwrite."""
+    try:
+        if not h5py.is_hdf5(p):
+            return False
+        with h5py.File(p, "r") as f:
+            return f.attrs.get(S.A_FORMAT) not in (S.EXPORT_FORMAT, S.EXPORT_FORMAT.encode())
+    except OSError:
+        return True                 # an HDF5 signature that cannot be opened: not ours to replace
+
+
 def _check_outputs(outputs, source: Path, force: bool) -> None:
     src = source.resolve()
     for p in outputs:
@@ -141,6 +153,9 @@ def _check_outputs(outputs, source: Path, force: bool) -> None:
             raise ConfigError(f"output {p} is a directory; give a file name with -o")
         if p.exists() and not force:
             raise ConfigError(f"output {p} exists; use --force to overwrite it")
+        if p.is_file() and _is_hdf5_not_export(p):
+            raise ConfigError(f"output {p} is an HDF5 file that no export wrote (a trajectory or a checkpoint?); "
+                              f"--force replaces only earlier exports: choose another -o")
         if not p.parent.is_dir():
             raise ConfigError(f"output {p}: {p.parent} is not an existing directory")
 

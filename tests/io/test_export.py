@@ -322,6 +322,28 @@ def test_an_existing_output_is_kept_without_force(demo, tmp_path):
     assert out.read_text().startswith("<?xml") and _listing(tmp_path) == ["a.xdmf", "a.xdmf.h5"]
 
 
+def test_force_never_overwrites_a_trajectory_or_any_hdf5_file_an_export_did_not_write(demo, tmp_path):
+    """--force replaces an earlier export; a run's trajectory (or checkpoint, or a user's HDF5 file)
+    under the sidecar's name is refused even with --force, byte for byte kept (it was overwritten)."""
+    import hashlib
+    import shutil
+    import h5py
+    out = tmp_path / "a.xdmf"
+    ex.export_xdmf(demo, out, "0")
+    ex.export_xdmf(demo, out, "0", force=True)                      # an earlier export: replaced
+    side = ex.sidecar_path(out)
+    for make in ("trajectory", "own"):
+        if make == "trajectory":
+            shutil.copy(demo, side)
+        else:
+            with h5py.File(side, "w") as f:
+                f["x"] = [1, 2, 3]
+        digest = hashlib.sha256(side.read_bytes()).hexdigest()
+        with pytest.raises(ConfigError, match="is an HDF5 file that no export wrote"):
+            ex.export_xdmf(demo, out, "0", force=True)
+        assert hashlib.sha256(side.read_bytes()).hexdigest() == digest
+
+
 def test_a_failure_while_writing_leaves_no_file(demo, tmp_path, monkeypatch):
     """The outputs are temporary files until complete: an error at the third frame leaves nothing."""
     calls = []
