@@ -1016,3 +1016,28 @@ def test_a_script_without_a_main_guard_runs_its_sweep_once(tmp_path):
     assert (tmp_path / "count.txt").read_text() == "top level\n", r.stderr
     assert r.stdout.split("\n")[-2] == "['complete'] True True", (r.stdout, r.stderr)
     assert [row.status for row in sweep.read_manifest(tmp_path / "sw")[1]] == ["complete"]
+
+
+def test_a_replan_that_moves_the_indices_warns_about_the_slurm_script(tmp_path, caplog):
+    """The array's task i runs manifest row i: after a re-plan that adds or moves rows, a resubmitted old
+    script would run other runs. plan says so when DIR/sweep.sbatch exists; an identical re-plan does not."""
+    d = tmp_path / "sl"
+    assert invoke("sweep", "plan", SMALL, "-d", d).exit_code == 0
+    assert invoke("sweep", "run", d, "--executor", "slurm").exit_code == 0
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield"):
+        sweep.plan(SMALL, d)
+    assert "was written for the previous plan" not in caplog.text
+    spec = tmp_path / "more.toml"
+    spec.write_text(SMALL.read_text().replace("seeds = [0]", "seeds = [0, 1]"))
+    with caplog.at_level("WARNING", logger="mpfield"):
+        sweep.plan(spec, d)
+    assert f"{d / 'sweep.sbatch'} was written for the previous plan" in caplog.text, caplog.text
+
+
+def test_a_slurm_script_for_a_directory_with_white_space_is_refused(tmp_path):
+    d = tmp_path / "my sweep"
+    assert invoke("sweep", "plan", SMALL, "-d", d).exit_code == 0
+    r = invoke("sweep", "run", d, "--executor", "slurm")
+    assert r.exit_code == 2 and "white space" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (d / "sweep.sbatch").exists()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+
 import signal
 import sys
 from pathlib import Path
@@ -70,7 +72,7 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
     if executor == "slurm":
         p = run(directory, executor="slurm", jobs=jobs, threads=threads, sbatch_options=sb, only=only,
                 retry_failed=retry_failed, overrides=overrides)
-        return click.echo(f"mpfield: wrote {p}; submit with: sbatch {p}", err=True)
+        return click.echo(f"mpfield: wrote {p}; submit with: sbatch {shlex.quote(str(p))}", err=True)
     from tqdm import tqdm
     rows = select(directory, only)
     n_done = sum(run_status(run_dir(directory, r.id)) == COMPLETE for r in rows)

@@ -595,6 +595,9 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     SLURM sends SIGTERM 120 s before the time limit (``--signal=B:TERM@120``); the run then writes
     its checkpoint, and resubmitting the same script resumes it (complete runs exit at once)."""
     directory = Path(directory).resolve()
+    if any(c.isspace() for c in str(directory)):
+        raise ConfigError(f"--executor slurm: the sweep directory {str(directory)!r} has white space in its path, "
+                          "which #SBATCH --output/--error lines cannot hold: plan the sweep in a directory without it")
     _, rows = read_manifest(directory)
     picked = select(directory, only)
     n = len(picked)

@@ -10,6 +10,7 @@ import logging
 import math
 import os
 import re
+import shlex
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
 from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, EXTENDED, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
-                               SIG_DIGITS, SPEC_COPY, TIMING, TIMING_OPEN, Row, atomic_write, canonical, csv_text,
+                               SBATCH, SIG_DIGITS, SPEC_COPY, TIMING, TIMING_OPEN, Row, atomic_write, canonical, csv_text,
                                format_value, manifest_header, read_manifest, round_sig, run_dir)
 
 logger = logging.getLogger(__name__)
@@ -489,7 +490,12 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
             run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
             atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
     atomic_write(directory / SPEC_COPY, spec.text)
+    before = [r.id for r in read_manifest(directory)[1]] if (directory / MANIFEST).exists() else None
     write_manifest(directory, spec.keys, [Row(p.index, p.id, dict(p.values), p.seed, PENDING) for p in points])
+    if (directory / SBATCH).exists() and before is not None and before != [p.id for p in points]:
+        logger.warning("%s was written for the previous plan: its task indices now name other runs (or miss the "
+                       "new ones); write it again with: mpfield sweep run %s --executor slurm", directory / SBATCH,
+                       shlex.quote(str(directory)))
     res = PlanResult(directory, points, new, kept, updated, unlisted)
     logger.debug("%s", res.summary())
     return res
