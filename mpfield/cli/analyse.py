@@ -140,6 +140,9 @@ def analyse(path, json_path, csv_path, fit_range, window, drift, q_threshold, fo
     check_outputs(path, [(p, opt) for p, opt in ((json_path or default_json_path(path), "--json"),
                                                  (csv_path, "--csv")) if p is not None], force)
     with open_trajectory(path) as tr:
+        if tr.n_frames == 0:                # input with nothing in it, like export and plot: exit 2
+            fail(f"{path}: no frames written yet (run {tr.status if tr.run_state == 'failed' else tr.run_state}), "
+                 f"nothing to analyse", 2)
         try:
             a = _analyse(tr, fit_range=fit_range or None, window=window, drift=drift, q_threshold=q_threshold)
         except ValueError as e:

@@ -219,11 +219,14 @@ def test_failed_run_and_single_frame(tmp_path):
     assert "n/a" in format_table(s)
 
 
-def test_empty_file_exit_1_one_line(tmp_path):
+def test_empty_file_exit_2_one_line(tmp_path):
+    """No frame yet: bad input for analyse, exit 2 as for export and plot (it was 1, the code of a run
+    that stopped); the line says how the run stands."""
     p = write_synthetic(tmp_path / "empty.h5", n_frames=0, status="running")
     r = invoke("analyse", p, "--json", tmp_path / "s.json")
-    assert r.exit_code == 1
-    assert len(r.stderr.strip().splitlines()) == 1 and "no frames" in r.stderr
+    assert r.exit_code == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "no frames written yet (run interrupted)" in r.stderr
+    assert not (tmp_path / "s.json").exists()
 
 
 @pytest.mark.parametrize("make", ["missing", "not_hdf5"])
