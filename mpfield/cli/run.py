@@ -92,6 +92,43 @@ def _duration(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
+def _progress_from_checkpoint(tr, n_total: int, now: float | None) -> str:
+    """Progress of a run with no frame yet (equilibrating, equilibration frames off): the step of its
+    last checkpoint, the rate from the file's creation (or last resume) to that checkpoint, the ETA."""
+    import datetime
+    import os
+    import time
+    from ..io import schema as S
+    from ..io.checkpoint import latest_checkpoint
+    tm = tr.config.time
+    head = f"no frame yet (T = {tm.duration:g}, {n_total} steps with {tm.equilibrate:g} of equilibration)"
+    try:
+        ck = latest_checkpoint(tr.path)
+    except OSError:
+        ck = None
+    if ck is None:
+        return head + "; no checkpoint yet"
+    step = int(ck.state["step"])
+    t = -tm.equilibrate + step / tm.substeps
+    text = f"t = {t:.6g} of {tm.duration:g}, equilibrating ({100 * step / n_total:.0f} % of the {n_total} steps, " \
+           f"at its last checkpoint)"
+    now = time.time() if now is None else now
+    written = os.path.getmtime(ck.path)
+    a = tr.attrs
+    resumed = str(a.get(S.A_RESUMED) or "").splitlines()
+    from_steps = str(a.get(S.A_RESUMED_STEPS) or "").splitlines()
+    if resumed and len(from_steps) == len(resumed) and from_steps[-1].isdigit():
+        since, first = datetime.datetime.fromisoformat(resumed[-1]).timestamp(), int(from_steps[-1])
+    elif not resumed:
+        since, first = datetime.datetime.fromisoformat(str(a.get(S.A_CREATED))).timestamp(), 0
+    else:
+        since = None
+    if since is not None and written > since and step > first:
+        rate = (step - first) / (written - since)
+        text += f", {rate:.1f} steps/s, ETA {_duration((n_total - step) / rate)}"
+    return text + f" (checkpoint written {_duration(max(0.0, now - written))} ago)"
+
+
 def progress_text(tr, now: float | None = None) -> str:
     """``t = 120 of 400 (30 % of the steps), 410 steps/s since the start, ETA 2 min (last frame 3 s
     ago)`` for a run that is not complete: the simulation time reached of the configured duration,
@@ -106,7 +143,7 @@ def progress_text(tr, now: float | None = None) -> str:
     eq = tr.equilibration
     src = tr if tr.n_frames else (eq if eq is not None and eq.n_frames else None)
     if src is None:
-        return f"no frame yet (T = {tm.duration:g}, {n_total} steps with {tm.equilibrate:g} of equilibration)"
+        return _progress_from_checkpoint(tr, n_total, now)
     step, t = int(src.step[-1]), float(src.time[-1])
     phase = "" if t >= 0 else ", equilibrating"
     text = f"t = {t:.6g} of {tm.duration:g}{phase} ({100 * step / n_total:.0f} % of the {n_total} steps)"

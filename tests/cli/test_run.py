@@ -221,3 +221,32 @@ def test_info_lists_the_extrusions(tmp_path_factory):
     r = invoke("info", extruded_trajectory(tmp_path_factory))
     assert r.exit_code == 0 and "extrusions:  1: t = 137.2 (cell 5)" in r.stdout
     assert "on_collapse = \"extrude\"" in r.stdout          # the resolved config says why
+
+
+def test_info_shows_the_progress_of_a_run_still_equilibrating(tmp_path):
+    """No frame yet (equilibration frames off): info's progress comes from the last checkpoint: the
+    time reached, the share of the steps, the rate since the start and the ETA (it said only 'no
+    frame yet' for the whole equilibration, minutes in the paper configs)."""
+    import signal
+    from mpfield import Config, runner
+    from mpfield.cli.run import progress_text
+    from mpfield.io.checkpoint import checkpoint_path
+    from mpfield.io.trajectory import open_trajectory
+    cfg = Config.from_dict(_tables(time={"equilibrate": 400.0, "duration": 4.0, "output_every": 2.0},
+                                   output={"checkpoint_seconds": 0.1, "equilibration_frames": False}))
+    out = tmp_path / "eq.h5"
+    sent = []
+
+    def stop_after_a_checkpoint(p):
+        if not sent and checkpoint_path(out).exists():
+            sent.append(1)
+            os.kill(os.getpid(), signal.SIGTERM)
+    with pytest.raises(runner.RunInterrupted):
+        runner.run(cfg, out, on_progress=stop_after_a_checkpoint)
+    with open_trajectory(out) as tr:
+        assert tr.n_frames == 0
+        text = progress_text(tr)
+    assert "equilibrating (" in text and "% of the 2020 steps, at its last checkpoint)" in text, text
+    assert "steps/s, ETA" in text and text.startswith("t = -"), text
+    r = invoke("info", out)
+    assert r.exit_code == 0 and "at its last checkpoint" in r.stdout, r.stdout
