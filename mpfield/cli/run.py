@@ -32,7 +32,8 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
     cfg = load_config(config_path, overrides)
     given = out is not None
     out = output_path(cfg, config_path, out)
-    label = f"-o {out}" if given else f"output.path = '{out}'"      # the errors name what the user gave
+    label = (f"-o {out}" if given else f"output.path = '{out}'" if cfg.output.path    # what the user gave
+             else f"{out} (the default output of {config_path.name})")
     if not (resume or force) and (out.exists() or out.is_symlink()):
         raise ConfigError(f"{label} exists; use --resume to continue it or --force to overwrite it")
     check_writable(out, "-o" if given else "output.path =")

@@ -101,7 +101,7 @@ def test_output_exists_needs_resume_or_force(tmp_path):
     assert invoke("run", cfg).exit_code == 0
     before = (tmp_path / "c.h5").read_bytes()
     r = invoke("run", cfg)
-    assert r.exit_code == 2 and "output.path" in r.stderr and "--resume" in r.stderr
+    assert r.exit_code == 2 and "(the default output of c.toml) exists" in r.stderr and "--resume" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert (tmp_path / "c.h5").read_bytes() == before
     r = invoke("run", cfg, "-o", tmp_path / "c.h5")                   # the error names what was given
