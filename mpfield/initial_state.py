@@ -92,6 +92,8 @@ def _read_source(cfg: Config, base_dir: Path) -> dict:
         src_text, frame, kind = ck.config_text, -1, "checkpoint"
         src_cfg = Config.from_toml_text(src_text, source=str(src))
         L = (src_cfg.domain.Lx, src_cfg.domain.Ly)
+        final = _run_finished(src.with_name(src.name.replace(".ckpt.h5", ".h5"))) if src.name.endswith(".ckpt.h5") \
+            else True
     elif fmt == S.TRAJECTORY_FORMAT:
         try:
             tr = open_trajectory(src)
@@ -115,6 +117,7 @@ def _read_source(cfg: Config, base_dir: Path) -> dict:
                                "pinned omega as their starting value", src.name, frame, len(pin_pairs))
             src_text, kind = tr.config_text, "trajectory"
             L = (tr.Lx, tr.Ly)
+            final = tr.run_state == S.STATUS_COMPLETE
             try:
                 src_cfg = tr.config
             except ConfigError:
@@ -130,14 +133,28 @@ def _read_source(cfg: Config, base_dir: Path) -> dict:
                           f"restore the source")
     return {"phi": phi, "origin": origin, "shape": shape, "pairs": pairs, "omega": omega, "src": src,
             "kind": kind, "frame": frame, "src_text": src_text, "L": L, "src_cfg": src_cfg, "sha256": digest,
-            "key": key}
+            "key": key, "final": final}
 
 
-def source_pins(cfg: Config, base_dir: Path) -> dict:
+def _run_finished(traj: Path) -> bool:
+    """Whether the run a checkpoint belongs to is complete (no trajectory beside it: taken as final)."""
+    if not traj.exists():
+        return True
+    try:
+        with open_trajectory(traj) as tr:
+            return tr.run_state == S.STATUS_COMPLETE
+    except (SchemaError, OSError, KeyError):
+        return False
+
+
+def source_pins(cfg: Config, base_dir: Path) -> dict | None:
     """The dotted keys that pin ``[init] from`` to the state it names now: ``init.sha256`` and, for a
     trajectory, ``init.frame`` (the frame read). A config with them starts from that state or not at
-    all (:func:`initial_state` refuses a changed source)."""
+    all (:func:`initial_state` refuses a changed source). None while the source run is not complete
+    (still running or interrupted: its state now is not the one it will end with)."""
     r = _read_source(cfg, base_dir)
+    if not r["final"]:
+        return None
     pins = {"init.sha256": r["sha256"]}
     if r["kind"] == "trajectory":
         pins["init.frame"] = r["frame"]

@@ -178,26 +178,54 @@ def config_differences(old: Config, new: Config) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
-def _with_source_pins_of(cfg: Config, old: Config) -> Config:
-    """``cfg`` with the ``[init] frame`` and ``sha256`` that the run's stored config ``old`` pinned, where
-    ``cfg`` leaves them open and names the same source (a run started from ``[init] from`` writes them:
-    resuming with the config it was started with must not count them as a change)."""
-    if cfg.init.from_ is None or cfg.init.from_ != old.init.from_:
+def _same_file(a: str, b: str, base_dir: Path) -> bool:
+    def where(x):
+        q = Path(x).expanduser()
+        return (q if q.is_absolute() else base_dir / q).resolve()
+    return where(a) == where(b)
+
+
+def _with_source_pins_of(cfg: Config, old: Config, base_dir: Path | None = None) -> Config:
+    """``cfg`` made to continue the run's stored config ``old`` where they name the same source: its
+    ``[init] from`` spelled as ``old`` spells it (a relative path given before 2026-12-21 is stored
+    relative, the same ``--set`` now gives it absolute), and the ``[init] frame`` and ``sha256`` that
+    ``old`` pinned where ``cfg`` leaves them open (frame None or counted from the end): a run started
+    from ``[init] from`` writes them, so resuming with the config it was started with is no change."""
+    if cfg.init.from_ is None or old.init.from_ is None:
         return cfg
     pins = {}
-    if cfg.init.frame is None and old.init.frame is not None:
+    if cfg.init.from_ != old.init.from_:
+        if base_dir is None or not _same_file(cfg.init.from_, old.init.from_, base_dir):
+            return cfg
+        pins["init.from"] = old.init.from_
+    if (cfg.init.frame is None or cfg.init.frame < 0) and old.init.frame is not None and old.init.frame >= 0 \
+            and old.init.sha256 is not None:
         pins["init.frame"] = old.init.frame
     if cfg.init.sha256 is None and old.init.sha256 is not None:
         pins["init.sha256"] = old.init.sha256
     return cfg.replace(pins) if pins else cfg
 
 
+def _pin_matches_file(key: str, value, out) -> bool:
+    """A pin added to a run whose stored config had none is taken only if it is what the run read:
+    the file's ``init_frame`` / ``init_state_sha256`` attribute."""
+    attr = S.A_INIT_FRAME if key == "init.frame" else S.A_INIT_STATE_SHA
+    try:
+        got = _file_attr(Path(out), attr)
+    except Exception:            # no file, not readable: nothing to check the pin against
+        return False
+    if got is None or got == "" or (key == "init.frame" and int(got) < 0):
+        return False
+    return (int(got) == value) if key == "init.frame" else (str(got) == value)
+
+
 def check_resumable(old: Config, new: Config, out) -> None:
     """ConfigError unless ``new`` continues ``old``: only time.duration extended (and run-control
-    keys such as output.checkpoint_seconds) may differ."""
-    fo = _flat(old)
+    keys such as output.checkpoint_seconds) may differ; a source pin (``[init] frame`` / ``sha256``)
+    that ``old`` lacks only if it is what the run read (:func:`_pin_matches_file`)."""
+    fo, fn = _flat(old), _flat(new)
     diff = [k for k in config_differences(old, new) if k not in RESUME_FREE_KEYS
-            and not (k in SOURCE_PIN_KEYS and fo.get(k) is None)]    # a pin added to a run that had none
+            and not (k in SOURCE_PIN_KEYS and fo.get(k) is None and _pin_matches_file(k, fn.get(k), out))]
     bad = [k for k in diff if k != "time.duration"]
     if "time.duration" in diff and new.time.duration < old.time.duration:
         bad.append("time.duration")
@@ -423,7 +451,7 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
         old_text = ck.config_text if ck is not None else _file_config(out)
         if old_text is not None:
             old = Config.from_toml_text(old_text, source=f"{out}:config")
-            cfg = _with_source_pins_of(cfg, old)
+            cfg = _with_source_pins_of(cfg, old, base_dir)
             text = cfg.to_toml(include_output_path=False)
             check_resumable(old, cfg, out)
         if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \

@@ -275,3 +275,35 @@ def test_the_stored_config_pins_the_source_state_it_started_from(tmp_path):
 def test_a_malformed_init_sha256_is_refused():
     with pytest.raises(ConfigError, match=r"\[init\] sha256 = 'abc' is invalid: must be 64 lower-case hex"):
         Config.from_dict(tiny(init={"from": "x.h5", "sha256": "abc"}))
+
+
+def test_resuming_a_run_from_a_source_is_no_change_however_its_config_names_the_source(tmp_path):
+    """--resume with the config a run from [init] from was started with continues it: a frame counted
+    from the end (-1, stored as the frame it named), and a relative path stored by versions before
+    2026-12-21 now given absolute. A pin the stored config lacks is taken only if it is what the run
+    read (the file's init_frame / init_state_sha256), else refused."""
+    from mpfield.runner import check_resumable
+    src = tmp_path / "eq.h5"
+    runner.run(Config.from_dict(tiny(time={"equilibrate": 0.0, "duration": 8.0, "output_every": 2.0},
+                                     output={"fields_every": 1})), src)
+    cfg = Config.from_dict(tiny(init={"from": str(src), "frame": -1}, time={"equilibrate": 0.0, "duration": 4.0},
+                                output={"fields_every": 1, "equilibration_frames": False}))
+    runner.run(cfg, tmp_path / "b.h5")
+    with open_trajectory(tmp_path / "b.h5") as tr:
+        stored, a = tr.config, tr.attrs
+    assert stored.init.frame == 4 and a[S.A_INIT_FRAME] == 4
+    runner.run(cfg.replace({"time.duration": 6.0}), tmp_path / "b.h5", resume=True)    # -1 is no change
+    # the stored config of an older version: no pins, the source relative to the config's folder
+    old = stored.replace({"init.from": "eq.h5"})
+    d = old.to_dict()
+    d["init"].pop("frame"), d["init"].pop("sha256")
+    old = Config.from_dict(d)
+    from mpfield.runner import _with_source_pins_of
+    new = _with_source_pins_of(cfg.replace({"init.frame": None}), old, tmp_path)
+    assert new.init.from_ == "eq.h5"                     # the old spelling, the same file
+    check_resumable(old, new.replace({"time.duration": 6.0}), tmp_path / "b.h5")
+    check_resumable(old, new.replace({"init.frame": 4}), tmp_path / "b.h5")           # what it read: taken
+    check_resumable(old, new.replace({"init.sha256": a[S.A_INIT_STATE_SHA]}), tmp_path / "b.h5")
+    for wrong in ({"init.frame": 3}, {"init.sha256": "0" * 64}):                       # not what it read
+        with pytest.raises(ConfigError, match="refused"):
+            check_resumable(old, new.replace(wrong), tmp_path / "b.h5")

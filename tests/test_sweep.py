@@ -1041,3 +1041,47 @@ def test_a_slurm_script_for_a_directory_with_white_space_is_refused(tmp_path):
     r = invoke("sweep", "run", d, "--executor", "slurm")
     assert r.exit_code == 2 and "white space" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (d / "sweep.sbatch").exists()
+
+
+def test_plan_pins_only_new_runs_and_only_to_a_finished_source(tmp_path, monkeypatch, caplog):
+    """A re-plan keeps each planned run's pins (it used to re-read the source and refuse every run with
+    output once the source had changed); new runs get the source's state now, with a warning when it
+    is another; a source whose run is not complete pins nothing (a warning says so)."""
+    from mpfield import runner
+    from mpfield.config import Config
+    (tmp_path / "b.toml").write_text(BASE.replace("[base.", "["))
+    eq = tmp_path / "eq.h5"
+    base = Config.from_toml(tmp_path / "b.toml")
+    runner.run(base, eq)
+    monkeypatch.chdir(tmp_path)
+    d = tmp_path / "pin"
+    plan = ["sweep", "plan", SMALL, "-d", d, "--set", "init.from=eq.ckpt.h5", "--set", "time.equilibrate=2",
+            "--set", "time.duration=4"]
+    assert invoke(*plan).exit_code == 0
+    rows = sweep.read_manifest(d)[1]
+    first = {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}
+    assert sweep.run_one(d, 0).status == "complete"
+    runner.run(base.replace({"time.duration": 2 * base.time.duration}), eq, resume=True)   # the source changes
+    spec = tmp_path / "more.toml"
+    spec.write_text(SMALL.read_text().replace("seeds = [0]", "seeds = [0, 1]"))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield"):
+        r = invoke("sweep", "plan", spec, "-d", d, "--set", "init.from=eq.ckpt.h5", "--set", "time.equilibrate=2",
+                   "--set", "time.duration=4")
+    assert r.exit_code == 0, r.stderr                                # not refused
+    assert all((d / "runs" / i / "config.toml").read_text() == t for i, t in first.items())   # pins kept
+    assert "holds another state than the runs planned before" in caplog.text, caplog.text
+    # a source whose run is interrupted: nothing pinned
+    src2 = tmp_path / "eq2.h5"
+    shutil.copy(eq, src2)
+    import h5py
+    from mpfield.io import schema as S
+    with h5py.File(src2, "r+") as f:
+        f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield"):
+        r = invoke("sweep", "plan", SMALL, "-d", tmp_path / "p2", "--set", "init.from=eq2.h5",
+                   "--set", "time.equilibrate=2", "--set", "time.duration=4")
+    assert r.exit_code == 0, r.stderr
+    assert "its run is not complete" in caplog.text
+    assert all("sha256" not in p.read_text() for p in (tmp_path / "p2" / "runs").glob("*/config.toml"))

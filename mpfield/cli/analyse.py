@@ -63,8 +63,8 @@ def is_analyse_output(path: Path, option: str) -> bool:
     time series (the header line of :data:`CSV_COLUMNS`)."""
     try:
         with open(path, encoding="utf-8") as fh:
-            if option == "--csv":
-                return fh.readline().strip() == ",".join(CSV_COLUMNS)
+            if option == "--csv":          # also the shorter header of versions before the shape columns
+                return fh.readline().strip().startswith(",".join(CSV_COLUMNS[:5]))
             d = json.loads(fh.read(1 << 22))
     except (OSError, UnicodeDecodeError, ValueError):
         return False

@@ -49,8 +49,10 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
     except runner.RunInterrupted as e:       # the hint with this run's real config, output and --set
         raise Interrupted(e.signum, "run", resume_command(config_path, overrides, out, quiet)) from None
     except WriteError as e:                  # (a full disk): the same, in the message's hint
-        hint = runner.RESUME_HINT.format(out=out)
-        raise WriteError(str(e).replace(hint, resume_command(config_path, overrides, out, quiet))) from None
+        text = str(e)
+        for o in (out, out.resolve()):       # the runner names a symlink's target
+            text = text.replace(runner.RESUME_HINT.format(out=o), resume_command(config_path, overrides, out, quiet))
+        raise WriteError(text) from None
     finally:
         reporter.close()
     click.echo(f"mpfield: {result.summary()}", err=True)

@@ -99,7 +99,8 @@ def run_one(directory, index_or_id, *, threads: int | None = None, retry_failed:
     except runner.StartupInterrupted as e:
         return Outcome(row.id, INTERRUPTED, str(e))
     except runner.RunInterrupted as e:        # the sweep's own command continues it (its lock, its timing)
-        return Outcome(row.id, INTERRUPTED, str(Interrupted(e.signum, "run", f"mpfield sweep run-one {directory} {row.id}")))
+        return Outcome(row.id, INTERRUPTED, str(Interrupted(
+            e.signum, "run", f"mpfield sweep run-one {shlex.quote(str(directory))} {row.id}")))
     except SimulationError as e:
         return Outcome(row.id, FAILED, str(e))
     except ConfigError as e:

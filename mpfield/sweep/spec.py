@@ -420,25 +420,51 @@ class PlanResult:
         return s
 
 
-def _pin_sources(configs: dict) -> dict:
-    """Every config with ``[init] from`` pinned to the state its source holds now (``init.sha256`` and,
-    for a trajectory, the frame read; :func:`mpfield.initial_state.source_pins`, read once per source):
-    the runs of a sweep branched from one state then start from that state or fail, never from a
-    source that was extended or rerun between them."""
+def _pin_sources(configs: dict, directory: Path) -> dict:
+    """Every config with ``[init] from`` pinned to one state of its source (``init.sha256`` and, for a
+    trajectory, the frame read), so that the runs of a sweep branched from one state start from it or
+    fail, never from a source that was rerun or overwritten between them:
+
+    - a run planned before keeps the pins of its ``config.toml`` (none, if it was planned unpinned): a
+      re-plan never re-reads the source for it;
+    - a new run gets the state the source holds now (:func:`mpfield.initial_state.source_pins`, read
+      once per source), if the source run is complete; a source that is missing, unreadable, running or
+      interrupted leaves it unpinned, with a warning (each run then pins what it reads when it starts).
+    A warning says when new runs get another state than the runs planned before from the same source."""
     from ..initial_state import source_pins
-    cache, out = {}, {}
+    cache, out, earlier = {}, {}, {}
     for rid, cfg in configs.items():
         if cfg.init.from_ is None or cfg.init.sha256 is not None:
             out[rid] = cfg
             continue
+        cpath = run_dir(directory, rid) / CONFIG
+        if cpath.exists():
+            try:
+                old = Config.from_toml(cpath)
+            except ConfigError:
+                old = None
+            if old is not None and old.init.from_ == cfg.init.from_:
+                pins = {k: v for k, v in (("init.sha256", old.init.sha256), ("init.frame", old.init.frame))
+                        if v is not None and (k != "init.frame" or cfg.init.frame is None or cfg.init.frame < 0)}
+                out[rid] = cfg.replace(pins) if pins else cfg
+                if old.init.sha256 is not None:
+                    earlier.setdefault(cfg.init.from_, set()).add(old.init.sha256)
+                continue
         key = (cfg.init.from_, cfg.init.frame)
         if key not in cache:
             try:
                 cache[key] = source_pins(cfg, Path.cwd())        # init.from is absolute here (_resolve_init)
+                if cache[key] is None:
+                    logger.warning("%s: its run is not complete: the new runs are not pinned to a state of it; "
+                                   "each records the state it starts from", key[0])
             except ConfigError as e:     # not there yet (an equilibration still to run): each run pins its own
                 logger.warning("%s: not pinned now (%s); each run records the state it starts from", key[0], e)
                 cache[key] = None
         out[rid] = cfg if cache[key] is None else cfg.replace(cache[key])
+    for (src, _), pins in cache.items():
+        if pins is not None and src in earlier and earlier[src] != {pins["init.sha256"]}:
+            logger.warning("%s holds another state than the runs planned before were pinned to: the new runs "
+                           "start from the new state, the earlier ones from theirs; their means would mix them", src)
     return out
 
 
@@ -461,7 +487,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         except ConfigError as e:
             raise ConfigError(f"sweep point {p.index} ({p.describe()}), run {p.id}: its recorded overrides "
                               f"({format_overrides(ov)}, in {OVERRIDES}) no longer apply: {e}") from None
-    configs = _pin_sources(configs)
+    configs = _pin_sources(configs, directory)
     for p in points:
         cpath = run_dir(directory, p.id) / CONFIG
         text = configs[p.id].to_toml(include_output_path=True)
@@ -490,7 +516,10 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
             run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
             atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
     atomic_write(directory / SPEC_COPY, spec.text)
-    before = [r.id for r in read_manifest(directory)[1]] if (directory / MANIFEST).exists() else None
+    try:
+        before = [r.id for r in read_manifest(directory)[1]] if (directory / MANIFEST).exists() else None
+    except (ConfigError, OSError, ValueError, StopIteration):     # a damaged manifest is rewritten below
+        before = None
     write_manifest(directory, spec.keys, [Row(p.index, p.id, dict(p.values), p.seed, PENDING) for p in points])
     if (directory / SBATCH).exists() and before is not None and before != [p.id for p in points]:
         logger.warning("%s was written for the previous plan: its task indices now name other runs (or miss the "

@@ -318,6 +318,10 @@ def test_analyse_overwrites_only_its_own_outputs_unless_forced(quick, tmp_path):
         keep = p.read_text()
         r = invoke("analyse", quick, opt, p)
         assert r.exit_code == 2 and "--force" in r.stderr and p.read_text() == keep, r.output
+    older = tmp_path / "older.csv"                    # the 5-column series of versions before the shape columns
+    older.write_text("t,msd,msd_window,mean_dN,psi6\n0.0,0.0,0.0,0.0,1.0\n")
+    assert invoke("analyse", quick, "--csv", older).exit_code == 0
+    assert older.read_text().splitlines()[0] == ",".join(CSV_COLUMNS)
     r = invoke("analyse", quick, "--csv", table, "--json", notes, "--force")
     assert r.exit_code == 0, r.output
     assert table.read_text().splitlines()[0] == ",".join(CSV_COLUMNS) and "run_state" in json.loads(notes.read_text())

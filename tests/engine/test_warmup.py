@@ -45,11 +45,12 @@ def test_a_cache_without_the_kernels_of_this_config_counts_as_cold(switches, ker
     real_exists = os.path.exists
     monkeypatch.setattr(os.path, "exists", lambda p: False if kernel in str(p) else real_exists(p))
     assert not warmup.kernels_cached(cfg)
+    # every other kernel cached (whatever this machine's cache holds): exactly this one is missing, and
+    # the line names it instead of announcing a whole compile
+    monkeypatch.setattr(os.path, "exists", lambda p: kernel not in str(p))
     missing, n = warmup.missing_kernels(cfg)
-    assert kernel in missing and n == len(names)
-    if len(missing) < n:                 # some cached: the line names what is compiled, not a full compile
-        assert warmup.compile_message(missing, n).startswith(f"compiling {len(missing)} of the {n} kernels")
-        assert kernel in warmup.compile_message(missing, n)
+    assert missing == [kernel] and n == len(names) > 1
+    assert warmup.compile_message(missing, n).startswith(f"compiling 1 of the {n} kernels this config needs ({kernel};")
     assert warmup.compile_message(names, len(names)).startswith("compiling kernels for this machine (first run only")
 
 
