@@ -185,7 +185,7 @@ def _same_file(a: str, b: str, base_dir: Path) -> bool:
     return where(a) == where(b)
 
 
-def _with_source_pins_of(cfg: Config, old: Config, base_dir: Path | None = None) -> Config:
+def _with_source_pins_of(cfg: Config, old: Config, base_dir: Path | None = None, read_from: str | None = None) -> Config:
     """``cfg`` made to continue the run's stored config ``old`` where they name the same source: its
     ``[init] from`` spelled as ``old`` spells it (a relative path given before 2026-12-21 is stored
     relative, the same ``--set`` now gives it absolute), and the ``[init] frame`` and ``sha256`` that
@@ -194,8 +194,8 @@ def _with_source_pins_of(cfg: Config, old: Config, base_dir: Path | None = None)
     if cfg.init.from_ is None or old.init.from_ is None:
         return cfg
     pins = {}
-    if cfg.init.from_ != old.init.from_:
-        if base_dir is None or not _same_file(cfg.init.from_, old.init.from_, base_dir):
+    if cfg.init.from_ != old.init.from_:           # the same file: the one the run read, if the file says
+        if base_dir is None or not _same_file(cfg.init.from_, read_from or old.init.from_, base_dir):
             return cfg
         pins["init.from"] = old.init.from_
     if (cfg.init.frame is None or cfg.init.frame < 0) and old.init.frame is not None and old.init.frame >= 0 \
@@ -451,7 +451,7 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
         old_text = ck.config_text if ck is not None else _file_config(out)
         if old_text is not None:
             old = Config.from_toml_text(old_text, source=f"{out}:config")
-            cfg = _with_source_pins_of(cfg, old, base_dir)
+            cfg = _with_source_pins_of(cfg, old, base_dir, _file_attr(out, S.A_INIT_FROM) or None)
             text = cfg.to_toml(include_output_path=False)
             check_resumable(old, cfg, out)
         if ck is not None and int(ck.state["step"]) >= cfg.time.n_total and _file_status(out) == S.STATUS_COMPLETE \

@@ -1085,3 +1085,32 @@ def test_plan_pins_only_new_runs_and_only_to_a_finished_source(tmp_path, monkeyp
     assert r.exit_code == 0, r.stderr
     assert "its run is not complete" in caplog.text
     assert all("sha256" not in p.read_text() for p in (tmp_path / "p2" / "runs").glob("*/config.toml"))
+
+
+def test_a_replan_that_asks_for_another_frame_pins_that_frame(tmp_path, monkeypatch):
+    """The planned pins stay only for the same request: a re-plan asking for another frame (directly or
+    counted from the end) pins that frame with its own digest, and the run starts (a kept digest of the
+    old frame with the new frame number refused the run as 'changed')."""
+    from mpfield import runner
+    from mpfield.config import Config
+    from mpfield.io import schema as S
+    (tmp_path / "b.toml").write_text(BASE.replace("[base.", "[") + "\n[output]\nfields_every = 1\n")
+    eq = tmp_path / "eq.h5"
+    runner.run(Config.from_toml(tmp_path / "b.toml"), eq)
+    with open_trajectory(eq) as tr:
+        n = tr.n_frames
+    monkeypatch.chdir(tmp_path)
+    d = tmp_path / "fr"
+    plan = ["sweep", "plan", SMALL, "-d", d, "--set", "init.from=eq.h5", "--set", "time.equilibrate=2",
+            "--set", "time.duration=4"]
+    assert invoke(*plan).exit_code == 0
+    row = sweep.read_manifest(d)[1][0]
+    cpath = d / "runs" / row.id / "config.toml"
+    assert Config.from_toml(cpath).init.frame == n - 1
+    for ask, want in (("1", 1), ("-2", n - 2)):
+        assert invoke(*plan, "--set", f"init.frame={ask}").exit_code == 0
+        c = Config.from_toml(cpath)
+        assert c.init.frame == want, (ask, c.init.frame)
+    assert sweep.run_one(d, 0).status == "complete"
+    with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
+        assert tr.attrs[S.A_INIT_FRAME] == n - 2 and tr.config.init.sha256 == c.init.sha256

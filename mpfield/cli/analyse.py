@@ -64,7 +64,7 @@ def is_analyse_output(path: Path, option: str) -> bool:
     try:
         with open(path, encoding="utf-8") as fh:
             if option == "--csv":          # also the shorter header of versions before the shape columns
-                return fh.readline().strip().startswith(",".join(CSV_COLUMNS[:5]))
+                return fh.readline().strip() in (",".join(CSV_COLUMNS), ",".join(CSV_COLUMNS[:5]))
             d = json.loads(fh.read(1 << 22))
     except (OSError, UnicodeDecodeError, ValueError):
         return False

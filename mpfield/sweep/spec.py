@@ -420,6 +420,31 @@ class PlanResult:
         return s
 
 
+def _same_request(cfg: Config, old: Config, rid: str, directory: Path) -> bool:
+    """Whether ``cfg`` asks for the frame the planned ``old`` config was pinned to (so its pins stay):
+    no frame asked (the last), the same frame, or a frame counted from the end that names it now. A frame
+    from the end that names another one now is a new request, except for a run with output, which keeps
+    the frame it was planned with (said in a warning)."""
+    want = cfg.init.frame
+    if want is None or old.init.frame is None or want == old.init.frame:
+        return True
+    if want >= 0:
+        return False
+    try:
+        from ..io.trajectory import open_trajectory
+        with open_trajectory(cfg.init.from_) as tr:
+            now = want + tr.n_frames
+    except (SchemaError, OSError, KeyError):
+        return True                     # cannot tell: the planned pins stand (the run checks them)
+    if now == old.init.frame:
+        return True
+    if (run_dir(directory, rid) / OUT).exists():
+        logger.warning("run %s: [init] frame = %d now names frame %d of %s; the run keeps frame %d, the one it was "
+                       "planned with (it has output)", rid, want, now, cfg.init.from_, old.init.frame)
+        return True
+    return False
+
+
 def _pin_sources(configs: dict, directory: Path) -> dict:
     """Every config with ``[init] from`` pinned to one state of its source (``init.sha256`` and, for a
     trajectory, the frame read), so that the runs of a sweep branched from one state start from it or
@@ -443,9 +468,9 @@ def _pin_sources(configs: dict, directory: Path) -> dict:
                 old = Config.from_toml(cpath)
             except ConfigError:
                 old = None
-            if old is not None and old.init.from_ == cfg.init.from_:
+            if old is not None and old.init.from_ == cfg.init.from_ and _same_request(cfg, old, rid, directory):
                 pins = {k: v for k, v in (("init.sha256", old.init.sha256), ("init.frame", old.init.frame))
-                        if v is not None and (k != "init.frame" or cfg.init.frame is None or cfg.init.frame < 0)}
+                        if v is not None}
                 out[rid] = cfg.replace(pins) if pins else cfg
                 if old.init.sha256 is not None:
                     earlier.setdefault(cfg.init.from_, set()).add(old.init.sha256)
