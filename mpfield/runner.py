@@ -210,10 +210,7 @@ def _pin_matches_file(key: str, value, out) -> bool:
     """A pin added to a run whose stored config had none is taken only if it is what the run read:
     the file's ``init_frame`` / ``init_state_sha256`` attribute."""
     attr = S.A_INIT_FRAME if key == "init.frame" else S.A_INIT_STATE_SHA
-    try:
-        got = _file_attr(Path(out), attr)
-    except Exception:            # no file, not readable: nothing to check the pin against
-        return False
+    got = _file_attr(Path(out), attr)          # None: no file, not readable, or no such attribute
     if got is None or got == "" or (key == "init.frame" and int(got) < 0):
         return False
     return (int(got) == value) if key == "init.frame" else (str(got) == value)
@@ -305,10 +302,10 @@ def _warn_unframed_end(cfg: Config) -> None:
     tm = cfg.time
     n_out, n_meas = tm.steps(tm.output_every), tm.steps(tm.duration)
     if n_out > 0 and n_meas % n_out:
+        last = (n_meas // n_out) * n_out / tm.substeps
         logger.warning("time.duration = %g is not a multiple of time.output_every = %g: the last frame is at "
                        "t = %g, and the state at t = %g is kept only in the checkpoint (analyse sees T = %g)",
-                       tm.duration, tm.output_every, (n_meas // n_out) * n_out / tm.substeps, tm.duration,
-                       (n_meas // n_out) * n_out / tm.substeps)
+                       tm.duration, tm.output_every, last, tm.duration, last)
 
 
 def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progress=None,
