@@ -92,12 +92,17 @@ def superblock(path) -> tuple[int, int] | None:
 
 
 def truncation(path) -> str | None:
-    """A sentence saying how ``path`` is cut short (size below the EOF its superblock records), or None."""
+    """A sentence saying how ``path`` is cut short (size below the EOF its superblock records), or None.
+
+    A file in paged file space (:data:`mpfield.io.schema.FILE_SPACE`) records an EOF at a page end; a
+    writer stopped by a file-size limit can leave it short of that by less than a page that was never
+    written (the limit refused HDF5's extension of the file to a whole page): that is not a cut. Should
+    the missing bytes have held data after all, the Fletcher-32 or metadata checksums still refuse it."""
     sb = superblock(path)
     if sb is None or sb[1] < 0:
         return None
     size = os.path.getsize(path)
-    if size < sb[1]:
+    if size < sb[1] and not (sb[1] % S.PAGE == 0 and sb[1] - size < S.PAGE):
         return (f"truncated: {size} bytes of the {sb[1]} its HDF5 header records "
                 f"({100 * size / sb[1]:.0f} %; a full disk or an interrupted copy?)")
     return None

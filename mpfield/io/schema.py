@@ -210,14 +210,27 @@ COMPRESSION = "gzip"
 COMPRESSION_OPTS = 4
 
 
+# A SIGKILL stops a write() between two pages of the page cache, never inside one (Linux checks
+# for a fatal signal before each page it copies). Every chunk but the last of a dataset is written
+# once; the last is rewritten in place at each append, with rows a checkpoint already counts. So a
+# trajectory is laid out in file-space pages: HDF5 then never lets an allocation smaller than a page
+# cross a page boundary, and every chunk that is rewritten (Fletcher-32 included) fits in one page.
+# A chunk of one row may be larger: it is written once. (Before 2026-12-21 the small per-frame
+# datasets had chunks of ~32 kB; a kill inside the rewrite of one tore rows the checkpoint counted.)
+PAGE = 4096
+FILE_SPACE = {"fs_strategy": "page", "fs_page_size": PAGE}   # h5py.File keywords of a new trajectory
+FLETCHER32_BYTES = 4
+
+
 def chunk_rows(spec: DatasetSpec, n_cells: int) -> int:
-    """Rows per chunk along axis 0: one field frame per chunk; ~32 kB for the rest."""
+    """Rows per chunk along axis 0: one field frame per chunk; for the rest as many rows as fit in
+    one file-space page with the checksum (:data:`PAGE`), at least one."""
     if spec.compress:
         return 1
-    n = 1
+    n = int("".join(c for c in spec.dtype if c.isdigit())) // 8      # "int64" -> 8, "uint8" -> 1
     for s in spec.shape_after_0(n_cells):
         n *= s
-    return max(1, min(1024, 4096 // n))
+    return max(1, (PAGE - FLETCHER32_BYTES) // n)
 
 
 def group_path(group: str, name: str) -> str:

@@ -150,7 +150,7 @@ class TrajectoryWriter:
         It does not limit the box sizes a frame may have.
         """
         groups = (S.MAIN, S.EQUILIBRATION) if equilibration else (S.MAIN,)
-        f = h5py.File(path, "w", libver="latest")
+        f = h5py.File(path, "w", libver="latest", **S.FILE_SPACE)
         try:
             cls._layout(f, groups, n_cells, _chunk_side(box), attrs)
             f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
@@ -207,7 +207,7 @@ class TrajectoryWriter:
             if missing:
                 raise SchemaError(f"{path}: the checkpoint has no counts for {', '.join(missing)}; "
                                   "the output does not belong to this checkpoint")
-            with writing(tmp, "w", libver="latest") as new:     # discarded, not closed, after a full disk
+            with writing(tmp, "w", libver="latest", **S.FILE_SPACE) as new:     # discarded, not closed, after a full disk
                 cls._layout(new, groups, n_cells, chunk_side, attrs)
                 for g in groups:
                     shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, S.FIELDS_PHI)

@@ -21,10 +21,10 @@ from mpfield.io.lock import lock_path
 
 from runhelpers import assert_same_datasets, mpfield_cmd, tiny, write_toml
 
-# 21 frames, fields every 3rd: the trajectory grows to ~355 kB, a checkpoint is ~142 kB
+# 21 frames, fields every 3rd: the trajectory grows to ~217 kB, a checkpoint is ~142 kB
 LONG = {"time": {"equilibrate": 0.0, "duration": 40.0, "output_every": 2.0},
         "output": {"fields_every": 3, "equilibration_frames": False, "checkpoint_seconds": 1e-3}}
-FSIZE = 300_000          # bytes: above a checkpoint and the file at frame 0 (~254 kB), below the whole run (~355 kB)
+FSIZE = 180_000          # bytes: above a checkpoint and the file at frame 1 (~102 kB), below the whole run (~217 kB)
 
 
 def invoke(*args):
@@ -57,7 +57,7 @@ def test_file_size_limit_ends_in_one_line_exit_1_and_resume_is_bitwise(tmp_path)
     ck = C.read_checkpoint(C.checkpoint_path(out))          # consistent: loads, digest checked
     assert not C.temp_path(out).exists() and not lock_path(out).exists()
     with_frames = invoke("info", out)
-    assert with_frames.exit_code == 0 and "interrupted" in with_frames.stdout
+    assert with_frames.exit_code == 0 and "interrupted" in with_frames.stdout, with_frames.output
     assert ck.counts["frames"] >= 1
     r = invoke("run", cfg_path, "-o", out, "--resume", "--quiet")    # space freed: no limit
     assert r.exit_code == 0, r.stderr
@@ -65,7 +65,7 @@ def test_file_size_limit_ends_in_one_line_exit_1_and_resume_is_bitwise(tmp_path)
 
 
 def _limit_file_size_small():
-    resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))   # below the file at frame 0 (~254 kB)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, 60_000))   # below the file at frame 0 (~100 kB)
 
 
 @pytest.mark.xfail(strict=True, reason="known: HDF5 still crashes (SIGSEGV) tearing down the rebuild copy "

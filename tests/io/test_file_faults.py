@@ -20,6 +20,7 @@ from mpfield import ConfigError, SchemaError
 from mpfield.config import Config
 from mpfield.io import checkpoint as C
 from mpfield.io import h5safe
+from mpfield.io import schema as S
 from mpfield.io.lock import acquire, lock_path, release
 from mpfield.io.trajectory import open_trajectory
 from mpfield.runner import check_resources, run
@@ -62,6 +63,27 @@ def test_truncated_file_is_answered_in_seconds_never_called_complete(done, tmp_p
     r = subprocess.run([sys.executable, "-c", OPEN, str(out)], capture_output=True, text=True, timeout=30)
     assert r.stdout.startswith("SchemaError") and "truncated" in r.stdout, r.stdout + r.stderr
     assert float(r.stdout.split("seconds")[1]) < 5
+
+
+@pytest.mark.parametrize("cut", [1, 100, 4095])
+def test_a_cut_inside_the_last_page_is_read_or_refused_in_one_line_within_seconds(done, tmp_path, cut):
+    """A paged file's header records an EOF at a page end; a writer stopped by a file-size limit can
+    leave it short of that by less than a page (HDF5 could not extend the file). That is not called
+    truncated: the file reads, or, when the cut took data, one line naming the damage, within seconds."""
+    out = copy_run(done, tmp_path)
+    n = os.path.getsize(out)
+    assert n % S.PAGE == 0 and h5safe.superblock(out)[1] == n         # paged file space
+    os.truncate(out, n - cut)
+    assert h5safe.truncation(out) is None
+    read = ("import sys, time; from mpfield.io.trajectory import open_trajectory; t = time.time()\n"
+            "try:\n    tr = open_trajectory(sys.argv[1]); print('frames', tr.n_frames, tr.com.shape, tr.run_state)\n"
+            "except Exception as e:\n    print(type(e).__name__, e)\n"
+            "print('seconds', time.time() - t)\n")
+    r = subprocess.run([sys.executable, "-c", read, str(out)], capture_output=True, text=True, timeout=60)
+    first = r.stdout.splitlines()[0]
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert first.startswith("frames 5 (5, ") or first.startswith("SchemaError") and "damaged" in first, r.stdout
+    assert float(r.stdout.split("seconds")[1]) < 10
 
 
 def test_truncated_trajectory_is_not_resumed_and_not_touched(done, tmp_path):

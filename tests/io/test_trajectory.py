@@ -308,3 +308,58 @@ def test_unknown_schema_versions_are_refused(tmp_path, rng, version):
         f.attrs[S.A_SCHEMA] = version
     with pytest.raises(SchemaError, match=f"schema_version {version}.*reads 1, 2"):
         open_trajectory(path)
+
+
+def _chunks_rewritten_across_pages(path) -> list[str]:
+    """Datasets of ``path`` with a chunk that is rewritten in place (more than one row per chunk)
+    and crosses a 4 KiB boundary of the file: a SIGKILL between its pages would tear it."""
+    bad = []
+
+    def visit(name, obj):
+        if not isinstance(obj, h5py.Dataset) or obj.chunks is None or obj.chunks[0] == 1:
+            return
+        for i in range(obj.id.get_num_chunks()):
+            c = obj.id.get_chunk_info(i)
+            if c.byte_offset // S.PAGE != (c.byte_offset + c.size - 1) // S.PAGE:
+                bad.append(f"{name} (chunks {obj.chunks}, {c.size} bytes at {c.byte_offset})")
+                return
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return bad
+
+
+@pytest.mark.parametrize("n_cells", [3, 100, 300])
+def test_no_chunk_a_kill_could_tear_holds_rows_a_checkpoint_counts(tmp_path, n_cells):
+    """A SIGKILL stops a write between two pages, never inside one. Every chunk that is rewritten at
+    an append (the last one of each small per-frame dataset, with rows written before) lies in one
+    4 KiB page, in a new file and in one rebuilt by a resume; a chunk larger than a page holds one row,
+    written once. (With ~32 kB chunks a kill once left /neighbours/offsets failing its checksum.)"""
+    rng = np.random.default_rng(3)
+    a = dict(attrs(), **{S.A_N_CELLS: n_cells})
+
+    def fr(k):
+        p = 3 * n_cells
+        return Frame(time=2.0 * k, step=10 * k, com=rng.normal(size=(n_cells, 2)), area=rng.random(n_cells),
+                     energy={t: float(rng.normal()) for t in S.ENERGY_TERMS}, pairs=rng.integers(0, n_cells, (p, 2)),
+                     omega=rng.normal(size=p), pin_pairs=np.array([[0, 1]]), pin_omega=np.array([1.0]),
+                     phi=rng.random((n_cells, 4, 4)) if k % 20 == 0 else None,
+                     origin=rng.integers(-30, 30, (n_cells, 2)) if k % 20 == 0 else None)
+    path = tmp_path / "t.h5"
+    w = TrajectoryWriter.create(path, n_cells=n_cells, box=4, equilibration=True, attrs=a)
+    for k in range(120):
+        w.write_frame(fr(k))
+    w.write_frame(fr(-1), S.EQUILIBRATION)
+    counts = w.counts()
+    for k in range(120, 130):
+        w.write_frame(fr(k))
+    w.close()
+    assert _chunks_rewritten_across_pages(path) == []
+    with h5py.File(path, "r") as f:
+        for name, ds in [(n, f[n]) for n in (S.COM, S.AREA, S.ALIVE_DATASET, S.FIELDS_ORIGIN,
+                                             S.csr_path(S.NEIGHBOURS, S.OFFSETS), S.csr_path(S.NEIGHBOURS, S.PAIRS))]:
+            row = ds.dtype.itemsize * int(np.prod(ds.chunks[1:]))
+            assert ds.chunks[0] == max(1, (S.PAGE - 4) // row), name      # as many rows as fit in a page
+    TrajectoryWriter.resume(path, counts).close()
+    assert _chunks_rewritten_across_pages(path) == []
+    with open_trajectory(path) as tr:
+        assert tr.n_frames == counts[S.C_FRAMES]
