@@ -297,7 +297,8 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT,
     if not complete:
         planned = _planned_duration(traj)
         of = f" of {planned:g}" if planned is not None else ""
-        note = (f"run is {state}: analysed the {n} frame(s) present (t = {t[0]:g} .. {t[-1]:g}{of})")
+        said = {"failed": "run failed", "interrupted": "run interrupted", "running": "run still running"}.get(state, f"run {state}")
+        note = f"{said}: analysed the {n} frame(s) present (t = {t[0]:g} .. {t[-1]:g}{of})"
     attrs = traj.attrs
     meta = {
         "input": str(getattr(traj, "path", "")) or None,

@@ -205,7 +205,7 @@ def test_interrupted_file_analyses_frames_present(tmp_path):
     assert s["complete"] is False and s["run_state"] == "interrupted"
     assert s["n_frames"] == 4 and s["T"] == 30.0
     assert "interrupted" in s["note"] and "4 frame(s)" in s["note"] and "of 50" in s["note"]
-    assert "note: run is interrupted" in r.stdout
+    assert "note: run interrupted: analysed the" in r.stdout
     with open_trajectory(p) as tr:
         assert s["D_diff"] == d_diff(tr.time, msd(tr.com))
 
