@@ -12,7 +12,9 @@ file (:meth:`TrajectoryWriter.resume`).
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,6 +94,29 @@ def _frame_boxes(frame: Frame, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
     if np.any(phi[:, mx:, :]) or np.any(phi[:, :, my:]) or np.any(inside[~_window_mask(shape, mx, my)]):
         raise ValueError("frame phi is not 0 outside the box windows given by its shape")
     return inside.astype(np.float32), shape
+
+
+def _check_room_for_rebuild(path: Path) -> None:
+    """OSError (EFBIG / ENOSPC, a write failure) before a resume rebuilds ``path`` into a copy beside it
+    where that copy cannot fit: a file-size limit (``ulimit -f``) or free space below the file's size
+    (the copy holds the checkpoint's rows, about as much). HDF5 can crash tearing down a copy whose
+    write failed, so the common cases are answered before it starts."""
+    need = os.path.getsize(path)
+    try:
+        import resource
+        limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    except (ImportError, OSError, ValueError):
+        limit = -1
+    if limit != -1 and limit < need and limit != getattr(resource, "RLIM_INFINITY", -1):
+        raise OSError(errno.EFBIG, f"{os.strerror(errno.EFBIG)} (the file-size limit, ulimit -f, is {limit} bytes; "
+                      f"rebuilding the trajectory for the resume needs about {need})")
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return
+    if free < need:
+        raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} ({free} bytes free in {path.parent}; "
+                      f"rebuilding the trajectory for the resume needs about {need})")
 
 
 class TrajectoryWriter:
@@ -174,6 +199,7 @@ class TrajectoryWriter:
         """
         path = Path(path)
         tmp = path.with_name(path.name + ".resume.tmp")
+        _check_room_for_rebuild(path)
         try:
             cls._rebuild(path, tmp, counts, attrs_update)
         except BaseException:

@@ -68,13 +68,11 @@ def _limit_file_size_small():
     resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, 60_000))   # below the file at frame 0 (~100 kB)
 
 
-@pytest.mark.xfail(strict=True, reason="known: HDF5 still crashes (SIGSEGV) tearing down the rebuild copy "
-                   "after a failed write; the trajectory and checkpoint are untouched (docs/reliability.md)")
 def test_resume_into_a_full_disk_answers_in_one_line_and_keeps_the_file(tmp_path):
-    """--resume into a full disk (the rebuild of the trajectory, or its reopening, hits the size
-    limit): the files are discarded, not closed normally (which crashed with a segmentation fault,
-    exit -11), the run stops in one line with exit 1, no temporary copy is left, and once the space
-    is back the run resumes and completes."""
+    """--resume under a file-size limit below the trajectory (the rebuild of the trajectory would hit
+    it; HDF5 crashed with a segmentation fault, exit -11, tearing down the failed copy): refused before
+    the rebuild, one line with exit 1 naming the limit, no temporary copy left, the files untouched,
+    and once the limit is gone the run resumes and completes."""
     cfg_path = write_toml(tmp_path / "c.toml", tiny(**LONG))
     out = tmp_path / "run.h5"
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
@@ -87,11 +85,36 @@ def test_resume_into_a_full_disk_answers_in_one_line_and_keeps_the_file(tmp_path
                        text=True, preexec_fn=_limit_file_size_small, timeout=300, env=env)
     assert r.returncode == 1, (r.returncode, r.stderr)
     line = one_error_line(r.stderr)
-    assert "File too large" in line, line
-    assert ck_path.read_bytes() == before[1]
+    assert "File too large (the file-size limit, ulimit -f, is 60000 bytes" in line, line
+    assert "--resume" in line and "checkpoint at step" in line, line
+    assert (out.read_bytes(), ck_path.read_bytes()) == before
     assert not out.with_name(out.name + ".resume.tmp").exists() and not lock_path(out).exists()
     r = invoke("run", cfg_path, "-o", out, "--resume", "--quiet")
     assert r.exit_code == 0, r.stderr
+
+
+def test_resume_with_less_free_space_than_the_file_is_refused_in_one_line(tmp_path, monkeypatch):
+    """The rebuild of a resume writes a copy of the trajectory beside it: with less free space than the
+    file holds it is refused before it starts, exit 1, one line naming the space, nothing changed."""
+    import shutil as _shutil
+    from mpfield.io import writer as W
+    cfg_path = write_toml(tmp_path / "c.toml", tiny(**LONG))
+    out = tmp_path / "run.h5"
+    r = subprocess.run(mpfield_cmd("run", cfg_path, "-o", out, "--quiet"), capture_output=True, text=True,
+                       preexec_fn=_limit_file_size, timeout=300, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert r.returncode == 1, r.stderr
+    before = out.read_bytes(), C.checkpoint_path(out).read_bytes()
+    real = _shutil.disk_usage
+    monkeypatch.setattr(W.shutil, "disk_usage", lambda p: real(p)._replace(free=1000))
+    r = invoke("run", cfg_path, "-o", out, "--resume", "--quiet")
+    assert r.exit_code == 1, r.output
+    line = one_error_line(r.stderr)
+    assert f"No space left on device (1000 bytes free in {tmp_path}; rebuilding the trajectory for the resume " \
+           f"needs about {len(before[0])})" in line and "--resume" in line, line
+    assert (out.read_bytes(), C.checkpoint_path(out).read_bytes()) == before
+    assert not out.with_name(out.name + ".resume.tmp").exists() and not lock_path(out).exists()
+    monkeypatch.setattr(W.shutil, "disk_usage", real)
+    assert invoke("run", cfg_path, "-o", out, "--resume", "--quiet").exit_code == 0
 
 
 @pytest.fixture
