@@ -96,16 +96,64 @@ def truncation(path) -> str | None:
 
     A file in paged file space (:data:`mpfield.io.schema.FILE_SPACE`) records an EOF at a page end; a
     writer stopped by a file-size limit can leave it short of that by less than a page that was never
-    written (the limit refused HDF5's extension of the file to a whole page): that is not a cut. Should
-    the missing bytes have held data after all, the Fletcher-32 or metadata checksums still refuse it."""
+    written (the limit refused HDF5's extension of the file to a whole page): that is not a cut when no
+    dataset's data lies beyond the bytes present (:func:`_data_within`). Bytes read past the end are
+    zeros to a SWMR reader, and a chunk of zeros passes its Fletcher-32 check, so anything else is."""
     sb = superblock(path)
     if sb is None or sb[1] < 0:
         return None
     size = os.path.getsize(path)
-    if size < sb[1] and not (sb[1] % S.PAGE == 0 and sb[1] - size < S.PAGE):
+    if size < sb[1] and not (sb[1] % S.PAGE == 0 and sb[1] - size < S.PAGE and _data_within(path, size)):
         return (f"truncated: {size} bytes of the {sb[1]} its HDF5 header records "
                 f"({100 * size / sb[1]:.0f} %; a full disk or an interrupted copy?)")
     return None
+
+
+def _data_within(path, size: int) -> bool:
+    """Whether ``path`` is in paged file space and every chunk and contiguous dataset of it ends
+    within its first ``size`` bytes (False when that cannot be read)."""
+    try:
+        f = _open_swmr(path)
+    except Exception:
+        return False
+    end = 0
+
+    def chunk(info):
+        nonlocal end
+        end = max(end, info.byte_offset + info.size)
+
+    def visit(name, obj):
+        nonlocal end
+        if not isinstance(obj, h5py.Dataset):
+            return
+        if obj.chunks is None:
+            off = obj.id.get_offset()
+            if off is not None:
+                end = max(end, off + obj.id.get_storage_size())
+        elif hasattr(obj.id, "chunk_iter"):
+            obj.id.chunk_iter(chunk)
+        else:                                   # HDF5 before 1.12.3: one lookup per chunk
+            for i in range(obj.id.get_num_chunks()):
+                chunk(obj.id.get_chunk_info(i))
+    try:
+        if f.id.get_create_plist().get_file_space_strategy()[0] != h5py.h5f.FSPACE_STRATEGY_PAGE:
+            return False
+        f.visititems(visit)
+        return end <= size
+    except Exception:
+        return False
+    finally:
+        f.close()
+
+
+def _open_swmr(path) -> h5py.File:
+    """``path`` opened read-only for SWMR reading, with at most :data:`READ_ATTEMPTS` metadata reads."""
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    setter = _attempts_setter()
+    if setter is not None:
+        setter(fapl.id, READ_ATTEMPTS)
+    fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl)
+    return h5py.File(fid)
 
 
 def open_read(path, *, swmr: bool = True) -> h5py.File:
@@ -128,12 +176,7 @@ def open_read(path, *, swmr: bool = True) -> h5py.File:
     try:
         if not swmr:
             return h5py.File(path, "r")
-        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-        setter = _attempts_setter()
-        if setter is not None:
-            setter(fapl.id, READ_ATTEMPTS)
-        fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl)
-        return h5py.File(fid)
+        return _open_swmr(path)
     except (OSError, RuntimeError, ValueError, KeyError) as e:
         raise SchemaError(f"{path}: damaged HDF5 file ({_short(e)})") from None
 

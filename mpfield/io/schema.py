@@ -214,10 +214,18 @@ COMPRESSION_OPTS = 4
 # for a fatal signal before each page it copies). Every chunk but the last of a dataset is written
 # once; the last is rewritten in place at each append, with rows a checkpoint already counts. So a
 # trajectory is laid out in file-space pages: HDF5 then never lets an allocation smaller than a page
-# cross a page boundary, and every chunk that is rewritten (Fletcher-32 included) fits in one page.
-# A chunk of one row may be larger: it is written once. (Before 2026-12-21 the small per-frame
-# datasets had chunks of ~32 kB; a kill inside the rewrite of one tore rows the checkpoint counted.)
+# cross a page boundary, and every chunk that is rewritten (Fletcher-32 included) fits in one page,
+# as do the object headers rewritten at every resize. A chunk of one row may be larger: it is written
+# once. (Before 2026-12-21 the small per-frame datasets had chunks of ~32 kB; a kill inside the
+# rewrite of one tore rows the checkpoint counted.) Not covered: the blocks of a dataset's chunk index
+# (HDF5's extensible array) outgrow a page after some hundreds of chunks and are rewritten in place
+# whenever a chunk is added; a kill inside that write can still make counted rows unreadable
+# (docs/reliability.md).
 PAGE = 4096
+# SWMR needs the file format of HDF5 1.10 or later; "latest" as the lower bound would give each dataset
+# the layout message of the HDF5 that wrote it (2.0 here), which HDF5 1.10-1.14 (h5py wheels, ParaView)
+# cannot read.
+LIBVER = ("v110", "latest")
 FILE_SPACE = {"fs_strategy": "page", "fs_page_size": PAGE}   # h5py.File keywords of a new trajectory
 FLETCHER32_BYTES = 4
 

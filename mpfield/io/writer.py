@@ -175,7 +175,7 @@ class TrajectoryWriter:
         It does not limit the box sizes a frame may have.
         """
         groups = (S.MAIN, S.EQUILIBRATION) if equilibration else (S.MAIN,)
-        f = h5py.File(path, "w", libver="latest", **S.FILE_SPACE)
+        f = h5py.File(path, "w", libver=S.LIBVER, **S.FILE_SPACE)
         try:
             cls._layout(f, groups, n_cells, _chunk_side(box), attrs)
             f[S.STATUS][()] = np.bytes_(S.STATUS_RUNNING)
@@ -206,7 +206,7 @@ class TrajectoryWriter:
             tmp.unlink(missing_ok=True)         # the old file is untouched until the rename
             raise
         os.replace(tmp, path)
-        f = h5py.File(path, "a", libver="latest")
+        f = h5py.File(path, "a", libver=S.LIBVER)
         try:
             f.swmr_mode = True
             f.flush()
@@ -233,7 +233,7 @@ class TrajectoryWriter:
             if missing:
                 raise SchemaError(f"{path}: the checkpoint has no counts for {', '.join(missing)}; "
                                   "the output does not belong to this checkpoint")
-            with writing(tmp, "w", libver="latest", **S.FILE_SPACE) as new:     # discarded, not closed, after a full disk
+            with writing(tmp, "w", libver=S.LIBVER, **S.FILE_SPACE) as new:     # discarded, not closed, after a full disk
                 cls._layout(new, groups, n_cells, chunk_side, attrs)
                 for g in groups:
                     shape_name, phi_name = S.group_path(g, S.SHAPE_DATASET), S.group_path(g, S.FIELDS_PHI)

@@ -65,25 +65,67 @@ def test_truncated_file_is_answered_in_seconds_never_called_complete(done, tmp_p
     assert float(r.stdout.split("seconds")[1]) < 5
 
 
-@pytest.mark.parametrize("cut", [1, 100, 4095])
-def test_a_cut_inside_the_last_page_is_read_or_refused_in_one_line_within_seconds(done, tmp_path, cut):
-    """A paged file's header records an EOF at a page end; a writer stopped by a file-size limit can
-    leave it short of that by less than a page (HDF5 could not extend the file). That is not called
-    truncated: the file reads, or, when the cut took data, one line naming the damage, within seconds."""
-    out = copy_run(done, tmp_path)
-    n = os.path.getsize(out)
-    assert n % S.PAGE == 0 and h5safe.superblock(out)[1] == n         # paged file space
-    os.truncate(out, n - cut)
-    assert h5safe.truncation(out) is None
-    read = ("import sys, time; from mpfield.io.trajectory import open_trajectory; t = time.time()\n"
-            "try:\n    tr = open_trajectory(sys.argv[1]); print('frames', tr.n_frames, tr.com.shape, tr.run_state)\n"
-            "except Exception as e:\n    print(type(e).__name__, e)\n"
-            "print('seconds', time.time() - t)\n")
-    r = subprocess.run([sys.executable, "-c", read, str(out)], capture_output=True, text=True, timeout=60)
-    first = r.stdout.splitlines()[0]
-    assert r.returncode == 0 and r.stderr == "", r.stderr
-    assert first.startswith("frames 5 (5, ") or first.startswith("SchemaError") and "damaged" in first, r.stdout
-    assert float(r.stdout.split("seconds")[1]) < 10
+KILLED_WRITER = """
+import os, sys
+import numpy as np
+from mpfield.io import schema as S
+from mpfield.io.writer import Frame, TrajectoryWriter
+n, rng = 16, np.random.default_rng(1)
+attrs = {S.A_FORMAT: S.TRAJECTORY_FORMAT, S.A_SCHEMA: S.SCHEMA_VERSION, S.A_N_CELLS: n, S.A_BOX: 8,
+         S.A_LX: 64, S.A_LY: 64, S.A_DT: 0.1, S.A_CONFIG: "[run]\\nseed = 0\\n"}
+w = TrajectoryWriter.create(sys.argv[1], n_cells=n, box=8, equilibration=False, attrs=attrs)
+for k in range(20):
+    w.write_frame(Frame(time=2.0 * k, step=10 * k, com=rng.normal(size=(n, 2)), area=rng.random(n),
+                        energy={t: 1.0 for t in S.ENERGY_TERMS}, pairs=np.array([[0, 1]]), omega=np.array([0.5]),
+                        pin_pairs=np.zeros((0, 2)), pin_omega=np.zeros(0),
+                        phi=rng.random((n, 8, 8)) if k % 10 == 0 else None,
+                        origin=rng.integers(-30, 30, (n, 2)) if k % 10 == 0 else None))
+w.write_extrusion(step=200, t=40.0, cell=5, area=1.5, neighbours=[1, 2, 7])
+os._exit(0)                     # killed: the file is left as its last flush wrote it
+"""
+
+
+def _data_end(path) -> int:
+    end = 0
+
+    def visit(name, obj):
+        nonlocal end
+        if isinstance(obj, h5py.Dataset):
+            if obj.chunks is None:
+                end = max(end, obj.id.get_offset() + obj.id.get_storage_size())
+            else:
+                for i in range(obj.id.get_num_chunks()):
+                    c = obj.id.get_chunk_info(i)
+                    end = max(end, c.byte_offset + c.size)
+    with h5py.File(path, "r", swmr=True) as f:
+        f.visititems(visit)
+    return end
+
+
+def test_a_cut_inside_the_last_page_is_truncated_only_when_it_takes_data(tmp_path):
+    """A paged file records an EOF at a page end; a writer stopped by a file-size limit can leave it
+    short of that by less than a page it never wrote (HDF5 could not extend the file): not truncated.
+    A cut that takes a chunk is: a SWMR reader sees the missing bytes as zeros, which pass Fletcher-32,
+    so a killed run's last extrusion read back at t = 0 and a resume wrote that into its rebuilt file."""
+    src = tmp_path / "killed.h5"
+    subprocess.run([sys.executable, "-c", KILLED_WRITER, str(src)], check=True, timeout=120)
+    n = os.path.getsize(src)
+    assert n % S.PAGE == 0 and h5safe.superblock(src)[1] == n            # paged file space
+    end = _data_end(src)
+    assert n - S.PAGE < end <= n, "the layout this test needs: data in the last page"
+    for size in (end, n - 1, end - 1, n - S.PAGE + 1):
+        out = tmp_path / f"cut{size}.h5"
+        shutil.copy(src, out)
+        os.truncate(out, size)
+        cut = h5safe.truncation(out)
+        if size >= end:
+            assert cut is None, (size, end, cut)
+            with open_trajectory(out) as tr:
+                assert list(tr.extrusions.time) == [40.0]
+        else:
+            assert cut is not None and cut.startswith("truncated"), (size, end, cut)
+            with pytest.raises(SchemaError, match="truncated"):
+                open_trajectory(out)
 
 
 def test_truncated_trajectory_is_not_resumed_and_not_touched(done, tmp_path):

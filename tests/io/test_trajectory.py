@@ -363,3 +363,27 @@ def test_no_chunk_a_kill_could_tear_holds_rows_a_checkpoint_counts(tmp_path, n_c
     assert _chunks_rewritten_across_pages(path) == []
     with open_trajectory(path) as tr:
         assert tr.n_frames == counts[S.C_FRAMES]
+
+
+def test_trajectories_keep_the_file_format_of_hdf5_1_10(tmp_path, rng):
+    """With "latest" as the lower format bound, HDF5 2.0 gave every dataset a layout message that HDF5
+    1.10-1.14 (h5py wheels elsewhere, ParaView, the h5dump of a cluster) cannot read; SWMR needs 1.10.
+    New and rebuilt files keep 1.10's format; where an older h5dump is installed it reads them."""
+    import shutil
+    import subprocess
+    path = tmp_path / "t.h5"
+    w = TrajectoryWriter.create(path, n_cells=N, box=B, equilibration=False, attrs=attrs())
+    assert w.f.libver[0] == "v110"
+    w.write_frame(frame(rng, 0, True))
+    counts = w.counts()
+    w.write_frame(frame(rng, 1, False))
+    w.close()
+    w = TrajectoryWriter.resume(path, counts)
+    assert w.f.libver[0] == "v110"
+    w.close()
+    h5dump = shutil.which("h5dump")
+    if h5dump is None:
+        pytest.skip("no h5dump here to read the file with another HDF5")
+    r = subprocess.run([h5dump, "-d", "/fields/phi", "-d", "/neighbours/offsets", str(path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "error" not in (r.stdout + r.stderr).lower(), (r.stdout + r.stderr)[-600:]
