@@ -733,7 +733,7 @@ def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path
     planned = cfgs()
     r = invoke("sweep", "run", d, "--quiet")
     assert r.exit_code == 1 and "2 failed" in r.stderr
-    assert all("outgrew its 24 x 24 box" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
+    assert all("box.size = 24 is too small" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
     skipped = sweep.run(d).outcomes                                        # skipped runs say how to retry
     assert len(skipped) == 2 and all("--retry-failed" in o.message and "--set KEY=VALUE" in o.message for o in skipped)
     caplog.clear()
@@ -1114,3 +1114,86 @@ def test_a_replan_that_asks_for_another_frame_pins_that_frame(tmp_path, monkeypa
     assert sweep.run_one(d, 0).status == "complete"
     with open_trajectory(d / "runs" / row.id / "out.h5") as tr:
         assert tr.attrs[S.A_INIT_FRAME] == n - 2 and tr.config.init.sha256 == c.init.sha256
+
+
+# ---- a first-week user's slips (a cold review, 2026-12-21) --------------------------------------
+def test_a_file_where_a_sweep_directory_is_wanted_is_one_line_exit_2(tmp_path):
+    """`sweep run spec.toml` (the spec for the directory), status/analyse of a trajectory and plan -d
+    onto a file gave NotADirectoryError tracebacks, exit 1; plan -d into a missing tree a bare errno."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5]\n')
+    (tmp_path / "afile").write_text("x")
+    for args, msg in ((("run", spec), f"{spec} is a file, not a sweep directory; plan it first: mpfield sweep plan "),
+                      (("run-one", spec, "0"), "is a file, not a sweep directory"),
+                      (("status", spec), "is a file, not a sweep directory"),
+                      (("analyse", tmp_path / "afile"), f"{tmp_path / 'afile'} is a file, not a sweep directory"),
+                      (("run", spec, "--executor", "slurm"), "is a file, not a sweep directory"),
+                      (("plan", spec, "-d", tmp_path / "afile"), "is a file, not a sweep directory"),
+                      (("plan", spec, "-d", "/proc/no/such"), "-d /proc/no/such: cannot create the sweep's directories")):
+        r = invoke("sweep", *args)
+        assert r.exit_code == 2 and r.stderr.startswith("mpfield: error:") and msg in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_sbatch_sets_numba_threads_and_refuses_what_sbatch_would(tmp_path):
+    """A NUMBA_NUM_THREADS=1 exported where the script was written reached every task and capped
+    --threads 2 below the task's CPUs (every task exited 2): the script sets it. Options sbatch would
+    reject only after submission are refused when writing, and nothing is written."""
+    d = tmp_path / "sw"
+    sweep.plan(write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n'), d)
+    r = invoke("sweep", "run", d, "--executor", "slurm", "--threads", "2", "--time", "1-12:00", "--mem", "2G")
+    assert r.exit_code == 0, r.stderr
+    text = (d / "sweep.sbatch").read_text()
+    assert 'export NUMBA_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"' in text
+    assert text.index("NUMBA_NUM_THREADS") < text.index("sweep run-one")
+    assert "#SBATCH --cpus-per-task=2" in text and "#SBATCH --time=1-12:00" in text and "#SBATCH --mem=2G" in text
+    (d / "sweep.sbatch").unlink()
+    for bad, msg in ((["--threads", "-3"], "--threads = -3 is invalid"), (["--threads", "0"], "--threads = 0 is invalid"),
+                     (["--time", "10min"], "--time '10min' is not a SLURM time"),
+                     (["--mem", "2 G"], "--mem '2 G' is not a SLURM memory size"),
+                     (["--partition", "a b"], "--partition 'a b': a SLURM name has no white space"),
+                     (["--sbatch-option=qos=long"], "an #SBATCH option starts with '-'")):
+        r = invoke("sweep", "run", d, "--executor", "slurm", *bad)
+        assert r.exit_code == 2 and msg in r.stderr, (bad, r.stderr)
+        assert not (d / "sweep.sbatch").exists(), bad
+
+
+def test_replan_says_what_changes_and_plan_refuses_what_it_would_ignore(tmp_path, caplog):
+    """A re-plan that forgot a plan-time --set extended every finished run without a word ('2 updated');
+    it names the change now. --set output.path (ignored: every run writes out.h5) and a grid of one
+    value between two different ends are refused."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n')
+    d = tmp_path / "sw"
+    sweep.plan(spec, d, overrides={"time.duration": 20.0})
+    caplog.clear()
+    res = sweep.plan(spec, d)
+    assert len(res.updated) == 2
+    base = Config.from_toml(d / "runs" / res.updated[0] / "config.toml").time.duration
+    assert f"2 planned runs change (time.duration: 20.0 -> {base!r})" in caplog.text
+    assert "complete runs are extended" in caplog.text
+    r = invoke("sweep", "plan", spec, "-d", tmp_path / "sw2", "--set", "output.path=x.h5")
+    assert r.exit_code == 2 and "--set output.path=x.h5: every run of a sweep writes" in r.stderr
+    assert not (tmp_path / "sw2").exists()
+    with pytest.raises(sweep.ConfigError, match=r"num = 1 cannot hold both ends of lin = \[10, 1000.0\]"):
+        sweep.parse_spec(write_spec(tmp_path / "g.toml", '"adhesion.tau" = {lin = [10, 1e3], num = 1}\n'))
+    assert sweep.parse_spec(write_spec(tmp_path / "g1.toml", '"adhesion.tau" = {log = [10, 10], num = 1}\n')
+                            ).axes[0][1] == (10.0,)
+
+
+def test_sweep_logs_a_line_per_run_and_run_one_per_tenth(tmp_path):
+    """With stderr to a file, `sweep run` printed nothing until its summary and `run-one` (each SLURM
+    task) nothing until it ended; now a line per finished run and, per run, one per ~10 %."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n')
+    d = tmp_path / "sw"
+    sweep.plan(spec, d, overrides={"time.duration": 20.0, "time.equilibrate": 4.0})
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "mpfield.cli", "sweep"]
+    r = subprocess.run(cmd + ["run-one", str(d), "0"], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    tenths = [ln for ln in r.stderr.splitlines() if "steps/s  ETA" in ln]
+    assert len(tenths) >= 5 and tenths[-1].startswith("mpfield: 100%"), r.stderr
+    r = subprocess.run(cmd + ["run", str(d), "--jobs", "1", "--threads", "1"], capture_output=True, text=True,
+                       env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rid = sweep.read_manifest(d)[1][1].id
+    assert f"mpfield: 2 of 2 runs done; {rid}: complete" in r.stderr, r.stderr      # run 0 was complete
+    assert r.stderr.strip().splitlines()[-1] == "mpfield: 2 runs: 2 complete"

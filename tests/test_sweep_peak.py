@@ -238,6 +238,10 @@ def test_lines_figure_marks_tau_star(tmp_path):
     # re-analysing makes the peak file stale: analyse removes it, and nothing is marked
     sweep.analyse(d)
     assert not (d / "peak.csv").exists()
+    # analysing again with nothing changed keeps a peak file located on this summary
+    (d / "peak.csv").write_text(good)
+    sweep.analyse(d)
+    assert (d / "peak.csv").read_text() == good
 
 
 def test_skipped_curves_are_warned_and_the_cli_prints_one_line_per_curve(tmp_path, monkeypatch, caplog):

@@ -17,7 +17,7 @@ from ..sweep.execute import run, run_one, select, status
 from ..sweep.peak import PEAK_COLUMNS, peaks
 from ..sweep.spec import EXECUTORS, plan, progress_text, run_status
 from ..sweep.summary import analyse
-from ._common import cli_errors, setup_logging
+from ._common import ProgressReporter, cli_errors, setup_logging
 
 
 @click.group("sweep")
@@ -76,24 +76,34 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
     from tqdm import tqdm
     rows = select(directory, only)
     n_done = sum(run_status(run_dir(directory, r.id)) == COMPLETE for r in rows)
-    # disable=None: no bar when stderr is not a terminal (a log file gets no \r-lines)
+    # disable=None: no bar when stderr is not a terminal (a log file gets no \r-lines: a line per run instead)
+    log_lines = not quiet and not sys.stderr.isatty()
+    done = [n_done]
     with tqdm(total=len(rows), initial=n_done, unit="run", disable=True if quiet else None, file=sys.stderr) as bar:
+        def finished(o):
+            ended = o.status in (COMPLETE, FAILED)
+            bar.update(ended)
+            done[0] += ended
+            if log_lines and o.status == COMPLETE:      # the other outcomes have their own warning line
+                click.echo(f"mpfield: {done[0]} of {len(rows)} runs done; {o.id}: complete", err=True)
         rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
-                  retry_failed=retry_failed, on_finished=lambda o: bar.update(o.status in (COMPLETE, FAILED)),
-                  only=only, overrides=overrides)
+                  retry_failed=retry_failed, on_finished=finished, only=only, overrides=overrides)
     click.echo(f"mpfield: {rep.summary()}", err=True)
     if rep.count(FAILED):
         raise SystemExit(1)
 
 
 def _refuse_swept_overrides(spec_path, overrides: dict) -> None:
-    """--set of a key the spec sweeps (or of run.seed, set by ``seeds``) would be silently replaced
-    by every point's own value: refused, naming the key's grid."""
+    """--set of a key the spec sweeps (or of run.seed, set by ``seeds``, or output.path) would be
+    silently replaced by every point's own value: refused, naming the key's grid."""
     if not overrides:
         return
     from ..sweep.spec import parse_spec
     spec = parse_spec(spec_path)
     for key, v in overrides.items():
+        if key == "output.path":
+            raise ConfigError(f"--set output.path={v}: every run of a sweep writes DIR/runs/<id>/out.h5, so --set "
+                              "would be ignored")
         if key == "run.seed":
             raise ConfigError(f"--set run.seed={v}: the seeds of a sweep are its [sweep] seeds = "
                               f"{list(spec.seeds)}; change them in {spec_path}")
@@ -125,7 +135,8 @@ def _only(items) -> dict:
 def run_one_cmd(directory, index, threads, retry_failed):
     """Run (or resume) run INDEX (manifest row, or id) of DIR; what each SLURM array task calls."""
     setup_logging(bar=False)
-    o = run_one(directory, index, threads=threads, retry_failed=retry_failed)
+    reporter = ProgressReporter(False)      # a SLURM task's log: one line per ~10 % of the run, as mpfield run --quiet
+    o = run_one(directory, index, threads=threads, retry_failed=retry_failed, on_progress=reporter)
     click.echo(f"mpfield: {o.id}: {o.status}" + (f" ({o.message})" if o.message else ""), err=True)
     if o.status == FAILED:
         raise SystemExit(1)

@@ -138,8 +138,18 @@ def manifest_header(keys) -> list[str]:
     return ["index", "id", *keys, "seed", "status"]
 
 
+def check_sweep_directory(directory) -> None:
+    """ConfigError when ``directory`` exists but is not a directory (a spec or a trajectory given where
+    a sweep directory is wanted: ``mpfield sweep run spec.toml``)."""
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        hint = (f"; plan it first: mpfield sweep plan {d} -d DIR, then give DIR" if d.suffix == ".toml" else "")
+        raise ConfigError(f"{d} is a file, not a sweep directory{hint}")
+
+
 def read_manifest(directory) -> tuple[list[str], list[Row]]:
     """(swept keys, rows) of DIR/manifest.csv."""
+    check_sweep_directory(directory)
     p = Path(directory) / MANIFEST
     try:
         with open(p, newline="") as fh:

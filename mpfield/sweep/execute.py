@@ -9,6 +9,7 @@ import datetime
 import json
 import logging
 import os
+import re
 import shlex
 import signal
 import sys
@@ -585,6 +586,26 @@ def status(directory) -> SweepReport:
 
 
 # ---- slurm -------------------------------------------------------------------------------------
+_SLURM_TIME = re.compile(r"(\d+-)?\d+(:\d+){0,2}|UNLIMITED|INFINITE", re.IGNORECASE)
+_SLURM_MEM = re.compile(r"\d+[KMGT]?", re.IGNORECASE)
+
+
+def _check_sbatch_values(time, mem, partition, account, extra) -> None:
+    """ConfigError for #SBATCH values sbatch would reject only after the script is submitted."""
+    if time is not None and not _SLURM_TIME.fullmatch(str(time)):
+        raise ConfigError(f"--time {time!r} is not a SLURM time: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS "
+                          "(e.g. 24:00:00)")
+    if mem is not None and not _SLURM_MEM.fullmatch(str(mem)):
+        raise ConfigError(f"--mem {mem!r} is not a SLURM memory size: a number with an optional unit K, M, G or T "
+                          "(e.g. 2G)")
+    for name, v in (("--partition", partition), ("--account", account)):
+        if v is not None and (not str(v) or any(c.isspace() for c in str(v))):
+            raise ConfigError(f"{name} {v!r}: a SLURM name has no white space")
+    for o in extra:
+        if not str(o).startswith("-"):
+            raise ConfigError(f"--sbatch-option {o!r}: an #SBATCH option starts with '-' (e.g. --qos=long)")
+
+
 def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = None, time: str | None = None,
                  mem: str | None = None, partition: str | None = None, account: str | None = None,
                  job_name: str = "mpfield-sweep", setup: tuple = (), extra: tuple = (),
@@ -606,7 +627,10 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     jobs = n if jobs is None else jobs
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
+    if threads is not None and threads < 1:
+        raise ConfigError(f"--threads = {threads} is invalid: must be >= 1 (it is each task's --cpus-per-task)")
     threads = threads or 1
+    _check_sbatch_values(time, mem, partition, account, extra)
     if command is None:
         command = f"{shlex.quote(sys.executable)} -m mpfield.cli"
     logs = directory / LOGS
@@ -618,7 +642,10 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     lines = ["#!/bin/bash", f"# mpfield sweep: {n} runs of {directory}; submit with: sbatch {directory / SBATCH}",
              "# Re-planning the sweep changes the indices: write this script again after 'mpfield sweep plan'."]
     lines += [f"#SBATCH {o}" for o in opt]
+    # NUMBA_NUM_THREADS as well: a value exported where the script was written (sbatch passes the
+    # environment on) would cap --threads below the task's CPUs and fail every task
     lines += ["set -euo pipefail", *setup, 'export OMP_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"',
+              'export NUMBA_NUM_THREADS="${SLURM_CPUS_PER_TASK:-1}"',
               f"exec {command} sweep run-one {shlex.quote(str(directory))} \"$SLURM_ARRAY_TASK_ID\" "
               f"--threads \"${{SLURM_CPUS_PER_TASK:-1}}\"{' --retry-failed' if retry_failed else ''}", ""]
     logs.mkdir(exist_ok=True)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..config import Config, apply_overrides, dump_toml, parse_toml, read_text, read_toml
 from ..errors import ConfigError, SchemaError
-from ..io.sweep_layout import (COMPLETE, CONFIG, ERROR, EXTENDED, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
+from ..io.sweep_layout import (check_sweep_directory, COMPLETE, CONFIG, ERROR, EXTENDED, FAILED, INTERRUPTED, MANIFEST, OUT, OVERRIDES, PENDING, RUNNING, RUNS,
                                SBATCH, SIG_DIGITS, SPEC_COPY, TIMING, TIMING_OPEN, Row, atomic_write, canonical, csv_text,
                                format_value, manifest_header, read_manifest, round_sig, run_dir)
 
@@ -78,6 +78,9 @@ def _grid(key: str, g: dict) -> list:
     if isinstance(num, bool) or not isinstance(num, int) or num < 1:
         raise ConfigError(f"[sweep] {key!r}: num = {num!r} must be a positive integer")
     a, b = float(ends[0]), float(ends[1])
+    if num == 1 and a != b:
+        raise ConfigError(f"[sweep] {key!r}: num = 1 cannot hold both ends of {kind} = {ends!r} (the grid includes "
+                          f"its ends): give num >= 2, or the one value as a list, {key} = [{ends[0]!r}]")
     if kind == "log":
         if not (a > 0 and b > 0):
             raise ConfigError(f"[sweep] {key!r}: log = {ends!r} needs positive ends")
@@ -498,11 +501,13 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
 
     Nothing is written if any point is invalid, or if an existing run would change in a way its
     output cannot continue (anything but time.duration extended, for a run that has output)."""
-    from ..runner import check_resumable
+    from ..runner import check_resumable, config_differences
+    directory = Path(directory)
+    check_sweep_directory(directory)
     spec = parse_spec(spec_path, overrides)
     points = expand(spec)
-    directory = Path(directory)
     new, kept, updated = [], [], []
+    changes: dict[str, set] = {}     # key -> {(old, new)} over the updated runs
     configs = {}                      # id -> the config to write: the point's, plus the run's own overrides
     own = {p.id: run_overrides(run_dir(directory, p.id)) for p in points}
     for p in points:
@@ -523,13 +528,29 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         if old == text:
             kept.append(p.id)
             continue
+        try:
+            old_cfg = Config.from_toml_text(old, source=str(cpath))
+        except ConfigError:
+            old_cfg = None
         if (cpath.parent / OUT).exists() and run_status(cpath.parent) != FAILED:
             try:
-                check_resumable(Config.from_toml_text(old, source=str(cpath)), configs[p.id], cpath.parent / OUT)
+                if old_cfg is None:
+                    Config.from_toml_text(old, source=str(cpath))       # raises: the stored config is invalid
+                check_resumable(old_cfg, configs[p.id], cpath.parent / OUT)
             except ConfigError as e:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
+        if old_cfg is not None:
+            fo, fn = old_cfg.to_dict(include_output_path=False), configs[p.id].to_dict(include_output_path=False)
+            for k in config_differences(old_cfg, configs[p.id]):
+                t, key = k.split(".", 1)
+                changes.setdefault(k, set()).add((repr(fo.get(t, {}).get(key)), repr(fn.get(t, {}).get(key))))
         updated.append(p.id)
+    if updated:
+        said = "; ".join(f"{k}: " + ", ".join(f"{a} -> {b}" for a, b in sorted(v)) for k, v in sorted(changes.items()))
+        logger.warning("%d planned runs change (%s)%s", len(updated), said or "their stored text only",
+                       "; complete runs are extended and continue from their last state" if "time.duration" in changes
+                       else "")
     for rid, ov in own.items():
         if ov:
             logger.warning("run %s keeps its own %s (%s) over the planned values", rid, format_overrides(ov), OVERRIDES)
@@ -538,7 +559,11 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     unlisted = sorted(d.name for d in rd.iterdir() if d.is_dir() and d.name not in ids) if rd.is_dir() else []
     for p in points:
         if p.id in new or p.id in updated:
-            run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
+            try:
+                run_dir(directory, p.id).mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise ConfigError(f"-d {directory}: cannot create the sweep's directories there "
+                                  f"({e.strerror or e})") from None
             atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
     atomic_write(directory / SPEC_COPY, spec.text)
     try:

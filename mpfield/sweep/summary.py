@@ -166,9 +166,17 @@ def analyse(directory, *, keep=None) -> Summary:
             x = np.array([d[q] for d in g], dtype=np.float64)
             m[q], m[q + SEM_SUFFIX] = float(np.mean(x)), _sem(x)
         means.append(m)
-    (directory / PEAK).unlink(missing_ok=True)     # located on the old summary: stale now
     h1 = ["id", *keys, "seed", *METRICS, "overrides", "source"]
-    atomic_write(directory / SUMMARY, csv_text(h1, [[d[k] for k in h1] for d in out]))
+    text = csv_text(h1, [[d[k] for k in h1] for d in out])
+    try:
+        same = (directory / SUMMARY).read_text() == text
+    except OSError:
+        same = False
+    if not same and (directory / PEAK).exists():     # located on the old summary: stale now
+        (directory / PEAK).unlink()
+        logger.warning("removed %s: it was located on the previous %s; run 'mpfield sweep analyse %s --peak KEY' "
+                       "again", directory / PEAK, SUMMARY, directory)
+    atomic_write(directory / SUMMARY, text)
     h2 = [*keys, N_SEEDS, *[x for q in METRICS for x in (q, q + SEM_SUFFIX)]]
     atomic_write(directory / SUMMARY_MEAN, csv_text(h2, [[d[k] for k in h2] for d in means]))
     for src, by in starts.items():
