@@ -347,6 +347,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         out = out.resolve()                       # one file, one lock, however it is spelled
     if not out.parent.is_dir():
         raise ConfigError(f"output.path = '{out}' is invalid: directory {out.parent} does not exist")
+    if out.is_dir():
+        raise ConfigError(f"output.path = '{out}' is a directory: give the trajectory's file path")
     if out.exists() and not (resume or force):
         raise ConfigError(f"output.path = '{out}' exists; use --resume to continue it or --force to overwrite it")
     if cfg.init.frame is not None and cfg.init.from_ is None:
@@ -355,6 +357,8 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
         raise ConfigError(f"[init] sha256 = {cfg.init.sha256!r} is invalid without [init] from")
     _check_overwrite(out, resume)
     check_resources(cfg)
+    if not (resume and out.exists()) and cfg.init.from_ is None:
+        check_fixed_box(cfg)    # a run that has gone on with such a box may go on; [init] from checks its source's cells
     import numba
     threads_before = numba.get_num_threads()
     machine.set_threads(threads)           # checked here, before anything is written
@@ -393,6 +397,26 @@ LATTICE_BYTES, BOX_BYTES, EVENT_BYTES = 3 * 8, 30 * 8, 200
 
 def _gb(n: float) -> str:
     return f"{n / 1e9:.3g} GB"
+
+
+def check_fixed_box(cfg: Config) -> None:
+    """ConfigError (before anything is written) when a fixed ``box.size`` cannot hold a relaxed cell:
+    the disc of radius R has phi above ``box.leak`` on the box border, so the leak check stops the run
+    within its first steps. (Config validation asks only 2R + 4 lam, which stored configs of older
+    runs were checked against; this is asked of new runs.)"""
+    from .geometry import disc_profile
+    bx, R, lam = cfg.box, cfg.cells.R, cfg.model.lam
+    if bx.auto:
+        return
+    edge = disc_profile(bx.size / 2 - 1, R, lam)
+    if edge <= bx.leak:
+        return
+    need = bx.size
+    while disc_profile(need / 2 - 1, R, lam) > bx.leak:
+        need += 1
+    raise ConfigError(f"box.size = {bx.size} is too small for cells of radius R = {R:g} (lam = {lam:g}): a relaxed "
+                      f"disc has phi = {edge:.2g} > box.leak = {bx.leak:g} on the box border, and the run would stop "
+                      f"within its first steps; use box.size >= {need}, or box.size = 'auto'")
 
 
 def check_resources(cfg: Config, available: int | None = None) -> None:

@@ -478,3 +478,18 @@ def test_kill9_after_an_extrusion_resumes_bitwise(extruded, tmp_path):
                        env={**os.environ, "NUMBA_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr
     assert_same_datasets(out, ref)
+
+
+def test_a_fixed_box_that_cannot_hold_a_relaxed_cell_is_refused_before_the_run(tmp_path):
+    """box.size = 24 passed validation (2R + 4 lam) but every run stopped at its first steps on the leak
+    check (the relaxed disc of R = 8 has phi = 0.047 on a 24-box border); a new run is refused, naming
+    the smallest size that holds it, and nothing is written."""
+    from mpfield.runner import check_fixed_box
+    out = tmp_path / "b.h5"
+    cfg = Config.from_dict(tiny(box={"size": 24}))
+    with pytest.raises(ConfigError, match=r"box.size = 24 is too small for cells of radius R = 8 .* phi = 0.047 > "
+                                          r"box.leak = 0.001 .* use box.size >= 32, or box.size = 'auto'"):
+        runner.run(cfg, out, handle_signals=False)
+    assert not out.exists()
+    check_fixed_box(Config.from_dict(tiny(box={"size": 32})))
+    check_fixed_box(Config.from_dict(tiny(box={"size": 24, "leak": 0.05})))      # a looser leak holds it

@@ -34,6 +34,8 @@ def run(config_path, overrides, out, resume, force, threads, quiet):
     out = output_path(cfg, config_path, out)
     label = (f"-o {out}" if given else f"output.path = '{out}'" if cfg.output.path    # what the user gave
              else f"{out} (the default output of {config_path.name})")
+    if out.is_dir():
+        raise ConfigError(f"{label} is a directory: give the trajectory's file path, e.g. -o {out / 'out.h5'}")
     if not (resume or force) and (out.exists() or out.is_symlink()):
         raise ConfigError(f"{label} exists; use --resume to continue it or --force to overwrite it")
     check_writable(out, "-o" if given else "output.path =")
@@ -136,7 +138,9 @@ def progress_text(tr, now: float | None = None) -> str:
     """``t = 120 of 400 (30 % of the steps), 410 steps/s since the start, ETA 2 min (last frame 3 s
     ago)`` for a run that is not complete: the simulation time reached of the configured duration,
     the share of all steps (equilibration included) and the mean rate (JIT compile included) from
-    the file's creation time, or the last resume's time and step, to its last write."""
+    the file's creation time, or the last resume's time and step, to its last write. For a run that is
+    not running, the ETA is the stepping a resume would still take ("2 min left at that rate once
+    resumed")."""
     import datetime
     import os
     import time
@@ -152,6 +156,10 @@ def progress_text(tr, now: float | None = None) -> str:
     text = f"t = {t:.6g} of {tm.duration:g}{phase} ({100 * step / n_total:.0f} % of the {n_total} steps)"
     now = time.time() if now is None else now
     written = os.path.getmtime(tr.path)
+    running = tr.run_state == S.STATUS_RUNNING
+
+    def left(seconds: float) -> str:    # nothing runs an interrupted file: what a resume would still take
+        return f"ETA {_duration(seconds)}" if running else f"{_duration(seconds)} left at that rate once resumed"
     a = tr.attrs
     resumed = str(a.get(S.A_RESUMED) or "")
     if resumed:
@@ -162,12 +170,12 @@ def progress_text(tr, now: float | None = None) -> str:
             text += " (no rate: the step it resumed at is not recorded)"   # resumed by a version before 2026-12-20
         elif written > since and step > int(from_steps[-1]):
             rate = (step - int(from_steps[-1])) / (written - since)
-            text += f", {rate:.1f} steps/s since, ETA {_duration((n_total - step) / rate)}"
+            text += f", {rate:.1f} steps/s since, {left((n_total - step) / rate)}"
     else:
         start = datetime.datetime.fromisoformat(str(a.get(S.A_CREATED))).timestamp()
         if written > start and step > 0:
             rate = step / (written - start)
-            text += f", {rate:.1f} steps/s since the start, ETA {_duration((n_total - step) / rate)}"
+            text += f", {rate:.1f} steps/s since the start, {left((n_total - step) / rate)}"
     return text + f" (last frame written {_duration(max(0.0, now - written))} ago)"
 
 

@@ -54,9 +54,14 @@ def test_info_on_a_live_file_gives_t_of_T_percent_rate_and_eta(tmp_path):
     os.utime(p, (written, written))
     with open_trajectory(p) as tr:
         text = progress_text(tr, now=written + 3)
-    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), 10.0 steps/s since the start, ETA 15 s")
+    # no process holds it (interrupted): no ETA, what a resume would still take
+    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), 10.0 steps/s since the start, "
+                           "15 s left at that rate once resumed"), text
     assert "(last frame written 3 s ago)" in text
     lock_path(p).write_text(f"{os.getpid()} {os.uname().nodename}\n")
+    with open_trajectory(p) as tr:
+        text = progress_text(tr, now=written + 3)
+    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), 10.0 steps/s since the start, ETA 15 s"), text
     r = invoke("info", p)
     assert r.exit_code == 0 and "state:       running" in r.stdout
     assert "progress:    t = 20 of 50 (40 % of the 250 steps)" in r.stdout
@@ -76,7 +81,12 @@ def test_info_on_a_resumed_live_file_gives_the_rate_since_the_resume(tmp_path):
     os.utime(p, (written, written))
     with open_trajectory(p) as tr:
         text = progress_text(tr, now=written + 3)
-    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), resumed 13 s ago, 5.0 steps/s since, ETA 30 s"), text
+    assert text.startswith("t = 20 of 50 (40 % of the 250 steps), resumed 13 s ago, 5.0 steps/s since, "
+                           "30 s left at that rate once resumed"), text
+    lock_path(p).write_text(f"{os.getpid()} {os.uname().nodename}\n")
+    with open_trajectory(p) as tr:
+        assert "5.0 steps/s since, ETA 30 s" in progress_text(tr, now=written + 3)
+    lock_path(p).unlink()
     with h5py.File(p, "r+") as f:            # resumed once more by a version that did not record the step
         f.attrs[S.A_RESUMED] = f.attrs[S.A_RESUMED] + "\n" + iso(written - 5)
     with open_trajectory(p) as tr:
