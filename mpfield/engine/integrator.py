@@ -220,20 +220,26 @@ class Stepper:
         step = st.step
         t = self.time_of(step)
         where = f"step {step} (t = {t:.6g})"
+        form = self.cfg.adhesion.form
         bad = np.flatnonzero(diag[:, K.D_BAD] > 0)
         if len(bad):
             i = int(bad[0])
+            cure = ("a larger time.substeps or adhesion.form = 'regularised'" if form != "regularised"
+                    else "a larger time.substeps, or a smaller adhesion.sigma or adhesion.cap")
             raise SimulationError(
                 f"{where}: cell {i} has NaN/Inf values in its field: the dynamics blew up "
-                "(likely cause: an unstable adhesion form or a time step too large; try a larger "
-                "time.substeps or adhesion.form = 'regularised')", step=step, t=t, cell=i, cause="nonfinite")
+                f"(likely cause: the adhesion (form = '{form}') or a time step too large; try {cure})",
+                step=step, t=t, cell=i, cause="nonfinite")
         out = np.flatnonzero((diag[:, K.D_MIN] < -0.5) | (diag[:, K.D_MAX] > 1.5))
         if len(out):
             i = int(out[0])
+            why = {"squared": "the literal 'squared' form is ill-posed above omega ~ 0.65: use form = 'regularised'",
+                   "linear": "the 'linear' form is ill-posed above omega ~ gamma: use form = 'regularised'"}.get(
+                form, f"omega far beyond gamma (adhesion.sigma = {self.cfg.adhesion.sigma:g}; the "
+                      f"'{form}' form is well-posed, but strong adhesion still needs a smaller time step)")
             raise SimulationError(
                 f"{where}: cell {i} has phi in [{diag[i, K.D_MIN]:.3g}, {diag[i, K.D_MAX]:.3g}], outside [-0.5, 1.5] "
-                "(likely cause: an adhesion instability; the literal 'squared' form is ill-posed above "
-                "omega ~ 0.65, 'linear' above gamma; or a time step too large)",
+                f"(likely cause: an adhesion instability, {why}; or a time step too large: a larger time.substeps)",
                 step=step, t=t, cell=i, cause="range")
         thr = self.collapse_ratio
         ratio = area / self.area0
