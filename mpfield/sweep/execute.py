@@ -197,6 +197,9 @@ class SweepInterrupted(Interrupted):
 
     def __init__(self, signum: int, directory):
         super().__init__(signum, "sweep", f"mpfield sweep run {directory}")
+        # the runs stopped at a checkpoint, or (still starting) before writing anything: not "at a checkpoint"
+        self.args = (f"sweep interrupted by {signal.Signals(signum).name}: its runs stopped at a checkpoint or "
+                     f"before writing anything; continue with: mpfield sweep run {directory}",)
 
 
 @dataclass(frozen=True)
@@ -415,7 +418,8 @@ def _stop_forwarder(stopped=None) -> Callable[[int], None]:
             stopped.value = 1
         if not seen:
             seen.append(signum)
-            logger.warning("%s: stopping the runs at their next checkpoint", signal.Signals(signum).name)
+            logger.warning("%s: stopping the runs at their next checkpoint (each is sent SIGTERM)",
+                           signal.Signals(signum).name)
         _terminate_children()
     return forward
 

@@ -496,6 +496,29 @@ def _pin_sources(configs: dict, directory: Path) -> dict:
     return out
 
 
+def _spec_copy_text(spec_path: Path, text: str) -> str:
+    """The text of DIR/spec.toml: the spec as given, with a relative ``base = "file.toml"`` made
+    absolute (the copy lives elsewhere; planning from it must find the same base), and a header line."""
+    head = f"# copied by mpfield sweep plan from {spec_path.resolve()}\n"
+    while text.startswith("# copied by mpfield sweep plan from "):      # planned from a copy: one header
+        text = text.split("\n", 1)[1] if "\n" in text else ""
+    data = parse_toml(text, f"sweep spec {spec_path}")
+    base = data.get("base")
+    if isinstance(base, str) and not Path(base).expanduser().is_absolute():
+        absolute = str((spec_path.parent / base).expanduser().resolve())
+        m = re.search(r"""(?m)^(\s*base\s*=\s*)("[^"\n]*"|'[^'\n]*')""", text)
+        if m is not None:
+            new = text[:m.start(2)] + json.dumps(absolute) + text[m.end(2):]
+            try:
+                ok = {**parse_toml(new, "copy"), "base": base} == data
+            except ConfigError:
+                ok = False
+            if ok:
+                return head + new
+        head += f"# its base = {base!r} is {absolute}\n"
+    return head + text
+
+
 def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     """Expand the spec, validate every point, then write DIR/runs/<id>/config.toml and DIR/manifest.csv.
 
@@ -565,7 +588,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"-d {directory}: cannot create the sweep's directories there "
                                   f"({e.strerror or e})") from None
             atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
-    atomic_write(directory / SPEC_COPY, spec.text)
+    atomic_write(directory / SPEC_COPY, _spec_copy_text(Path(spec_path), spec.text))
     try:
         before = [r.id for r in read_manifest(directory)[1]] if (directory / MANIFEST).exists() else None
     except (ConfigError, OSError, ValueError, StopIteration):     # a damaged manifest is rewritten below

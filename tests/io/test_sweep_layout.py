@@ -67,7 +67,22 @@ def test_a_planned_sweep_is_laid_out_as_named(tmp_path):
     assert rows[5].values["adhesion.sigma"] == 1.1                  # rounded as planned
     for r in rows:
         assert (L.run_dir(tmp_path / "d", r.id) / L.CONFIG).is_file()
-    assert (tmp_path / "d" / L.SPEC_COPY).read_text() == spec.read_text()
+    assert (tmp_path / "d" / L.SPEC_COPY).read_text() == f"# copied by mpfield sweep plan from {spec}\n" + spec.read_text()
+
+
+def test_the_spec_copy_plans_the_same_sweep_from_its_own_directory(tmp_path):
+    """DIR/spec.toml kept a relative base = "q.toml" unchanged, so planning from the copy could not
+    find the base; its base is now absolute, comments kept, and re-planning from it keeps every run."""
+    (tmp_path / "q.toml").write_text(SWEEP_BASE.replace("[base.", "["))
+    spec = tmp_path / "s.toml"
+    spec.write_text('# my scan\nbase = "q.toml"   # the base\n[sweep]\n"adhesion.sigma" = [0.5, 1.1]\n')
+    d = tmp_path / "d"
+    res = plan(spec, d)
+    copy = (d / L.SPEC_COPY).read_text()
+    assert f'base = "{tmp_path / "q.toml"}"   # the base' in copy and "# my scan" in copy
+    again = plan(d / L.SPEC_COPY, d)
+    assert sorted(again.kept) == sorted(p.id for p in res.points) and not again.new and not again.updated
+    assert (d / L.SPEC_COPY).read_text().count("# copied by mpfield sweep plan") == 1
 
 
 def test_missing_tables_name_the_command_that_writes_them(tmp_path):
