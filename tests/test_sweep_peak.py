@@ -271,3 +271,13 @@ def test_skipped_curves_are_warned_and_the_cli_prints_one_line_per_curve(tmp_pat
     log_zero = invoke("sweep", "analyse", d, "--peak", "adhesion.tau", "--metric", "dN_final")
     assert log_zero.exit_code == 2 and "--linear" in log_zero.stderr
     assert invoke("sweep", "analyse", d, "--peak", "adhesion.tau", "--metric", "dN_final", "--linear").exit_code == 0
+
+
+def test_the_peak_line_says_when_the_band_leaves_out_the_estimate():
+    """The band is of the resamples with an interior maximum only, so it can leave out the estimate
+    (tau* = 310, band [227, 305]); the line said nothing and read as an estimate outside its error bar."""
+    from mpfield.cli.sweep import _boot_text
+    r = {"interior": True, "estimate": 310.0, "lo": 227.0, "hi": 305.0, "p_interior": 0.51}
+    assert _boot_text(r) == ("bootstrap 16-84 % [227, 305] of the resamples with an interior maximum, which leaves "
+                             "out the estimate (poorly determined), interior maximum in 51 % of resamples")
+    assert "leaves out" not in _boot_text(dict(r, estimate=250.0))

@@ -201,5 +201,9 @@ def _boot_text(r: dict) -> str:
     p = r["p_interior"]
     if p != p:
         return "no bootstrap: a single seed at some grid value"
-    band = f"16-84 % [{r['lo']:.3g}, {r['hi']:.3g}], " if r["interior"] and r["lo"] == r["lo"] else ""
+    band = ""
+    if r["interior"] and r["lo"] == r["lo"]:
+        band = f"16-84 % [{r['lo']:.3g}, {r['hi']:.3g}] of the resamples with an interior maximum, "
+        if not r["lo"] <= r["estimate"] <= r["hi"]:
+            band += "which leaves out the estimate (poorly determined), "
     return f"bootstrap {band}interior maximum in {100 * p:.0f} % of resamples"
