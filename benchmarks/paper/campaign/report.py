@@ -451,7 +451,7 @@ def draw(name: str, data, path: Path) -> None:
         fig, ax = plt.subplots(figsize=(6, 4.5))
         for g, d in data.items():
             pts = [(t, m) for t, m in zip(d["t"], d["msd"]) if t and m]
-            ax.loglog([p[0] for p in pts], [p[1] for p in pts], label=f"σ = {g} ({d['n']} seeds, β = {_f(d['beta'], '.2f')})")
+            ax.loglog([p[0] for p in pts], [p[1] for p in pts], label=f"σ = {g} ({d['n']} seed{'' if d['n'] == 1 else 's'}, β = {_f(d['beta'], '.2f')})")
         ax.set_xlabel("t")
         ax.set_ylabel("MSD (seed mean)")
         ax.legend()
