@@ -726,14 +726,14 @@ def test_retry_failed_with_set_changes_only_the_failed_runs_and_is_kept(tmp_path
     from mpfield.config import Config
     from runhelpers import assert_same_datasets
     d = tmp_path / "leaky"
-    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n', base=BASE.replace("size = 40", "size = 24"))
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n', base=BASE.replace("size = 40", "size = 36"))
     sweep.plan(spec, d)
     rows = sweep.read_manifest(d)[1]
     cfgs = lambda: {r.id: (d / "runs" / r.id / "config.toml").read_text() for r in rows}  # noqa: E731
     planned = cfgs()
-    r = invoke("sweep", "run", d, "--quiet")
-    assert r.exit_code == 1 and "2 failed" in r.stderr
-    assert all("box.size = 24 is too small" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
+    for x in rows:                   # both leaked (a box too small for sigma = 1.1 would, later in a long run)
+        (d / "runs" / x.id / "error.txt").write_text("failed: step 9 (t = 1.8): cell 3 outgrew its 36 x 36 box\n")
+    assert all("outgrew its 36 x 36 box" in sweep.failure_reason(d / "runs" / x.id) for x in rows)
     skipped = sweep.run(d).outcomes                                        # skipped runs say how to retry
     assert len(skipped) == 2 and all("--retry-failed" in o.message and "--set KEY=VALUE" in o.message for o in skipped)
     caplog.clear()
@@ -776,7 +776,7 @@ def test_retry_set_merges_and_validates_every_run_before_writing(tmp_path):
     """A second --set merges with the first; a value invalid for one failed run (box 22 < 2R + 4 lam
     = 24 for R = 8) writes nothing, even for the run it suits (R = 6: 20)."""
     d = tmp_path / "two"
-    base = BASE.replace("size = 40", "size = 24")
+    base = BASE.replace("size = 40", "size = 36")
     spec = write_spec(tmp_path / "s.toml", '"cells.R" = [6.0, 8.0]\n', base=base)
     sweep.plan(spec, d)
     rows = sweep.read_manifest(d)[1]
@@ -1127,7 +1127,8 @@ def test_a_file_where_a_sweep_directory_is_wanted_is_one_line_exit_2(tmp_path):
                       (("status", spec), "is a file, not a sweep directory"),
                       (("analyse", tmp_path / "afile"), f"{tmp_path / 'afile'} is a file, not a sweep directory"),
                       (("run", spec, "--executor", "slurm"), "is a file, not a sweep directory"),
-                      (("plan", spec, "-d", tmp_path / "afile"), "is a file, not a sweep directory"),
+                      (("plan", spec, "-d", tmp_path / "afile"), f"-d {tmp_path / 'afile'} is a file: -d names the "
+                                                                  "sweep's directory"),
                       (("plan", spec, "-d", "/proc/no/such"), "-d /proc/no/such: cannot create the sweep's directories")):
         r = invoke("sweep", *args)
         assert r.exit_code == 2 and r.stderr.startswith("mpfield: error:") and msg in r.stderr, (args, r.stderr)
@@ -1152,9 +1153,16 @@ def test_sbatch_sets_numba_threads_and_refuses_what_sbatch_would(tmp_path):
                      (["--mem", "2 G"], "--mem '2 G' is not a SLURM memory size"),
                      (["--partition", "a b"], "--partition 'a b': a SLURM name has no white space"),
                      (["--sbatch-option=qos=long"], "an #SBATCH option starts with '-'")):
-        r = invoke("sweep", "run", d, "--executor", "slurm", *bad)
+        before = {x.id: (d / "runs" / x.id / "config.toml").read_text() for x in sweep.read_manifest(d)[1]}
+        r = invoke("sweep", "run", d, "--executor", "slurm", "--set", "time.substeps=10", *bad)
         assert r.exit_code == 2 and msg in r.stderr, (bad, r.stderr)
         assert not (d / "sweep.sbatch").exists(), bad
+        assert before == {x.id: (d / "runs" / x.id / "config.toml").read_text() for x in sweep.read_manifest(d)[1]}
+        assert not list(d.rglob("overrides.toml")), bad                  # checked before --set changed a run
+    for good in (["--mem", "2GB"], ["--mem", "512mb"], ["--mem", "0"], ["--time", "-1"], ["--time", "2-0"],
+                 ["--time", "infinite"], ["--time", "90"]):                  # what sbatch's own parsers take
+        r = invoke("sweep", "run", d, "--executor", "slurm", *good)
+        assert r.exit_code == 0, (good, r.stderr)
 
 
 def test_replan_says_what_changes_and_plan_refuses_what_it_would_ignore(tmp_path, caplog):
@@ -1169,7 +1177,14 @@ def test_replan_says_what_changes_and_plan_refuses_what_it_would_ignore(tmp_path
     assert len(res.updated) == 2
     base = Config.from_toml(d / "runs" / res.updated[0] / "config.toml").time.duration
     assert f"2 planned runs change (time.duration: 20.0 -> {base!r})" in caplog.text
-    assert "complete runs are extended" in caplog.text
+    assert "extended" not in caplog.text                                   # no run has output
+    sweep.plan(spec, d, overrides={"time.duration": 4.0})                # shorter: no run has output yet
+    sweep.run_one(d, 0, handle_signals=False)
+    caplog.clear()
+    sweep.plan(spec, d)
+    assert "; 1 with output are extended and continue from their last state" in caplog.text
+    assert sweep.status(d).statuses[sweep.read_manifest(d)[1][0].id] == "extended"
+
     r = invoke("sweep", "plan", spec, "-d", tmp_path / "sw2", "--set", "output.path=x.h5")
     assert r.exit_code == 2 and "--set output.path=x.h5: every run of a sweep writes" in r.stderr
     assert not (tmp_path / "sw2").exists()
@@ -1197,3 +1212,13 @@ def test_sweep_logs_a_line_per_run_and_run_one_per_tenth(tmp_path):
     rid = sweep.read_manifest(d)[1][1].id
     assert f"mpfield: 2 of 2 runs done; {rid}: complete" in r.stderr, r.stderr      # run 0 was complete
     assert r.stderr.strip().splitlines()[-1] == "mpfield: 2 runs: 2 complete"
+
+
+def test_plan_refuses_a_fixed_box_that_cannot_hold_a_cell(tmp_path):
+    """`run` refuses box.size = 24 for R = 8; plan took it and every run of the sweep then failed: it
+    is refused when planned, naming the point, and nothing is written."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n', base=BASE.replace("size = 40", "size = 24"))
+    with pytest.raises(sweep.ConfigError, match=r"sweep point 0 \(adhesion.sigma=0.5, seed=0\): box.size = 24 is too "
+                                                r"small .* use box.size >= 32"):
+        sweep.plan(spec, tmp_path / "d")
+    assert not (tmp_path / "d").exists()

@@ -138,11 +138,13 @@ def manifest_header(keys) -> list[str]:
     return ["index", "id", *keys, "seed", "status"]
 
 
-def check_sweep_directory(directory) -> None:
+def check_sweep_directory(directory, planning: bool = False) -> None:
     """ConfigError when ``directory`` exists but is not a directory (a spec or a trajectory given where
-    a sweep directory is wanted: ``mpfield sweep run spec.toml``)."""
+    a sweep directory is wanted: ``mpfield sweep run spec.toml``; ``planning``: ``plan -d FILE``)."""
     d = Path(directory)
     if d.exists() and not d.is_dir():
+        if planning:
+            raise ConfigError(f"-d {d} is a file: -d names the sweep's directory (a new one, or a planned sweep)")
         hint = (f"; plan it first: mpfield sweep plan {d} -d DIR, then give DIR" if d.suffix == ".toml" else "")
         raise ConfigError(f"{d} is a file, not a sweep directory{hint}")
 

@@ -553,6 +553,8 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     lthreads = local_threads(jobs or 1, threads) if executor == "local" else None
     if executor == "dask":
         _check_dask(scheduler)
+    if executor == "slurm":
+        _check_sbatch_options(threads, sbatch_options or {})
     if overrides:
         override_runs(directory, picked, overrides, retry_failed=retry_failed)
     if executor == "slurm":
@@ -590,18 +592,28 @@ def status(directory) -> SweepReport:
 
 
 # ---- slurm -------------------------------------------------------------------------------------
-_SLURM_TIME = re.compile(r"(\d+-)?\d+(:\d+){0,2}|UNLIMITED|INFINITE", re.IGNORECASE)
-_SLURM_MEM = re.compile(r"\d+[KMGT]?", re.IGNORECASE)
+# sbatch's own parsers (SchedMD/slurm: src/common/parse_time.c time_str2secs, proc_args.c str_to_mbytes)
+_SLURM_TIME = re.compile(r"(\d+-)?\d+(:\d+){0,2}|-1|UNLIMITED|INFINITE", re.IGNORECASE)
+_SLURM_MEM = re.compile(r"\d+([KMGT]B?)?", re.IGNORECASE)
+
+
+def _check_sbatch_options(threads, options: dict) -> None:
+    """ConfigError for --threads and #SBATCH values sbatch would reject only after the script is
+    submitted; called before ``--set`` changes any run."""
+    if threads is not None and threads < 1:
+        raise ConfigError(f"--threads = {threads} is invalid: must be >= 1 (it is each task's --cpus-per-task)")
+    _check_sbatch_values(options.get("time"), options.get("mem"), options.get("partition"), options.get("account"),
+                         options.get("extra") or ())
 
 
 def _check_sbatch_values(time, mem, partition, account, extra) -> None:
     """ConfigError for #SBATCH values sbatch would reject only after the script is submitted."""
     if time is not None and not _SLURM_TIME.fullmatch(str(time)):
-        raise ConfigError(f"--time {time!r} is not a SLURM time: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS "
-                          "(e.g. 24:00:00)")
+        raise ConfigError(f"--time {time!r} is not a SLURM time: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS, "
+                          "or -1 / UNLIMITED / INFINITE (e.g. 24:00:00)")
     if mem is not None and not _SLURM_MEM.fullmatch(str(mem)):
-        raise ConfigError(f"--mem {mem!r} is not a SLURM memory size: a number with an optional unit K, M, G or T "
-                          "(e.g. 2G)")
+        raise ConfigError(f"--mem {mem!r} is not a SLURM memory size: a number with an optional unit K, M, G or T, "
+                          "optionally followed by B (e.g. 2G, 512MB)")
     for name, v in (("--partition", partition), ("--account", account)):
         if v is not None and (not str(v) or any(c.isspace() for c in str(v))):
             raise ConfigError(f"{name} {v!r}: a SLURM name has no white space")
@@ -631,10 +643,8 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     jobs = n if jobs is None else jobs
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
-    if threads is not None and threads < 1:
-        raise ConfigError(f"--threads = {threads} is invalid: must be >= 1 (it is each task's --cpus-per-task)")
+    _check_sbatch_options(threads, dict(time=time, mem=mem, partition=partition, account=account, extra=extra))
     threads = threads or 1
-    _check_sbatch_values(time, mem, partition, account, extra)
     if command is None:
         command = f"{shlex.quote(sys.executable)} -m mpfield.cli"
     logs = directory / LOGS

@@ -500,8 +500,9 @@ def _spec_copy_text(spec_path: Path, text: str) -> str:
     """The text of DIR/spec.toml: the spec as given, with a relative ``base = "file.toml"`` made
     absolute (the copy lives elsewhere; planning from it must find the same base), and a header line."""
     head = f"# copied by mpfield sweep plan from {spec_path.resolve()}\n"
-    while text.startswith("# copied by mpfield sweep plan from "):      # planned from a copy: one header
-        text = text.split("\n", 1)[1] if "\n" in text else ""
+    if text.startswith("# copied by mpfield sweep plan from "):      # planned from a copy: it names the original
+        head, text = (text.split("\n", 1) + [""])[:2]
+        head += "\n"
     data = parse_toml(text, f"sweep spec {spec_path}")
     base = data.get("base")
     if isinstance(base, str) and not Path(base).expanduser().is_absolute():
@@ -524,13 +525,14 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
 
     Nothing is written if any point is invalid, or if an existing run would change in a way its
     output cannot continue (anything but time.duration extended, for a run that has output)."""
-    from ..runner import check_resumable, config_differences
+    from ..runner import check_fixed_box, check_resumable, config_differences
     directory = Path(directory)
-    check_sweep_directory(directory)
+    check_sweep_directory(directory, planning=True)
     spec = parse_spec(spec_path, overrides)
     points = expand(spec)
     new, kept, updated = [], [], []
     changes: dict[str, set] = {}     # key -> {(old, new)} over the updated runs
+    extended = 0                     # updated runs with output whose time.duration grows
     configs = {}                      # id -> the config to write: the point's, plus the run's own overrides
     own = {p.id: run_overrides(run_dir(directory, p.id)) for p in points}
     for p in points:
@@ -545,6 +547,11 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         cpath = run_dir(directory, p.id) / CONFIG
         text = configs[p.id].to_toml(include_output_path=True)
         if not cpath.exists():
+            if configs[p.id].init.from_ is None:
+                try:
+                    check_fixed_box(configs[p.id])
+                except ConfigError as e:
+                    raise ConfigError(f"sweep point {p.index} ({p.describe()}): {e}") from None
             new.append(p.id)
             continue
         old = cpath.read_text()
@@ -564,6 +571,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
         if old_cfg is not None:
+            extended += (cpath.parent / OUT).exists() and configs[p.id].time.duration > old_cfg.time.duration
             fo, fn = old_cfg.to_dict(include_output_path=False), configs[p.id].to_dict(include_output_path=False)
             for k in config_differences(old_cfg, configs[p.id]):
                 t, key = k.split(".", 1)
@@ -572,8 +580,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     if updated:
         said = "; ".join(f"{k}: " + ", ".join(f"{a} -> {b}" for a, b in sorted(v)) for k, v in sorted(changes.items()))
         logger.warning("%d planned runs change (%s)%s", len(updated), said or "their stored text only",
-                       "; complete runs are extended and continue from their last state" if "time.duration" in changes
-                       else "")
+                       f"; {extended} with output are extended and continue from their last state" if extended else "")
     for rid, ov in own.items():
         if ov:
             logger.warning("run %s keeps its own %s (%s) over the planned values", rid, format_overrides(ov), OVERRIDES)
