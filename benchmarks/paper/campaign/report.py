@@ -349,7 +349,7 @@ def _no_nan(x):
     return x
 
 
-FIGURE_STYLE = 2          # raise when the drawing changes, so that report --check finds the old PNGs stale
+FIGURE_STYLE = 3          # raise when the drawing changes, so that report --check finds the old PNGs stale
 
 
 def data_sha(data) -> str:
