@@ -247,6 +247,12 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT,
     alive = getattr(traj, "alive", None)                       # None: an object without removals
     alive = check_alive(None if alive is None else np.asarray(alive)[:n], n, n_cells)
     extrusions = _extrusions(getattr(traj, "extrusions", None))
+    first = np.asarray(pairs[int(offsets[0]):int(offsets[1])], dtype=np.int64).reshape(-1, 2)
+    lonely = int((alive[0] & (np.bincount(first.ravel(), minlength=n_cells)[:n_cells] == 0)).sum())
+    if lonely and n_cells > 1:
+        warnings.append(f"at t = {t[0]:g}, the first frame, {lonely} of {int(alive[0].sum())} cells have no neighbour: "
+                        "the tissue was not confluent when the measurement began (time.equilibrate too short?); "
+                        "the MSD, β and ⟨ΔN_i⟩ include its spreading")
 
     # MSD, D_diff and the fits over the cells alive at the last frame (alive in every frame before it)
     keep = alive[-1]

@@ -350,3 +350,28 @@ def test_analyse_warns_when_the_msd_is_no_power_law(tmp_path, dx, flagged):
         assert "warning: MSD fit" in r.stdout
     else:
         assert doubts == [] and "not a power law" not in r.stdout
+
+
+def test_a_tissue_not_yet_confluent_at_t0_is_warned(tmp_path):
+    """With time.equilibrate too short the cells have not met when the measurement begins: the MSD and
+    beta of the spreading looked like a solid's or a ballistic run's, without a word. A first frame
+    with cells that have no neighbour is now a warning; a confluent start (the quickstart's) is not."""
+    from mpfield.config import Config
+    from mpfield.runner import run
+    from runhelpers import tiny
+    warned = "the first frame, 16 of 16 cells have no neighbour: the tissue was not confluent"
+    short = tmp_path / "short.h5"
+    run(Config.from_dict(tiny(time={"equilibrate": 0.0, "duration": 10.0, "output_every": 2.0})), short,
+        handle_signals=False)
+    with open_trajectory(short) as tr:
+        s = summarise(tr)
+    assert any(warned in w for w in s["warnings"]), s["warnings"]
+    r = invoke("analyse", short)
+    assert r.exit_code == 0 and "warning: at t = 0, " + warned in r.stdout, r.stdout
+    long = tmp_path / "long.h5"
+    run(Config.from_dict(tiny(time={"equilibrate": 60.0, "duration": 10.0, "output_every": 2.0})), long,
+        handle_signals=False)
+    with open_trajectory(long) as tr:
+        p, _ = tr.neighbours(0)
+        assert len(np.unique(p)) == 16                       # every cell has a neighbour at t = 0
+        assert not any("not confluent" in w for w in summarise(tr)["warnings"])
