@@ -1222,3 +1222,23 @@ def test_plan_refuses_a_fixed_box_that_cannot_hold_a_cell(tmp_path):
                                                 r"small .* use box.size >= 32"):
         sweep.plan(spec, tmp_path / "d")
     assert not (tmp_path / "d").exists()
+
+
+def test_box_refusal_covers_replans_and_run_set_and_slurm_checks_come_before_set(tmp_path):
+    """A late review: a re-plan or `sweep run --set box.size=24` still put not-started runs on a box that
+    cannot hold a cell, and a sweep directory with white space (or an unknown sbatch option, through the
+    API) was refused only after --set had rewritten the runs."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5, 1.1]\n')
+    d = tmp_path / "with space"
+    sweep.plan(spec, d)
+    before = {p.name: (p / "config.toml").read_text() for p in (d / "runs").iterdir()}
+    with pytest.raises(sweep.ConfigError, match=r"run .*: box.size = 24 is too small"):
+        sweep.plan(spec, d, overrides={"box.size": 24})
+    r = invoke("sweep", "run", d, "--set", "box.size=24", "--quiet")
+    assert r.exit_code == 2 and "box.size = 24 is too small" in r.stderr, r.stderr
+    r = invoke("sweep", "run", d, "--executor", "slurm", "--set", "time.substeps=10")
+    assert r.exit_code == 2 and "has white space in its path" in r.stderr, r.stderr
+    with pytest.raises(sweep.ConfigError, match=r"sbatch_options \['qos'\] unknown"):
+        sweep.run(d, executor="slurm", sbatch_options={"qos": "long"}, overrides={"time.substeps": 10})
+    assert before == {p.name: (p / "config.toml").read_text() for p in (d / "runs").iterdir()}
+    assert not list(d.rglob("overrides.toml"))

@@ -249,7 +249,7 @@ def analyse(traj, fit_range=None, window=False, drift=False, *, n_boot=N_BOOT,
     extrusions = _extrusions(getattr(traj, "extrusions", None))
     first = np.asarray(pairs[int(offsets[0]):int(offsets[1])], dtype=np.int64).reshape(-1, 2)
     lonely = int((alive[0] & (np.bincount(first.ravel(), minlength=n_cells)[:n_cells] == 0)).sum())
-    if lonely and n_cells > 1:
+    if lonely and int(alive[0].sum()) > 1:
         warnings.append(f"at t = {t[0]:g}, the first frame, {lonely} of {int(alive[0].sum())} cells have no neighbour: "
                         "the tissue was not confluent when the measurement began (time.equilibrate too short?); "
                         "the MSD, β and ⟨ΔN_i⟩ include its spreading")

@@ -322,6 +322,9 @@ def override_runs(directory, rows: list[Row], overrides: dict, *, retry_failed: 
             try:
                 cfg = Config.from_toml(rdir / CONFIG).replace(overrides)
                 keys = {**run_overrides(rdir), **overrides}
+                if cfg.init.from_ is None:
+                    from ..runner import check_fixed_box
+                    check_fixed_box(cfg)         # what the run would refuse when it starts
             except ConfigError as e:
                 raise ConfigError(f"--set on {st} run {r.id}: {e}") from None
             d = cfg.to_dict()
@@ -554,7 +557,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     if executor == "dask":
         _check_dask(scheduler)
     if executor == "slurm":
-        _check_sbatch_options(threads, sbatch_options or {})
+        _check_sbatch_options(threads, sbatch_options or {}, directory)
     if overrides:
         override_runs(directory, picked, overrides, retry_failed=retry_failed)
     if executor == "slurm":
@@ -597,9 +600,22 @@ _SLURM_TIME = re.compile(r"(\d+-)?\d+(:\d+){0,2}|-1|UNLIMITED|INFINITE", re.IGNO
 _SLURM_MEM = re.compile(r"\d+([KMGT]B?)?", re.IGNORECASE)
 
 
-def _check_sbatch_options(threads, options: dict) -> None:
-    """ConfigError for --threads and #SBATCH values sbatch would reject only after the script is
-    submitted; called before ``--set`` changes any run."""
+SBATCH_OPTION_KEYS = ("time", "mem", "partition", "account", "setup", "extra", "retry_failed", "job_name", "command")
+
+
+def _check_sbatch_options(threads, options: dict, directory=None) -> None:
+    """ConfigError for --threads, the sweep directory and #SBATCH values sbatch would reject only after
+    the script is submitted; called before ``--set`` changes any run."""
+    unknown = sorted(set(options) - set(SBATCH_OPTION_KEYS))
+    if unknown:
+        raise ConfigError(f"sbatch_options {unknown} unknown; allowed: {', '.join(SBATCH_OPTION_KEYS)} "
+                          "(extra #SBATCH lines go in extra, e.g. ('--qos=long',))")
+    if directory is not None:
+        d = Path(directory).resolve()
+        if any(c.isspace() for c in str(d)):
+            raise ConfigError(f"--executor slurm: the sweep directory {str(d)!r} has white space in its path, "
+                              "which #SBATCH --output/--error lines cannot hold: plan the sweep in a directory "
+                              "without it")
     if threads is not None and threads < 1:
         raise ConfigError(f"--threads = {threads} is invalid: must be >= 1 (it is each task's --cpus-per-task)")
     _check_sbatch_values(options.get("time"), options.get("mem"), options.get("partition"), options.get("account"),
@@ -633,9 +649,8 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     SLURM sends SIGTERM 120 s before the time limit (``--signal=B:TERM@120``); the run then writes
     its checkpoint, and resubmitting the same script resumes it (complete runs exit at once)."""
     directory = Path(directory).resolve()
-    if any(c.isspace() for c in str(directory)):
-        raise ConfigError(f"--executor slurm: the sweep directory {str(directory)!r} has white space in its path, "
-                          "which #SBATCH --output/--error lines cannot hold: plan the sweep in a directory without it")
+    _check_sbatch_options(threads, dict(time=time, mem=mem, partition=partition, account=account, extra=extra),
+                          directory)
     _, rows = read_manifest(directory)
     picked = select(directory, only)
     n = len(picked)
@@ -643,7 +658,6 @@ def write_sbatch(directory, *, jobs: int | None = None, threads: int | None = No
     jobs = n if jobs is None else jobs
     if jobs < 1:
         raise ConfigError(f"--jobs = {jobs} is invalid: must be >= 1")
-    _check_sbatch_options(threads, dict(time=time, mem=mem, partition=partition, account=account, extra=extra))
     threads = threads or 1
     if command is None:
         command = f"{shlex.quote(sys.executable)} -m mpfield.cli"

@@ -500,9 +500,12 @@ def _spec_copy_text(spec_path: Path, text: str) -> str:
     """The text of DIR/spec.toml: the spec as given, with a relative ``base = "file.toml"`` made
     absolute (the copy lives elsewhere; planning from it must find the same base), and a header line."""
     head = f"# copied by mpfield sweep plan from {spec_path.resolve()}\n"
-    if text.startswith("# copied by mpfield sweep plan from "):      # planned from a copy: it names the original
-        head, text = (text.split("\n", 1) + [""])[:2]
-        head += "\n"
+    if text.startswith("# copied by mpfield sweep plan from "):
+        first, text = (text.split("\n", 1) + [""])[:2]
+        if spec_path.name == SPEC_COPY and (spec_path.parent / MANIFEST).exists():
+            head = first + "\n"         # a sweep re-planned from its own copy: it still names the original
+        else:                            # a copy edited or moved: this file, and where it came from
+            head = f"# copied by mpfield sweep plan from {spec_path.resolve()} ({first[2:].replace('copied by mpfield sweep plan from', 'itself copied from', 1)})\n"
     data = parse_toml(text, f"sweep spec {spec_path}")
     base = data.get("base")
     if isinstance(base, str) and not Path(base).expanduser().is_absolute():
@@ -558,6 +561,11 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         if old == text:
             kept.append(p.id)
             continue
+        if not (cpath.parent / OUT).exists() and configs[p.id].init.from_ is None:
+            try:
+                check_fixed_box(configs[p.id])       # a not-started run rewritten: checked as a new one
+            except ConfigError as e:
+                raise ConfigError(f"sweep point {p.index} ({p.describe()}), run {p.id}: {e}") from None
         try:
             old_cfg = Config.from_toml_text(old, source=str(cpath))
         except ConfigError:
@@ -571,7 +579,8 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"re-plan refused for sweep point {p.index} ({p.describe()}), run {p.id}, "
                                   f"which has output: {e}; plan into a new directory instead") from None
         if old_cfg is not None:
-            extended += (cpath.parent / OUT).exists() and configs[p.id].time.duration > old_cfg.time.duration
+            extended += ((cpath.parent / OUT).exists() and run_status(cpath.parent) != FAILED
+                         and configs[p.id].time.duration > old_cfg.time.duration)
             fo, fn = old_cfg.to_dict(include_output_path=False), configs[p.id].to_dict(include_output_path=False)
             for k in config_differences(old_cfg, configs[p.id]):
                 t, key = k.split(".", 1)

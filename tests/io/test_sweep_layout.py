@@ -83,6 +83,12 @@ def test_the_spec_copy_plans_the_same_sweep_from_its_own_directory(tmp_path):
     again = plan(d / L.SPEC_COPY, d)
     assert sorted(again.kept) == sorted(p.id for p in res.points) and not again.new and not again.updated
     assert (d / L.SPEC_COPY).read_text().count("# copied by mpfield sweep plan") == 1
+    assert (d / L.SPEC_COPY).read_text().splitlines()[0] == f"# copied by mpfield sweep plan from {spec}"
+    edited = tmp_path / "edited.toml"                  # a copy edited elsewhere names itself and its origin
+    edited.write_text(copy.replace("[0.5, 1.1]", "[0.7]"))
+    plan(edited, tmp_path / "e")
+    assert (tmp_path / "e" / L.SPEC_COPY).read_text().splitlines()[0] == \
+        f"# copied by mpfield sweep plan from {edited} (itself copied from {spec})"
 
 
 def test_missing_tables_name_the_command_that_writes_them(tmp_path):
