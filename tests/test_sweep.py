@@ -1242,3 +1242,19 @@ def test_box_refusal_covers_replans_and_run_set_and_slurm_checks_come_before_set
         sweep.run(d, executor="slurm", sbatch_options={"qos": "long"}, overrides={"time.substeps": 10})
     assert before == {p.name: (p / "config.toml").read_text() for p in (d / "runs").iterdir()}
     assert not list(d.rglob("overrides.toml"))
+
+
+def test_dask_scheduler_that_cannot_be_reached_and_bad_threads_are_one_line(tmp_path):
+    """An address dask cannot use ended in a 27-frame traceback; --threads -1 with dask was not checked
+    before --set wrote the runs' overrides."""
+    pytest.importorskip("distributed")
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5]\n')
+    d = tmp_path / "sw"
+    sweep.plan(spec, d)
+    r = invoke("sweep", "run", d, "--executor", "dask", "--scheduler", "notaproto://x")
+    assert r.exit_code == 2 and r.stderr.startswith("mpfield: error: --scheduler notaproto://x: cannot connect"), r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = invoke("sweep", "run", d, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9", "--threads", "-1",
+               "--set", "time.substeps=10")
+    assert r.exit_code == 2 and "--threads = -1 is invalid" in r.stderr, r.stderr
+    assert not list(d.rglob("overrides.toml"))

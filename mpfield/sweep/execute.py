@@ -510,7 +510,11 @@ def _run_dask(directory: Path, todo: list[Row], scheduler, threads: int | None, 
     _check_dask(scheduler)
     from distributed import Client, as_completed as dask_completed
     own = not hasattr(scheduler, "submit")
-    client = Client(scheduler) if own else scheduler
+    try:
+        client = Client(scheduler) if own else scheduler
+    except (OSError, TimeoutError, ValueError) as e:        # unreachable, refused or malformed address
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect to a dask scheduler there "
+                          f"({' '.join(str(e).split())[:160]}); start one with: dask scheduler") from None
     token = os.urandom(4).hex()
     try:
         futs = {client.submit(_dask_task, str(directory.resolve()), r.id, threads, retry_failed, pure=False,
@@ -556,6 +560,8 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
     lthreads = local_threads(jobs or 1, threads) if executor == "local" else None
     if executor == "dask":
         _check_dask(scheduler)
+        if threads is not None and threads < 1:
+            raise ConfigError(f"--threads = {threads} is invalid: must be >= 1")
     if executor == "slurm":
         _check_sbatch_options(threads, sbatch_options or {}, directory)
     if overrides:
