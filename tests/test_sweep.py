@@ -1258,3 +1258,19 @@ def test_dask_scheduler_that_cannot_be_reached_and_bad_threads_are_one_line(tmp_
                "--set", "time.substeps=10")
     assert r.exit_code == 2 and "--threads = -1 is invalid" in r.stderr, r.stderr
     assert not list(d.rglob("overrides.toml"))
+
+
+def test_sweep_analyse_passes_on_each_runs_warnings(tmp_path, caplog):
+    """`mpfield analyse` warns under a run's table (a first frame of cells without neighbours, an MSD
+    that is no power law); `sweep analyse` of the same runs said nothing. Each is logged, with the run."""
+    spec = write_spec(tmp_path / "s.toml", '"adhesion.sigma" = [0.5]\n')
+    d = tmp_path / "sw"
+    sweep.plan(spec, d, overrides={"time.equilibrate": 0.0, "time.duration": 8.0})
+    sweep.run_one(d, 0, handle_signals=False)
+    rid = sweep.read_manifest(d)[1][0].id
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mpfield"):
+        sweep.analyse(d)
+    assert any(m.startswith(f"run {rid}: at t = 0, the first frame,") and "not confluent" in m
+               for m in caplog.messages), caplog.messages
+    assert sweep.summarise_run(d / "runs" / rid / "out.h5") == sweep.summarise_run(d / "runs" / rid / "out.h5", [])

@@ -19,16 +19,19 @@ from .spec import LEGACY_METRICS, format_overrides, run_overrides, run_status
 logger = logging.getLogger(__name__)
 
 
-def summarise_run(out) -> dict:
+def summarise_run(out, warnings: list | None = None) -> dict:
     """D_diff, beta (power-law exponent of the MSD from the first frame), final <dN_i>, final
     |psi6|, the mean shape index q over every cell of every field frame (``shape_index``), the
     fraction of those with q > 4.5 (``shape_frac_above``; both NaN for a run without stored fields)
     and the number of cells extruded of one trajectory, from :func:`mpfield.analysis.summarise` (what
-    ``mpfield analyse`` prints; with extrusions the others are over the cells left)."""
+    ``mpfield analyse`` prints; with extrusions the others are over the cells left). ``warnings``, a
+    list, is extended with that summary's warnings (what the numbers should be read with)."""
     from ..analysis import summarise
     from ..io.trajectory import open_trajectory
     with open_trajectory(out) as tr:
         s = summarise(tr)
+    if warnings is not None:
+        warnings.extend(s.get("warnings") or ())
     nan = lambda x: math.nan if x is None else float(x)  # noqa: E731
     q = s["shape_index"] or {}
     return {"D_diff": nan(s["D_diff"]), "beta": nan((s["fit"] or {}).get("beta")),
@@ -147,13 +150,16 @@ def analyse(directory, *, keep=None) -> Summary:
                 if r.id in kept:
                     not_carried.append(r.id)
             continue
-        d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT),
+        said: list = []
+        d = {"id": r.id, **r.values, "seed": r.seed, **summarise_run(rdir / OUT, said),
              "overrides": format_overrides(run_overrides(rdir)), "source": "run"}
         src = _start_state(rdir / OUT)
         if src is not None:
             starts.setdefault(src[0], {}).setdefault(src[1], []).append(r.id)
         if r.id in kept and any(repr(kept[r.id][q]) != repr(d[q]) for q in (*kept[r.id]["_metrics"], "overrides")):
             differ.append(r.id)
+        for w in said:                       # what mpfield analyse would print under that run's table
+            logger.warning("run %s: %s", r.id, w)
         out.append(d)
     means = []
     groups: dict = {}
