@@ -269,6 +269,11 @@ def blocks(res: dict, figs: list[str]) -> dict:
     status = (f"**At the paper's scale** (the campaign of issue 23: 10 × 10 cells, T = 1.8e5, three seeds per point (one at σ = 0.9, 1.3, τ = 1e4), "
               f"frames 1000 apart; {link}): {_progress_line(res)}. Items 3, 4 and 7 stand at paper scale once their "
               f"verdicts below are decided; until then they rest on the reduced 6 × 6 cross-checks.")
+    decided = [v for v in vs.values() if isinstance(v, dict) and v.get("verdict") not in (None, "undecided")]
+    if decided:
+        status += " Decided at paper scale so far: " + "; ".join(
+            f"{v['statement']}: **{v['verdict']}**" + (" (provisional: runs missing)" if v.get("provisional") else "")
+            for v in decided) + "."
     fig3 = [f"### At the paper's scale: the campaign (10 × 10, T = 1.8e5, three seeds)", "",
             f"Generated from the committed records by `python -m benchmarks.paper.campaign report` ({link}; the "
             "configs in `configs/campaign/`, how to run and record in [campaign/README.md](campaign/README.md)). "
