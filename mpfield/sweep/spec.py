@@ -496,6 +496,15 @@ def _pin_sources(configs: dict, directory: Path) -> dict:
     return out
 
 
+def _check_box(check_fixed_box, cfg: Config, where: str) -> None:
+    """The fixed-box check of a run about to be (re)written, named by ``where``; [init] from is exempt."""
+    if cfg.init.from_ is None:
+        try:
+            check_fixed_box(cfg)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
+
+
 def _spec_copy_text(spec_path: Path, text: str) -> str:
     """The text of DIR/spec.toml: the spec as given, with a relative ``base = "file.toml"`` made
     absolute (the copy lives elsewhere; planning from it must find the same base), and a header line."""
@@ -505,7 +514,8 @@ def _spec_copy_text(spec_path: Path, text: str) -> str:
         if spec_path.name == SPEC_COPY and (spec_path.parent / MANIFEST).exists():
             head = first + "\n"         # a sweep re-planned from its own copy: it still names the original
         else:                            # a copy edited or moved: this file, and where it came from
-            head = f"# copied by mpfield sweep plan from {spec_path.resolve()} ({first[2:].replace('copied by mpfield sweep plan from', 'itself copied from', 1)})\n"
+            origin = first.removeprefix("# copied by mpfield sweep plan from ")
+            head = f"# copied by mpfield sweep plan from {spec_path.resolve()} (itself copied from {origin})\n"
     data = parse_toml(text, f"sweep spec {spec_path}")
     base = data.get("base")
     if isinstance(base, str) and not Path(base).expanduser().is_absolute():
@@ -550,22 +560,15 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
         cpath = run_dir(directory, p.id) / CONFIG
         text = configs[p.id].to_toml(include_output_path=True)
         if not cpath.exists():
-            if configs[p.id].init.from_ is None:
-                try:
-                    check_fixed_box(configs[p.id])
-                except ConfigError as e:
-                    raise ConfigError(f"sweep point {p.index} ({p.describe()}): {e}") from None
+            _check_box(check_fixed_box, configs[p.id], f"sweep point {p.index} ({p.describe()})")
             new.append(p.id)
             continue
         old = cpath.read_text()
         if old == text:
             kept.append(p.id)
             continue
-        if not (cpath.parent / OUT).exists() and configs[p.id].init.from_ is None:
-            try:
-                check_fixed_box(configs[p.id])       # a not-started run rewritten: checked as a new one
-            except ConfigError as e:
-                raise ConfigError(f"sweep point {p.index} ({p.describe()}), run {p.id}: {e}") from None
+        if not (cpath.parent / OUT).exists():    # a not-started run rewritten: checked as a new one
+            _check_box(check_fixed_box, configs[p.id], f"sweep point {p.index} ({p.describe()}), run {p.id}")
         try:
             old_cfg = Config.from_toml_text(old, source=str(cpath))
         except ConfigError:
