@@ -340,6 +340,19 @@ def test_covered_steps_counts_each_step_once():
     assert rec.covered_steps([seg(0, 1000), seg(100, 200)]) == 1000 and rec.covered_steps([]) == 0
 
 
+def test_a_segment_is_named_by_the_latest_log_entry_before_it():
+    """A sweep started later by the same invocation, after a commit, names that commit (its workers
+    imported it), not the invocation's."""
+    log = [{"started": "2026-12-21T11:13:20+00:00", "commit": "a" * 40, "dirty": False},
+           {"started": "2026-12-21T11:13:21+00:00", "commit": "a" * 40, "dirty": False, "part": "p1"},
+           {"started": "2026-12-21T13:51:30+00:00", "commit": "b" * 40, "dirty": True, "part": "p2"}]
+    seg = lambda t: {"started": t}                               # noqa: E731
+    assert rec.commit_of(seg("2026-12-21T12:00:00+00:00"), log)["commit"] == "a" * 40
+    g = rec.commit_of(seg("2026-12-21T13:51:34+00:00"), log)
+    assert (g["commit"], g["dirty"]) == ("b" * 40, True)
+    assert rec.commit_of(seg("2026-12-21T11:00:00+00:00"), log) is None        # before the campaign ran it
+
+
 def test_digest_is_of_centres_and_omega():
     com, pairs, omega = np.zeros((3, 2)), np.array([[0, 1], [1, 2]]), np.array([0.5, -0.25])
     d = rec.last_frame_digest(com, pairs, omega)
@@ -371,6 +384,8 @@ def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
     d = c.sweep_dir(c.parts[0])
     _, rows = read_manifest(d)
     assert len(rows) == 2 and len(list(c.records.glob("*.json"))) == 2
+    log = rec.read_jsonl(c.log)                    # the invocation, then the one sweep it started
+    assert [e.get("part") for e in log] == [None, "tiny"] and log[0]["commit"] == log[1]["commit"]
     for row in rows:
         r = json.loads((c.records / f"{row.id}.json").read_text())
         out = run_dir(d, row.id) / "out.h5"

@@ -12,8 +12,8 @@ Layout (docs/campaign/README.md):
 - ``configs/campaign/*.toml``: the base config (configs/paper_fluid.toml with extrusion and rare field
   frames) and one sweep spec per part of a tier (:data:`PAPER`);
 - ``runs/campaign/<spec>/``: the sweep directories (trajectories, never committed), and
-  ``runs/campaign/log.jsonl``: one line per ``run`` invocation (UTC time, git commit), from which a record
-  names the commit each segment of a run was started from;
+  ``runs/campaign/log.jsonl``: one line per ``run`` invocation and one per sweep it starts (UTC time, git
+  commit), from which a record names the commit each segment of a run was started from;
 - ``docs/campaign/records/<run id>.json``: one record per finished run (:mod:`.records`);
 - ``docs/campaign/report.md``, ``report.json`` and the PNGs beside them, and the marked blocks of
   docs/reproduction.md: written by ``report`` (:mod:`.report`) from the records alone.

@@ -88,7 +88,9 @@ def covered_steps(segments: list[dict]) -> int:
 
 
 def commit_of(segment: dict, log: list[dict]):
-    """The git state of the latest campaign ``run`` started before ``segment`` (None: not started by it)."""
+    """The git state of the latest entry of the campaign's log before ``segment`` started: the sweep that
+    ran it (its workers import the package as it is when it starts), or, in a log written before those
+    entries were added (2026-12-21), the ``run`` invocation (None: not started by the campaign)."""
     before = [e for e in log if e["started"] <= segment["started"]]
     return max(before, key=lambda e: e["started"]) if before else None
 

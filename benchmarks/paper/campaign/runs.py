@@ -123,10 +123,16 @@ def format_status(states: list[PointState]) -> str:
     return "\n".join(lines)
 
 
-def _log_start(c: Campaign, jobs: int, threads: int, tiers) -> None:
+def _log_start(c: Campaign, jobs: int, threads: int, tiers, part: str | None = None) -> None:
+    """Append the UTC time and the checkout's git state to the campaign's log: once per ``run`` invocation,
+    and again just before each ``mpfield sweep run`` it starts (``part`` named), because that sweep's
+    worker processes import the package then, from the tree as it is at that moment, which may be a later
+    commit than the one the invocation started from."""
     c.runs.mkdir(parents=True, exist_ok=True)
     entry = {"started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
              **rec.git_state(ROOT), "jobs": jobs, "threads": threads, "tiers": sorted(tiers)}
+    if part is not None:
+        entry["part"] = part
     with open(c.log, "a") as fh:
         fh.write(json.dumps(entry) + "\n")
 
@@ -188,6 +194,7 @@ def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: boo
                 for outcome in record(c, only_ids={o.id}):
                     logger.warning("%s: %s", outcome[0], outcome[1])
         for sel in sels:
+            _log_start(c, jobs, threads, tiers, part=part.name)
             reports.append(sweep.run(d, executor="local", jobs=jobs, threads=threads, only=sel, on_finished=finished))
     return reports
 
