@@ -107,6 +107,41 @@ def test_tau_rule_zero_error_and_an_end_maximum():
     assert d.verdict == "differs" and d.reading.startswith("no interior maximum: the smallest τ = 100")
 
 
+SIGMAS = [0.5, 0.7, 0.9, 1.1]
+
+
+def test_sigma_growth_flat_at_the_solid_end_then_rising_agrees():
+    # two solid points equal within errors, then a rise of many combined s.e.
+    sts = [S(1e-6, 2e-6, 3e-6), S(2e-6, 1e-6, 3e-6), S(4e-4, 5e-4, 6e-4), S(2.6e-3, 2.7e-3, 2.8e-3)]
+    d = st.sigma_growth(SIGMAS, sts, 12, 12)
+    assert d.verdict == "agrees" and not d.provisional and "σ = 1.1 exceeds that at σ = 0.5" in d.reading
+    assert "+0.0" in d.reading and "12 of 12 runs recorded" in d.reading      # the flat step is shown
+
+
+def test_sigma_growth_a_significant_fall_differs_a_small_one_does_not():
+    sts = [S(1.0, 1.1, 1.2), S(3.0, 3.1, 3.2), S(2.0, 2.1, 2.2), S(4.0, 4.1, 4.2)]     # falls 0.7 -> 0.9
+    d = st.sigma_growth(SIGMAS, sts, 12, 12)
+    assert d.verdict == "differs" and "σ = 0.9 lies below that at σ = 0.7" in d.reading
+    sts[2] = S(2.9, 3.0, 3.1)                    # 0.1 below, 1.2 combined s.e.: allowed
+    assert st.sigma_growth(SIGMAS, sts, 12, 12).verdict == "agrees"
+    # no significant rise from end to end: undecided, in so many words
+    sts = [S(1.0, 1.2, 1.4), S(1.1, 1.3, 1.5), S(1.0, 1.3, 1.6), S(1.2, 1.4, 1.6)]
+    d = st.sigma_growth(SIGMAS, sts, 12, 12)
+    assert d.verdict == "undecided" and "not more than two" in d.reading
+
+
+def test_sigma_growth_leaves_out_one_seed_points_and_waits_for_records():
+    sts = [S(1.0, 1.1), S(9.0), S(3.0, 3.1), S(0.1)]   # the one-seed points would break the growth
+    d = st.sigma_growth(SIGMAS, sts, 6, 12)
+    assert d.verdict == "agrees" and d.provisional and "σ = 0.7, 1.1: one seed, shown, not used" in d.reading
+    d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(2.0), S(3.0), S(4.0)], 5, 12)
+    assert d.verdict == "undecided" and "fewer than two σ with 2 or more seeds" in d.reading
+    d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(), S(3.0, 3.1), S(4.0, 4.1)], 6, 12)
+    assert d.verdict == "agrees" and d.provisional and "no record yet at σ = 0.7" in d.reading
+    d = st.sigma_growth(SIGMAS, [S(), S(), S(), S(4.0, 4.1)], 2, 12)
+    assert d.verdict == "undecided" and "no record yet at σ = 0.5, 0.7, 0.9" in d.reading
+
+
 def test_boundary_bounds_come_from_the_solid_and_fluid_points_not_the_mixed():
     sig = [0.5, 0.7, 0.9, 1.1]
     d = st.boundary(sig, ["solid", "solid", "mixed", "mixed"], 12, 12)

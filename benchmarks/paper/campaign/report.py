@@ -127,18 +127,12 @@ def compute(c: Campaign, recs: list[dict], planned=None) -> dict:
                    for g, p, k in zip(core_sig, phases, ckeys)]}
     for tau, sig in ((TAU_SIGMA, sigmas), (TAU_S2, sorted(g for g, t in plan_keys if t == TAU_S2))):
         ks = [(g, tau) for g in sig]
-        means = [by[k]["D_diff"].mean for k in ks if k in by and by[k]["D_diff"].n]
-        complete = n_recorded(ks) == n_planned(ks)
-        if len(means) < len(ks) or not ks:
-            v, reading = st.UNDECIDED, f"undecided: {st.runs_recorded(n_recorded(ks), n_planned(ks))}"
-        else:
-            up = all(b > a for a, b in zip(means, means[1:]))
-            v = st.AGREES if up else st.DIFFERS
-            reading = (("the seed means increase with σ" if up else "the seed means do not increase with σ at every step")
-                       + f" ({st.runs_recorded(n_recorded(ks), n_planned(ks))})")
+        sts = [by[k]["D_diff"] if k in by else st.stat([]) for k in ks]
+        d = st.sigma_growth(sig, sts, n_recorded(ks), n_planned(ks))
         verdicts[f"sigma_growth_{tau:g}"] = {
-            "statement": f"D_diff grows with σ at τ = {tau:g} (seed means strictly increasing)",
-            "verdict": v, "provisional": not complete and v != st.UNDECIDED, "reading": reading,
+            "statement": f"D_diff grows with σ at τ = {tau:g} (the largest σ above the smallest by more than twice "
+                         f"the combined standard error, no σ below a smaller one by more)",
+            "verdict": d.verdict, "provisional": d.provisional, "reading": d.reading,
             "points": [{"sigma": g, "mean": by[k]["D_diff"].mean if k in by else None,
                         "sem": by[k]["D_diff"].sem if k in by else None, "n": by[k]["D_diff"].n if k in by else 0}
                        for g, k in zip(sig, ks)]}

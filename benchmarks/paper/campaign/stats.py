@@ -2,7 +2,9 @@
 
 The rules, fixed on 2026-12-20 before any campaign run had finished (amended on 2026-12-21, with 4 of
 the 24 core runs recorded and no verdict of theirs changed: the zero-error case of the τ rule, the
-words for an end above every interior τ, and the bounds the boundary rule gives when some points are mixed):
+words for an end above every interior τ, and the bounds the boundary rule gives when some points are mixed;
+and again on 2026-12-21, with 15 recorded, all at σ = 1.1, so before any σ growth verdict could be
+read: the σ growth rule, which had compared seed means without their errors, given the errors):
 
 - **Seed statistics** (:func:`seed_stats`): per point (σ, τ) the mean over its recorded seeds and the
   standard error s = std(ddof = 1) / √n (NaN with one seed).
@@ -13,6 +15,14 @@ words for an end above every interior τ, and the bounds the boundary rule gives
   interior k; else *undecided*. A difference over a combined error of 0 counts as infinitely many errors
   only when it is positive. It is decided only when every τ of the grid has at least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
   provisional while planned runs are missing.
+- **D_diff grows with σ** (:func:`sigma_growth`, at τ = 1e3 and at τ = 1e4): on the σ with at least
+  :data:`MIN_SEEDS` recorded seeds (a σ with one seed is shown, not used: it has no standard error),
+  ascending: *grows* (agrees with the paper) if the largest σ's mean exceeds the smallest's by more than
+  twice their combined standard error and no σ's mean lies below a smaller σ's by more than twice
+  theirs (flat stretches, as between two solid points, are allowed; a significant fall is not);
+  *does not grow* (differs) if some σ's mean lies below a smaller σ's by more than that; else
+  *undecided*. Undecided while fewer than two σ have two seeds; provisional while planned runs are
+  missing (a σ not yet recorded is named).
 - **Solid or fluid** (:func:`phase`, per point from its seed means): with the neighbour-change rate
   r = ⟨ΔN_i⟩(T) / T [changes per cell per unit time] and the final |ψ6|: *solid* if r < :data:`RATE`
   (fewer than 18 changes per cell over T = 1.8e5, a tenth of the paper-scale fluid's 1.3e-3 at σ = 1.1,
@@ -128,6 +138,35 @@ def tau_shape(taus, stats: list[Stat], n_recorded: int, n_planned: int) -> Decis
     return Decision(UNDECIDED, f"undecided: no interior τ exceeds both ends, and no end every interior τ, by more than "
                                f"twice the combined standard error (best interior τ = {taus[k]:g}: {z:.1f}; {count})",
                     provisional)
+
+
+def sigma_growth(sigmas, stats: list[Stat], n_recorded: int, n_planned: int) -> Decision:
+    """The σ growth rule of the module docstring on the means along ``sigmas`` (ascending)."""
+    count = runs_recorded(n_recorded, n_planned)
+    used = [(g, s) for g, s in zip(sigmas, stats) if s.n >= MIN_SEEDS]
+    single = [f"{g:g}" for g, s in zip(sigmas, stats) if 0 < s.n < MIN_SEEDS]
+    missing = [f"{g:g}" for g, s in zip(sigmas, stats) if s.n == 0]
+    aside = ((f"; σ = {', '.join(single)}: one seed, shown, not used" if single else "")
+             + (f"; no record yet at σ = {', '.join(missing)}" if missing else ""))
+    if len(used) < 2:
+        return Decision(UNDECIDED, f"undecided: fewer than two σ with {MIN_SEEDS} or more seeds ({count}{aside})")
+    provisional = n_recorded < n_planned
+    falls = [(_z(a, b), ga, gb) for i, (ga, a) in enumerate(used) for gb, b in used[i + 1:]]
+    worst = max(falls)
+    if worst[0] > 2:
+        z, ga, gb = worst
+        return Decision(DIFFERS, f"does not grow: the mean at σ = {gb:g} lies below that at σ = {ga:g} by more than "
+                                 f"twice the combined standard error ({z:.1f} of them; {count}{aside})", provisional)
+    (g0, first), (gk, last) = used[0], used[-1]
+    rise = _z(last, first)
+    steps = ", ".join(f"{_z(b, a):+.1f}" for (_, a), (_, b) in zip(used, used[1:]))
+    if rise > 2:
+        return Decision(AGREES, f"grows: the mean at σ = {gk:g} exceeds that at σ = {g0:g} by {rise:.1f} combined "
+                                f"standard errors, and no σ lies below a smaller one by more than two (steps "
+                                f"between neighbouring σ, in combined standard errors: {steps}; {count}{aside})",
+                        provisional)
+    return Decision(UNDECIDED, f"undecided: the mean at σ = {gk:g} exceeds that at σ = {g0:g} by {rise:.1f} combined "
+                               f"standard errors, not more than two ({count}{aside})", provisional)
 
 
 def phase(rate: float, psi6: float) -> str:
