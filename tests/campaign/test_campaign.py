@@ -137,9 +137,26 @@ def test_sigma_growth_leaves_out_one_seed_points_and_waits_for_records():
     d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(2.0), S(3.0), S(4.0)], 5, 12)
     assert d.verdict == "undecided" and "fewer than two σ with 2 or more seeds" in d.reading
     d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(), S(3.0, 3.1), S(4.0, 4.1)], 6, 12)
-    assert d.verdict == "agrees" and d.provisional and "no record yet at σ = 0.7" in d.reading
+    assert d.verdict == "agrees" and d.provisional and "no value yet at σ = 0.7" in d.reading
     d = st.sigma_growth(SIGMAS, [S(), S(), S(), S(4.0, 4.1)], 2, 12)
-    assert d.verdict == "undecided" and "no record yet at σ = 0.5, 0.7, 0.9" in d.reading
+    assert d.verdict == "undecided" and "no value yet at σ = 0.5, 0.7, 0.9" in d.reading
+
+
+def test_a_value_against_a_bound_or_a_band_uses_its_standard_error():
+    # sqrt(MSD)/R above 4: 4.6 +- 0.058 is inside by 10 s.e.; 4.1 +- 0.1 (s.e.) within 2 s.e.: undecided
+    assert st.against(S(4.5, 4.6, 4.7), above=4.0).verdict == "agrees"
+    d = st.against(S(3.9, 4.1, 4.3), above=4.0)
+    assert d.verdict == "undecided" and "within twice the standard error" in d.reading
+    assert st.against(S(3.0, 3.1, 3.2), above=4.0).verdict == "differs"
+    d = st.against(S(4.1), above=4.0)                                    # one seed: the value alone
+    assert d.verdict == "agrees" and "one seed" in d.reading
+    # beta against the paper's 1.09 +- 0.15: inside the band agrees; outside by more than 2 s.e. differs
+    assert st.against(S(1.0, 1.05, 1.1), centre=1.09, tol=0.15).verdict == "agrees"
+    assert st.against(S(0.5, 0.55, 0.6), centre=1.09, tol=0.15).verdict == "differs"
+    d = st.against(S(0.6, 0.9, 1.2), centre=1.09, tol=0.15)             # 0.9 +- 0.17: 0.04 outside, 0.24 < 2 s.e.
+    assert d.verdict == "undecided"
+    assert st.against(S(0.9), centre=1.09, tol=0.15).verdict == "differs"
+    assert st.against(S(), above=4.0).verdict == "undecided"
 
 
 def test_boundary_bounds_come_from_the_solid_and_fluid_points_not_the_mixed():

@@ -142,10 +142,13 @@ def compute(c: Campaign, recs: list[dict], planned=None) -> dict:
         k = (g, TAU_S2)
         b = by[k]["beta"] if k in by else st.stat([])
         paper = S2_PAPER.get(g)
-        v = st.UNDECIDED if b.n == 0 or paper is None else ("agrees" if abs(b.mean - paper) <= BETA_TOL else "differs")
+        d = st.Decision(st.UNDECIDED, "undecided: no β in the paper") if paper is None else \
+            st.against(b, centre=paper, tol=BETA_TOL)
         s2.append({"sigma": g, "beta": b.mean, "sem": b.sem, "n": b.n, "n_planned": len(plan_keys[k]),
-                   "paper": paper, "verdict": v, "provisional": v != st.UNDECIDED and b.n < len(plan_keys[k])})
-    verdicts["s2"] = {"statement": f"MSD exponent β at τ = 1e4 against the paper's Fig. S2 (|β − β_paper| ≤ {BETA_TOL})",
+                   "paper": paper, "verdict": d.verdict, "reading": d.reading,
+                   "provisional": d.verdict != st.UNDECIDED and b.n < len(plan_keys[k])})
+    verdicts["s2"] = {"statement": f"MSD exponent β at τ = 1e4 against the paper's Fig. S2 (|β − β_paper| ≤ {BETA_TOL}; "
+                                   f"outside by more than twice the standard error: differs)",
                       "points": s2}
     k = (1.5, TAU_S2)
     r4 = by[k]["root_msd_R"] if k in by else st.stat([])
@@ -153,9 +156,12 @@ def compute(c: Campaign, recs: list[dict], planned=None) -> dict:
     if r4.n == 0:
         v4, reading = st.UNDECIDED, f"undecided: {st.runs_recorded(n_recorded([k]), npl)}"
     else:
-        v4 = "agrees" if r4.mean > 4 else "differs"
-        reading = f"√MSD(T)/R = {r4.text('.2f')} at T = 1.8e5 ({st.runs_recorded(n_recorded([k]), npl)})"
-    verdicts["four_r"] = {"statement": "τ = 1e4, σ = 1.5: cells move more than two diameters, √MSD(T) > 4R",
+        d = st.against(r4, above=4.0, fmt=".2f")
+        v4 = d.verdict
+        reading = (("undecided: " if v4 == st.UNDECIDED else "") + f"√MSD(T)/R = {d.reading.removeprefix('undecided: ')}"
+                   f" at T = 1.8e5 ({st.runs_recorded(n_recorded([k]), npl)})")
+    verdicts["four_r"] = {"statement": "τ = 1e4, σ = 1.5: cells move more than two diameters, √MSD(T) > 4R "
+                                       "(by more than twice the standard error)",
                           "verdict": v4, "provisional": r4.n < npl and v4 != st.UNDECIDED, "reading": reading}
     pts = [{"sigma": g, "tau": t, **{m: {"mean": s.mean, "sem": s.sem, "n": s.n} for m, s in ms.items()},
             "phase": st.phase(ms["dN_rate"].mean, ms["psi6_final"].mean)} for (g, t), ms in by.items()]

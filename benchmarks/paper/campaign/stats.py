@@ -4,7 +4,8 @@ The rules, fixed on 2026-12-20 before any campaign run had finished (amended on 
 the 24 core runs recorded and no verdict of theirs changed: the zero-error case of the τ rule, the
 words for an end above every interior τ, and the bounds the boundary rule gives when some points are mixed;
 and again on 2026-12-21, with 15 recorded, all at σ = 1.1, so before any σ growth verdict could be
-read: the σ growth rule, which had compared seed means without their errors, given the errors):
+read: the σ growth rule, and those of Fig. S2's β and of √MSD(T) > 4R, which had compared seed means
+without their errors, given the errors):
 
 - **Seed statistics** (:func:`seed_stats`): per point (σ, τ) the mean over its recorded seeds and the
   standard error s = std(ddof = 1) / √n (NaN with one seed).
@@ -22,7 +23,13 @@ read: the σ growth rule, which had compared seed means without their errors, gi
   theirs (flat stretches, as between two solid points, are allowed; a significant fall is not);
   *does not grow* (differs) if some σ's mean lies below a smaller σ's by more than that; else
   *undecided*. Undecided while fewer than two σ have two seeds; provisional while planned runs are
-  missing (a σ not yet recorded is named).
+  missing (a σ without a value yet is named).
+- **A value against a bound or a band** (:func:`against`: Fig. S2's exponents β at τ = 1e4 within
+  ``BETA_TOL`` of the paper's, and √MSD(T)/R > 4 at σ = 1.5, τ = 1e4): with two seeds or more, *agrees*
+  if the seed mean lies inside by more than twice its standard error (for the band: inside it, the
+  band being the reading precision of the paper's figure), *differs* if it lies outside by more than
+  twice its standard error, else *undecided*; with one seed, the value alone decides, and the reading
+  says "one seed". Provisional while planned runs are missing.
 - **Solid or fluid** (:func:`phase`, per point from its seed means): with the neighbour-change rate
   r = ⟨ΔN_i⟩(T) / T [changes per cell per unit time] and the final |ψ6|: *solid* if r < :data:`RATE`
   (fewer than 18 changes per cell over T = 1.8e5, a tenth of the paper-scale fluid's 1.3e-3 at σ = 1.1,
@@ -147,7 +154,7 @@ def sigma_growth(sigmas, stats: list[Stat], n_recorded: int, n_planned: int) -> 
     single = [f"{g:g}" for g, s in zip(sigmas, stats) if 0 < s.n < MIN_SEEDS]
     missing = [f"{g:g}" for g, s in zip(sigmas, stats) if s.n == 0]
     aside = ((f"; σ = {', '.join(single)}: one seed, shown, not used" if single else "")
-             + (f"; no record yet at σ = {', '.join(missing)}" if missing else ""))
+             + (f"; no value yet at σ = {', '.join(missing)}" if missing else ""))
     if len(used) < 2:
         return Decision(UNDECIDED, f"undecided: fewer than two σ with {MIN_SEEDS} or more seeds ({count}{aside})")
     provisional = n_recorded < n_planned
@@ -167,6 +174,31 @@ def sigma_growth(sigmas, stats: list[Stat], n_recorded: int, n_planned: int) -> 
                         provisional)
     return Decision(UNDECIDED, f"undecided: the mean at σ = {gk:g} exceeds that at σ = {g0:g} by {rise:.1f} combined "
                                f"standard errors, not more than two ({count}{aside})", provisional)
+
+
+def against(x: Stat, *, above: float | None = None, centre: float | None = None, tol: float = 0.0,
+            fmt: str = ".3g") -> Decision:
+    """The rule of the module docstring for one point: ``x`` above the bound ``above``, or within ``tol``
+    of ``centre`` (exactly one of the two). The reading is the seed mean ± s.e. and the margin."""
+    if x.n == 0:
+        return Decision(UNDECIDED, "undecided: no value")
+    two_se = 2 * x.sem if x.n >= MIN_SEEDS else 0.0
+    seeds = f"{x.text(fmt)}" + ("" if x.n >= MIN_SEEDS else ": one seed, no standard error, the value alone decides")
+    if above is not None:
+        inside, outside = x.mean - two_se > above, x.mean + two_se < above
+        where = f"the bound {above:g}"
+    else:
+        d = abs(x.mean - centre)
+        inside = d <= tol                      # the band is the paper's reading precision already
+        outside = d - two_se > tol
+        where = f"{centre:g} ± {tol:g}"
+    if inside:
+        return Decision(AGREES, f"{seeds}, inside {where}" + (" by more than twice the standard error" if above is not None
+                                                               and x.n >= MIN_SEEDS else ""))
+    if outside:
+        return Decision(DIFFERS, f"{seeds}, outside {where}" + (" by more than twice the standard error"
+                                                                if x.n >= MIN_SEEDS else ""))
+    return Decision(UNDECIDED, f"undecided: {seeds}, within twice the standard error of {where}")
 
 
 def phase(rate: float, psi6: float) -> str:
