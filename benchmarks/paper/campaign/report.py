@@ -233,7 +233,7 @@ def render_md(res: dict, figs: list[str]) -> str:
         pts = ", ".join(f"σ = {p['sigma']:g}: {_f(p['mean'])} ± {_f(p['sem'])} ({p['n']})" for p in v["points"])
         out += [f"- {_verdict_line(v)}; {pts}", ""]
     s2 = vs["s2"]
-    out += [f"- {s2['statement']}:", "", "| σ | β (seed mean) | standard error | seeds | β (paper) | verdict |",
+    out += [f"- {s2['statement']}:", "", "| σ | β (seed mean; MSD from t = 0) | standard error | seeds | β (paper) | verdict |",
             "|---|---|---|---|---|---|"]
     out += [f"| {p['sigma']:g} | {_f(p['beta'], '.3f')} | {_f(p['sem'], '.3f')} | {p['n']} of {p['n_planned']} | "
             f"{_f(p['paper'])} | **{p['verdict']}**{_prov(p)} |" for p in s2["points"]]
@@ -267,13 +267,17 @@ def blocks(res: dict, figs: list[str]) -> dict:
     vs = res["verdicts"]
     link = "[`campaign/report.md`](campaign/report.md)"
     status = (f"**At the paper's scale** (the campaign of issue 23: 10 × 10 cells, T = 1.8e5, three seeds per point (one at σ = 0.9, 1.3, τ = 1e4), "
-              f"frames 1000 apart; {link}): {_progress_line(res)}. Items 3, 4 and 7 stand at paper scale once their "
+              f"frames 1000 apart, a collapsing cell extruded (`cells.on_collapse = \"extrude\"`, not in the paper; "
+              f"removals counted per run); {link}): {_progress_line(res)}. Items 3, 4 and 7 stand at paper scale once their "
               f"verdicts below are decided; until then they rest on the reduced 6 × 6 cross-checks.")
-    decided = [v for v in vs.values() if isinstance(v, dict) and v.get("verdict") not in (None, "undecided")]
+    decided = [f"{v['statement']}: **{v['verdict']}**" + (" (provisional: runs missing)" if v.get("provisional") else "")
+               for v in vs.values() if isinstance(v, dict) and v.get("verdict") not in (None, "undecided")]
+    decided += [f"MSD exponent β (MSD from t = 0) at τ = 1e4, σ = {p['sigma']:g} against the paper's Fig. S2 "
+                f"({_f(p['paper'])}): **{p['verdict']}** ({_f(p['beta'], '.3f')} ± {_f(p['sem'], '.3f')}, {p['n']} of "
+                f"{p['n_planned']} seeds{'; provisional: seeds missing' if p['provisional'] else ''})"
+                for p in vs["s2"]["points"] if p["verdict"] != "undecided"]
     if decided:
-        status += " Decided at paper scale so far: " + "; ".join(
-            f"{v['statement']}: **{v['verdict']}**" + (" (provisional: runs missing)" if v.get("provisional") else "")
-            for v in decided) + "."
+        status += " Decided at paper scale so far: " + "; ".join(decided) + "."
     fig3 = [f"### At the paper's scale: the campaign (10 × 10, T = 1.8e5, three seeds)", "",
             f"Generated from the committed records by `python -m benchmarks.paper.campaign report` ({link}; the "
             "configs in `configs/campaign/`, how to run and record in [campaign/README.md](campaign/README.md)). "
@@ -283,7 +287,7 @@ def blocks(res: dict, figs: list[str]) -> dict:
     fig3 += [f"- {_verdict_line(vs['boundary'])}", f"- {_verdict_line(vs['sigma_growth_1000'])}", ""]
     fig3 += [f"![{f}](campaign/{f})" for f in figs if f != "figS2_msd.png"] or ["(No record yet: no figure.)"]
     s2 = ["### At the paper's scale: the campaign (τ = 1e4, T = 1.8e5)", "",
-          "| σ | β (seed mean ± s.e.) | seeds | β (paper) | verdict |", "|---|---|---|---|---|"]
+          "| σ | β (MSD from t = 0; seed mean ± s.e.) | seeds | β (paper) | verdict |", "|---|---|---|---|---|"]
     s2 += [f"| {p['sigma']:g} | {_f(p['beta'], '.3f')} ± {_f(p['sem'], '.3f')} | {p['n']} of {p['n_planned']} | "
            f"{_f(p['paper'])} | **{p['verdict']}**{_prov(p)} |" for p in vs["s2"]["points"]]
     s2 += ["", "![Fig. S2 at paper scale](campaign/figS2_msd.png)" if "figS2_msd.png" in figs else "(No record at τ = 1e4 yet: no figure.)"]
