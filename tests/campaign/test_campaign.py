@@ -529,9 +529,16 @@ def test_remaining_counts_the_steps_left_and_times_them_at_the_records_median_ra
     states = [ps(1_050_000), ps(525_000), ps(0, recorded=True)]
     assert runs.remaining_text(states, []) == "left: 2 runs, 1 575 000 steps (no record with full timing yet: no estimate)"
     text = runs.remaining_text(states, [(1.1, 100.0), (0.5, 150.0), (1.1, 500.0)], jobs=2)
-    # 1 575 000 steps at 150 steps/s per run, two at a time: 5250 s
-    assert text == ("left: 2 runs, 1 575 000 steps; at 150 steps/s per run (the median of the 3 records with full "
-                    "timing, σ = 0.5, 1.1), 2 side by side: about 1.5 h of this machine")
+    # 1 575 000 steps at sigma = 1.1's median 300 steps/s per run, two at a time: 2625 s
+    assert text == ("left: 2 runs, 1 575 000 steps; at the median steps/s per run of the records with full timing "
+                    "at each run's σ or the nearest recorded (σ = 1.1: 300 (2)), 2 side by side: about 0.7 h of "
+                    "this machine")
+    # a run at sigma = 0.7 takes the nearer sigma = 0.5's rate; at 0.8, equally near 0.5 and 1.1, the slower
+    def at(sigma, left):
+        return runs.PointState("p", "core", "x", sigma, 1e3, 0, "pending", False, "", left)
+    text = runs.remaining_text([at(0.7, 540_000), at(0.8, 1_080_000)], [(0.5, 150.0), (1.1, 100.0)], jobs=1)
+    # 540 000 / 150 + 1 080 000 / 100 = 3600 + 10 800 s = 4.0 h
+    assert text.endswith("(σ = 0.5: 150 (1), σ = 1.1: 100 (1)), 1 side by side: about 4.0 h of this machine")
     assert runs.remaining_text([ps(0, recorded=True)], [(1.1, 100.0)]) == "nothing left to run"
     # the rates come only from records with complete timing; a damaged record is passed over
     c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])

@@ -89,8 +89,9 @@ def recorded_rates(c: Campaign) -> list[tuple[float, float]]:
 
 
 def remaining_text(states: list[PointState], rates: list[tuple[float, float]], jobs: int = 2) -> str:
-    """One line: the runs and steps still to run and, from the median steps/s of the records with full
-    timing (``rates``, from :func:`recorded_rates`), about how long they take ``jobs`` side by side."""
+    """One line: the runs and steps still to run and about how long they take ``jobs`` side by side, each
+    run at the median steps/s of the records with full timing (``rates``, from :func:`recorded_rates`) at
+    its own σ, or at the nearest σ recorded (the slower of two equally near)."""
     todo = [s for s in states if s.steps_left > 0]
     if not todo:
         return "nothing left to run"
@@ -99,11 +100,15 @@ def remaining_text(states: list[PointState], rates: list[tuple[float, float]], j
     out = f"left: {len(todo)} run{'s' * (len(todo) != 1)}, {spaced} steps"
     if not rates:
         return out + " (no record with full timing yet: no estimate)"
-    r = float(np.median([v for _, v in rates]))
-    sig = ", ".join(f"{g:g}" for g in sorted({g for g, _ in rates}))
-    hours = steps / (r * jobs) / 3600
-    return (out + f"; at {r:.0f} steps/s per run (the median of the {len(rates)} records with full timing, "
-            f"σ = {sig}), {jobs} side by side: about {hours:.1f} h of this machine")
+    by = {g: float(np.median([v for h, v in rates if h == g])) for g in sorted({g for g, _ in rates})}
+
+    def rate(sigma: float) -> float:
+        return min(by.items(), key=lambda gv: (abs(gv[0] - sigma), gv[1]))[1]
+    seconds = sum(s.steps_left / rate(s.sigma) for s in todo)
+    used = sorted({min(by, key=lambda g: (abs(g - s.sigma), by[g])) for s in todo})
+    per = ", ".join(f"σ = {g:g}: {by[g]:.0f} ({sum(1 for h, _ in rates if h == g)})" for g in used)
+    return (out + f"; at the median steps/s per run of the records with full timing at each run's σ or the "
+            f"nearest recorded ({per}), {jobs} side by side: about {seconds / jobs / 3600:.1f} h of this machine")
 
 
 def format_status(states: list[PointState]) -> str:
