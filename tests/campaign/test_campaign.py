@@ -133,7 +133,7 @@ def test_sigma_growth_a_significant_fall_differs_a_small_one_does_not():
 def test_sigma_growth_leaves_out_one_seed_points_and_waits_for_records():
     sts = [S(1.0, 1.1), S(9.0), S(3.0, 3.1), S(0.1)]   # the one-seed points would break the growth
     d = st.sigma_growth(SIGMAS, sts, 6, 12)
-    assert d.verdict == "agrees" and d.provisional and "σ = 0.7, 1.1: one seed, shown, not used" in d.reading
+    assert d.verdict == "agrees" and d.provisional and "σ = 0.7, 1.1: one value, shown, not used" in d.reading
     d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(2.0), S(3.0), S(4.0)], 5, 12)
     assert d.verdict == "undecided" and "fewer than two σ with 2 or more seeds" in d.reading
     d = st.sigma_growth(SIGMAS, [S(1.0, 1.1), S(), S(3.0, 3.1), S(4.0, 4.1)], 6, 12)
@@ -142,19 +142,41 @@ def test_sigma_growth_leaves_out_one_seed_points_and_waits_for_records():
     assert d.verdict == "undecided" and "no value yet at σ = 0.5, 0.7, 0.9" in d.reading
 
 
+def test_sigma_growth_a_fall_between_non_neighbouring_sigma_differs():
+    # each step between neighbours falls by less than 2 combined s.e., the fall from 0.5 to 1.1 by more
+    sts = [S(2.9, 3.0, 3.1), S(2.8, 2.9, 3.0), S(2.7, 2.8, 2.9), S(2.6, 2.7, 2.8)]
+    d = st.sigma_growth(SIGMAS, sts, 12, 12)
+    assert d.verdict == "differs" and "σ = 1.1 lies below that at σ = 0.5" in d.reading
+    # exactly two combined s.e. is not more than two: a rise of 2.0 is undecided, a fall of 2.0 allowed
+    a, b = st.Stat(1.0, 0.75, 3, ()), st.Stat(3.5, 1.0, 3, ())          # 2.5 over a combined 1.25, exactly
+    assert st.sigma_growth([0.5, 1.1], [a, b], 6, 6).verdict == "undecided"
+    assert st.sigma_growth([0.5, 1.1], [b, a], 6, 6).verdict == "undecided"
+    # zero standard errors: any rise decides, equal means do not
+    assert st.sigma_growth([0.5, 1.1], [S(1.0, 1.0), S(2.0, 2.0)], 4, 4).verdict == "agrees"
+    assert st.sigma_growth([0.5, 1.1], [S(1.0, 1.0), S(1.0, 1.0)], 4, 4).verdict == "undecided"
+    # undecided is never provisional
+    d = st.sigma_growth(SIGMAS, [S(1.0, 1.2), S(1.1, 1.3), S(), S()], 4, 12)
+    assert d.verdict == "undecided" and not d.provisional
+
+
 def test_a_value_against_a_bound_or_a_band_uses_its_standard_error():
-    # sqrt(MSD)/R above 4: 4.6 +- 0.058 is inside by 10 s.e.; 4.1 +- 0.1 (s.e.) within 2 s.e.: undecided
+    # sqrt(MSD)/R above 4: 4.6 +- 0.058 lies above by 10 s.e.; 4.1 +- 0.115 (s.e.) reaches across: undecided
     assert st.against(S(4.5, 4.6, 4.7), above=4.0).verdict == "agrees"
     d = st.against(S(3.9, 4.1, 4.3), above=4.0)
-    assert d.verdict == "undecided" and "within twice the standard error" in d.reading
+    assert d.verdict == "undecided" and "reaches across the bound 4" in d.reading
     assert st.against(S(3.0, 3.1, 3.2), above=4.0).verdict == "differs"
-    d = st.against(S(4.1), above=4.0)                                    # one seed: the value alone
-    assert d.verdict == "agrees" and "one seed" in d.reading
-    # beta against the paper's 1.09 +- 0.15: inside the band agrees; outside by more than 2 s.e. differs
-    assert st.against(S(1.0, 1.05, 1.1), centre=1.09, tol=0.15).verdict == "agrees"
+    d = st.against(S(4.1), above=4.0)                                    # one value: the value alone
+    assert d.verdict == "agrees" and "one value" in d.reading
+    d = st.against(S(4.0), above=4.0)                                    # one value at the bound
+    assert d.verdict == "undecided" and "at the bound 4" in d.reading and "standard error reaches" not in d.reading
+    # beta against the paper's 1.09 +- 0.15: the mean +- 2 s.e. wholly in the band agrees, wholly out differs
+    assert st.against(S(1.0, 1.05, 1.1), centre=1.09, tol=0.15).verdict == "agrees"      # 1.05 +- 0.058
     assert st.against(S(0.5, 0.55, 0.6), centre=1.09, tol=0.15).verdict == "differs"
-    d = st.against(S(0.6, 0.9, 1.2), centre=1.09, tol=0.15)             # 0.9 +- 0.17: 0.04 outside, 0.24 < 2 s.e.
+    d = st.against(S(0.6, 0.9, 1.2), centre=1.09, tol=0.15)             # 0.9 +- 0.17: across the edge
     assert d.verdict == "undecided"
+    d = st.against(S(0.6, 1.5), centre=1.09, tol=0.15)                  # 1.05 +- 0.45: mean inside, error not
+    assert d.verdict == "undecided" and "reaches across the band 1.09 ± 0.15" in d.reading
+    assert st.against(S(1.0, 1.0), centre=1.09, tol=0.15).verdict == "agrees"            # zero s.e.
     assert st.against(S(0.9), centre=1.09, tol=0.15).verdict == "differs"
     assert st.against(S(), above=4.0).verdict == "undecided"
 
@@ -403,6 +425,10 @@ def test_a_segment_is_named_by_the_latest_log_entry_before_it():
     g = rec.commit_of(seg("2026-12-21T13:51:34+00:00"), log)
     assert (g["commit"], g["dirty"]) == ("b" * 40, True)
     assert rec.commit_of(seg("2026-12-21T11:00:00+00:00"), log) is None        # before the campaign ran it
+    # a segment started in the same second as an entry is that entry's; of two entries in one second, the later
+    assert rec.commit_of(seg("2026-12-21T13:51:30+00:00"), log)["commit"] == "b" * 40
+    log.append({"started": "2026-12-21T13:51:30+00:00", "commit": "c" * 40, "dirty": False, "part": "p3"})
+    assert rec.commit_of(seg("2026-12-21T13:51:30+00:00"), log)["commit"] == "c" * 40
 
 
 def test_digest_is_of_centres_and_omega():
@@ -454,6 +480,7 @@ def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
         assert len(seg) == 1 and seg[0]["end_step"] - seg[0]["start_step"] == 350 == r["timing"]["n_steps"]
         assert seg[0]["wall_seconds"] > 0 and seg[0]["threads"] == 1 and r["timing"]["complete_timing"]
         assert seg[0]["git_commit"] == rec.git_state(ROOT)["commit"]              # from the campaign's log
+        assert r["timing"]["git_dirty"] == rec.git_state(ROOT)["dirty"] and r["analysed_with"] == rec.git_state(ROOT)
         assert len(r["curves"]["t"]) == len(r["curves"]["msd"]) == 16 and r["curves"]["t"][-1] == 60.0
     assert all(w == "unchanged" for _, w in runs.record(c))
     # a record that the rerun does not reproduce is kept, and the command fails
@@ -529,9 +556,9 @@ def test_remaining_counts_the_steps_left_and_times_them_at_the_records_median_ra
     states = [ps(1_050_000), ps(525_000), ps(0, recorded=True)]
     assert runs.remaining_text(states, []) == "left: 2 runs, 1 575 000 steps (no record with full timing yet: no estimate)"
     text = runs.remaining_text(states, [(1.1, 100.0), (0.5, 150.0), (1.1, 500.0)], jobs=2)
-    # 1 575 000 steps at sigma = 1.1's median 300 steps/s per run, two at a time: 2625 s
+    # at sigma = 1.1's median 300 steps/s per run, side by side: the longer run, 1 050 000 steps, 3500 s
     assert text == ("left: 2 runs, 1 575 000 steps; at the median steps/s per run of the records with full timing "
-                    "at each run's σ or the nearest recorded (σ = 1.1: 300 (2)), 2 side by side: about 0.7 h of "
+                    "at each run's σ or the nearest recorded (σ = 1.1: 300 (2)), 2 side by side: about 1.0 h of "
                     "this machine")
     # a run at sigma = 0.7 takes the nearer sigma = 0.5's rate; at 0.8, equally near 0.5 and 1.1, the slower
     def at(sigma, left):
@@ -539,6 +566,12 @@ def test_remaining_counts_the_steps_left_and_times_them_at_the_records_median_ra
     text = runs.remaining_text([at(0.7, 540_000), at(0.8, 1_080_000)], [(0.5, 150.0), (1.1, 100.0)], jobs=1)
     # 540 000 / 150 + 1 080 000 / 100 = 3600 + 10 800 s = 4.0 h
     assert text.endswith("(σ = 0.5: 150 (1), σ = 1.1: 100 (1)), 1 side by side: about 4.0 h of this machine")
+    # 0.7 between 0.5 and 0.9 is equally near both, though not in floating point: the slower is taken
+    text = runs.remaining_text([at(0.7, 360_000)], [(0.5, 200.0), (0.9, 100.0)], jobs=1)
+    assert text.endswith("(σ = 0.9: 100 (1)), 1 side by side: about 1.0 h of this machine")
+    # one run left cannot go faster on two slots; three equal runs on two slots take two runs' time
+    assert runs.remaining_text([at(1.1, 720_000)], [(1.1, 100.0)], jobs=2).endswith("about 2.0 h of this machine")
+    assert runs.remaining_text([at(1.1, 360_000)] * 3, [(1.1, 100.0)], jobs=2).endswith("about 2.0 h of this machine")
     assert runs.remaining_text([ps(0, recorded=True)], [(1.1, 100.0)]) == "nothing left to run"
     # the rates come only from records with complete timing; a damaged record is passed over
     c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])

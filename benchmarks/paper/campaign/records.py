@@ -90,13 +90,19 @@ def covered_steps(segments: list[dict]) -> int:
 def commit_of(segment: dict, log: list[dict]):
     """The git state of the latest entry of the campaign's log before ``segment`` started: the sweep that
     ran it (its workers import the package as it is when it starts), or, in a log written before those
-    entries were added (2026-12-21), the ``run`` invocation (None: not started by the campaign)."""
-    before = [e for e in log if e["started"] <= segment["started"]]
-    return max(before, key=lambda e: e["started"]) if before else None
+    entries were added (2026-12-21), the ``run`` invocation (None: before the campaign's first entry). A
+    segment run by hand (``mpfield sweep run`` on a campaign directory) is named after the last entry before
+    it all the same, and two ``run`` invocations at once would name each other's segments: run one."""
+    before = [(e["started"], k, e) for k, e in enumerate(log) if e["started"] <= segment["started"]]
+    return max(before, key=lambda x: x[:2])[2] if before else None      # of entries in one second, the last
 
 
-def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
-    """The record of one complete run (``row``: its manifest row; ``rdir``: its run directory)."""
+def build(part_name: str, tier: str, row, rdir: Path, log: list[dict], analysed_with: dict | None = None) -> dict:
+    """The record of one complete run (``row``: its manifest row; ``rdir``: its run directory).
+    ``analysed_with``: the git state of the code that computes the summary (the campaign invocation's, whose
+    process imported the analysis at its start; None: the checkout's now)."""
+    if analysed_with is None:
+        analysed_with = git_state(Path(__file__).resolve().parents[3])
     from mpfield.analysis import analyse
     from mpfield.io import schema as S
     from mpfield.io.trajectory import open_trajectory
@@ -151,7 +157,9 @@ def build(part_name: str, tier: str, row, rdir: Path, log: list[dict]) -> dict:
                     "outright before 2026-12-21, when killed segments were first kept, or a run not started by "
                     "mpfield sweep)",
             "git_commits": sorted({x["git_commit"] for x in segments if x.get("git_commit")}),
+            "git_dirty": any(bool(x.get("git_dirty")) for x in segments),
         },
+        "analysed_with": analysed_with,
         "summary": {
             "T": T, "n_frames": s["n_frames"], "frame_spacing": dt_frames,
             "n_cells": s["n_cells"], "n_cells_alive": s["n_cells_alive"], "n_cells_msd": s["n_cells_msd"],

@@ -171,7 +171,8 @@ def compute(c: Campaign, recs: list[dict], planned=None) -> dict:
                       "wall_seconds": r["timing"]["wall_seconds"], "complete_timing": r["timing"].get("complete_timing", True),
                       "timed_steps": r["timing"].get("steps"), "n_steps": r["timing"].get("n_steps"),
                       "cpu": r["stack"].get("cpu_model"),
-                      "commits": r["timing"]["git_commits"], "mpfield": r["stack"].get("mpfield_version"),
+                      "commits": r["timing"]["git_commits"], "dirty": bool(r["timing"].get("git_dirty")),
+                      "mpfield": r["stack"].get("mpfield_version"),
                       "digest": r["last_frame"]["sha256"], "frame_spacing": r["summary"]["frame_spacing"]}
                      for r in recs]}
 
@@ -254,7 +255,7 @@ def render_md(res: dict, figs: list[str]) -> str:
         out.append(f"| {r['sigma']:g} | {r['tau']:g} | {r['seed']} | {_f(r['D_diff'])} | {_f(r['beta'], '.3f')} ± "
                    f"{_f(r['beta_stderr_lsq'], '.3f')} | {_f(r['dN_final'])} | {_f(r['psi6_final'])} | {_f(r['shape_index'])} | "
                    f"{r['n_extruded']:g} | {_f(r['frame_spacing'], 'g')} | {_f(r['steps_per_second'], '.0f')} | {_wall(r)} | "
-                   f"{r['cpu']} | {r['mpfield']}, {' '.join(x[:7] for x in r['commits']) or 'unknown'} | `{r['digest'][:16]}` |")
+                   f"{r['cpu']} | {r['mpfield']}, {' '.join(x[:7] for x in r['commits']) or 'unknown'}{' (with uncommitted changes)' if r['dirty'] else ''} | `{r['digest'][:16]}` |")
     out += ["", "## Figures", ""]
     out += [f"![{f}]({f})" for f in figs] or ["No record yet: no figure."]
     out += ["", "## The rules", "", "From `benchmarks/paper/campaign/stats.py` (fixed before the runs):", "",

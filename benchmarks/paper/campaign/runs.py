@@ -91,7 +91,8 @@ def recorded_rates(c: Campaign) -> list[tuple[float, float]]:
 def remaining_text(states: list[PointState], rates: list[tuple[float, float]], jobs: int = 2) -> str:
     """One line: the runs and steps still to run and about how long they take ``jobs`` side by side, each
     run at the median steps/s of the records with full timing (``rates``, from :func:`recorded_rates`) at
-    its own σ, or at the nearest σ recorded (the slower of two equally near)."""
+    its own σ, or at the nearest σ recorded (the slower of two equally near); the runs started go first,
+    then the others in order, each on the first of the ``jobs`` slots to be free."""
     todo = [s for s in states if s.steps_left > 0]
     if not todo:
         return "nothing left to run"
@@ -102,13 +103,17 @@ def remaining_text(states: list[PointState], rates: list[tuple[float, float]], j
         return out + " (no record with full timing yet: no estimate)"
     by = {g: float(np.median([v for h, v in rates if h == g])) for g in sorted({g for g, _ in rates})}
 
-    def rate(sigma: float) -> float:
-        return min(by.items(), key=lambda gv: (abs(gv[0] - sigma), gv[1]))[1]
-    seconds = sum(s.steps_left / rate(s.sigma) for s in todo)
-    used = sorted({min(by, key=lambda g: (abs(g - s.sigma), by[g])) for s in todo})
+    def nearest(sigma: float) -> float:               # distances rounded: 0.7 is as near 0.5 as 0.9
+        return min(by, key=lambda g: (round(abs(g - sigma), 9), by[g]))
+    # the runs in the order they go (those started first), each to the first of the jobs to be free
+    free = [0.0] * max(1, jobs)
+    for s in sorted(todo, key=lambda s: s.progress == ""):
+        k = free.index(min(free))
+        free[k] += s.steps_left / by[nearest(s.sigma)]
+    used = sorted({nearest(s.sigma) for s in todo})
     per = ", ".join(f"σ = {g:g}: {by[g]:.0f} ({sum(1 for h, _ in rates if h == g)})" for g in used)
     return (out + f"; at the median steps/s per run of the records with full timing at each run's σ or the "
-            f"nearest recorded ({per}), {jobs} side by side: about {seconds / jobs / 3600:.1f} h of this machine")
+            f"nearest recorded ({per}), {jobs} side by side: about {max(free) / 3600:.1f} h of this machine")
 
 
 def format_status(states: list[PointState]) -> str:
@@ -172,9 +177,10 @@ def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: boo
     and start or resume its missing runs through :func:`mpfield.sweep.run` (local executor, ``jobs`` runs
     of ``threads`` numba threads each); each run that completes is recorded at once (``record_done``).
     Returns the sweep reports."""
-    from mpfield import sweep
+    from mpfield import analysis, sweep       # noqa: F401  (the analysis now: records name this commit for it)
     from mpfield.sweep.execute import local_threads
     local_threads(jobs, threads)              # a bad --jobs / --threads exits 2 before anything is written
+    analysed_with = rec.git_state(ROOT)
     if not dry_run:
         _log_start(c, jobs, threads, tiers)
     reports = []
@@ -196,7 +202,7 @@ def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: boo
 
         def finished(o, part=part):
             if o.status == "complete" and record_done:
-                for outcome in record(c, only_ids={o.id}):
+                for outcome in record(c, only_ids={o.id}, analysed_with=analysed_with):
                     logger.warning("%s: %s", outcome[0], outcome[1])
         for sel in sels:
             _log_start(c, jobs, threads, tiers, part=part.name)
@@ -204,7 +210,7 @@ def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: boo
     return reports
 
 
-def record(c: Campaign, *, force: bool = False, only_ids=None) -> list[tuple[str, str]]:
+def record(c: Campaign, *, force: bool = False, only_ids=None, analysed_with: dict | None = None) -> list[tuple[str, str]]:
     """Write the record of every complete run of the campaign that has none (or, ``force``, replace one
     whose digest differs). Returns (id, outcome) for every complete run looked at: "written",
     "unchanged" (same last-frame digest and config as the record), "differs: ..." (kept, not
@@ -225,7 +231,7 @@ def record(c: Campaign, *, force: bool = False, only_ids=None) -> list[tuple[str
             if run_status(rdir) != COMPLETE:
                 continue
             path = c.records / f"{row.id}.json"
-            new = rec.build(part.name, part.tier, row, rdir, log)
+            new = rec.build(part.name, part.tier, row, rdir, log, analysed_with)
             if path.exists():
                 old = json.loads(path.read_text())
                 same = (old["last_frame"]["sha256"] == new["last_frame"]["sha256"]

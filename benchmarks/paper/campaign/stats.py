@@ -17,7 +17,8 @@ without their errors, given the errors):
   only when it is positive. It is decided only when every τ of the grid has at least :data:`MIN_SEEDS` recorded seeds (else "undecided" with the count of runs recorded), and marked
   provisional while planned runs are missing.
 - **D_diff grows with σ** (:func:`sigma_growth`, at τ = 1e3 and at τ = 1e4): on the σ with at least
-  :data:`MIN_SEEDS` recorded seeds (a σ with one seed is shown, not used: it has no standard error),
+  :data:`MIN_SEEDS` recorded seeds with a value (a σ with one value is shown, not used: it has no
+  standard error; at τ = 1e4 the planned single-seed σ = 0.9 and 1.3 are such points),
   ascending: *grows* (agrees with the paper) if the largest σ's mean exceeds the smallest's by more than
   twice their combined standard error and no σ's mean lies below a smaller σ's by more than twice
   theirs (flat stretches, as between two solid points, are allowed; a significant fall is not);
@@ -26,10 +27,10 @@ without their errors, given the errors):
   missing (a σ without a value yet is named).
 - **A value against a bound or a band** (:func:`against`: Fig. S2's exponents β at τ = 1e4 within
   ``BETA_TOL`` of the paper's, and √MSD(T)/R > 4 at σ = 1.5, τ = 1e4): with two seeds or more, *agrees*
-  if the seed mean lies inside by more than twice its standard error (for the band: inside it, the
-  band being the reading precision of the paper's figure), *differs* if it lies outside by more than
-  twice its standard error, else *undecided*; with one seed, the value alone decides, and the reading
-  says "one seed". Provisional while planned runs are missing.
+  if the seed mean ± twice its standard error lies wholly inside (above the bound, in the band),
+  *differs* if it lies wholly outside, else *undecided*; with one value (the planned single-seed
+  points σ = 0.9, 1.3 at τ = 1e4), the value alone decides, and the reading says "one value".
+  Provisional while planned runs are missing.
 - **Solid or fluid** (:func:`phase`, per point from its seed means): with the neighbour-change rate
   r = ⟨ΔN_i⟩(T) / T [changes per cell per unit time] and the final |ψ6|: *solid* if r < :data:`RATE`
   (fewer than 18 changes per cell over T = 1.8e5, a tenth of the paper-scale fluid's 1.3e-3 at σ = 1.1,
@@ -153,7 +154,7 @@ def sigma_growth(sigmas, stats: list[Stat], n_recorded: int, n_planned: int) -> 
     used = [(g, s) for g, s in zip(sigmas, stats) if s.n >= MIN_SEEDS]
     single = [f"{g:g}" for g, s in zip(sigmas, stats) if 0 < s.n < MIN_SEEDS]
     missing = [f"{g:g}" for g, s in zip(sigmas, stats) if s.n == 0]
-    aside = ((f"; σ = {', '.join(single)}: one seed, shown, not used" if single else "")
+    aside = ((f"; σ = {', '.join(single)}: one value, shown, not used" if single else "")
              + (f"; no value yet at σ = {', '.join(missing)}" if missing else ""))
     if len(used) < 2:
         return Decision(UNDECIDED, f"undecided: fewer than two σ with {MIN_SEEDS} or more seeds ({count}{aside})")
@@ -173,32 +174,31 @@ def sigma_growth(sigmas, stats: list[Stat], n_recorded: int, n_planned: int) -> 
                                 f"between neighbouring σ, in combined standard errors: {steps}; {count}{aside})",
                         provisional)
     return Decision(UNDECIDED, f"undecided: the mean at σ = {gk:g} exceeds that at σ = {g0:g} by {rise:.1f} combined "
-                               f"standard errors, not more than two ({count}{aside})", provisional)
+                               f"standard errors, not more than two ({count}{aside})")
 
 
 def against(x: Stat, *, above: float | None = None, centre: float | None = None, tol: float = 0.0,
             fmt: str = ".3g") -> Decision:
     """The rule of the module docstring for one point: ``x`` above the bound ``above``, or within ``tol``
-    of ``centre`` (exactly one of the two). The reading is the seed mean ± s.e. and the margin."""
+    of ``centre`` (exactly one of the two). The reading is the seed mean ± s.e. and where it lies."""
     if x.n == 0:
         return Decision(UNDECIDED, "undecided: no value")
-    two_se = 2 * x.sem if x.n >= MIN_SEEDS else 0.0
-    seeds = f"{x.text(fmt)}" + ("" if x.n >= MIN_SEEDS else ": one seed, no standard error, the value alone decides")
+    one = x.n < MIN_SEEDS
+    e = 0.0 if one else 2 * x.sem
+    value = x.text(fmt) + (": one value, no standard error, the value alone decides" if one else "")
     if above is not None:
-        inside, outside = x.mean - two_se > above, x.mean + two_se < above
-        where = f"the bound {above:g}"
+        inside, outside, where = x.mean - e > above, x.mean + e < above, f"the bound {above:g}"
     else:
         d = abs(x.mean - centre)
-        inside = d <= tol                      # the band is the paper's reading precision already
-        outside = d - two_se > tol
-        where = f"{centre:g} ± {tol:g}"
+        inside, outside, where = d + e <= tol, d - e > tol, f"the band {centre:g} ± {tol:g}"
+    margin = "" if one else ", with twice its standard error"
     if inside:
-        return Decision(AGREES, f"{seeds}, inside {where}" + (" by more than twice the standard error" if above is not None
-                                                               and x.n >= MIN_SEEDS else ""))
+        return Decision(AGREES, f"{value}: inside {where}{margin}")
     if outside:
-        return Decision(DIFFERS, f"{seeds}, outside {where}" + (" by more than twice the standard error"
-                                                                if x.n >= MIN_SEEDS else ""))
-    return Decision(UNDECIDED, f"undecided: {seeds}, within twice the standard error of {where}")
+        return Decision(DIFFERS, f"{value}: outside {where}{margin}")
+    if one:
+        return Decision(UNDECIDED, f"undecided: {value}: at {where}")
+    return Decision(UNDECIDED, f"undecided: {value}: twice its standard error reaches across {where}")
 
 
 def phase(rate: float, psi6: float) -> str:
