@@ -498,6 +498,17 @@ def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
     assert not (run_dir(d, rows[1].id) / "out.h5").exists()
 
 
+def test_a_second_run_at_the_same_time_is_refused_in_one_line(tmp_path, capsys):
+    c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])
+    with runs.coordinator_lock(c):
+        assert main(["run", "--jobs", "1", "--threads", "1"], campaign=c) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: another campaign run is going on (pid ") and len(err.splitlines()) == 1
+        assert not (c.runs / "log.jsonl").exists() and not c.sweep_dir(c.parts[0]).exists()   # nothing started
+    with runs.coordinator_lock(c):                   # released with the first: taken again
+        pass
+
+
 def test_selections_leave_out_the_recorded_runs():
     def ps(sigma, tau, seed, recorded, status="pending"):
         return runs.PointState("p", "core", f"{sigma}{tau}{seed}", sigma, tau, seed, status, recorded)

@@ -3,9 +3,12 @@ records (see :mod:`benchmarks.paper.campaign`)."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import fcntl
 import json
 import logging
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,14 +175,48 @@ def selections(states: list[PointState]) -> list[dict | None]:
     return out
 
 
+@contextlib.contextmanager
+def coordinator_lock(c: Campaign):
+    """Hold ``runs/campaign/run.lock`` (an exclusive flock, released when the process ends however it
+    ends) for one ``run`` invocation: a second one at the same time would interleave its entries with
+    this one's in the log, so that records name the wrong commits. ConfigError when it is held."""
+    from mpfield.errors import ConfigError
+    c.runs.mkdir(parents=True, exist_ok=True)
+    path = c.runs / "run.lock"
+    fh = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            who = fh.read().strip() or "a process"
+            raise ConfigError(f"another campaign run is going on ({who}, {path}): one at a time; stop it "
+                              f"with SIGTERM (its runs checkpoint) before starting another") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} since {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC\n")
+        fh.flush()
+        yield
+    finally:
+        fh.close()
+
+
 def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: bool = True, dry_run: bool = False):
     """Plan each part of ``tiers`` (in the campaign's order) into its sweep directory (existing runs kept)
     and start or resume its missing runs through :func:`mpfield.sweep.run` (local executor, ``jobs`` runs
     of ``threads`` numba threads each); each run that completes is recorded at once (``record_done``).
-    Returns the sweep reports."""
-    from mpfield import analysis, sweep       # noqa: F401  (the analysis now: records name this commit for it)
+    Returns the sweep reports. One invocation at a time (:func:`coordinator_lock`)."""
+    from mpfield import analysis              # noqa: F401  (imported now: records name this commit for it)
     from mpfield.sweep.execute import local_threads
     local_threads(jobs, threads)              # a bad --jobs / --threads exits 2 before anything is written
+    if dry_run:
+        return _run(c, tiers, jobs, threads, record_done, dry_run)
+    with coordinator_lock(c):
+        return _run(c, tiers, jobs, threads, record_done, dry_run)
+
+
+def _run(c: Campaign, tiers, jobs: int, threads: int, record_done: bool, dry_run: bool):
+    from mpfield import sweep
     analysed_with = rec.git_state(ROOT)
     if not dry_run:
         _log_start(c, jobs, threads, tiers)
