@@ -610,6 +610,37 @@ def test_stopped_sweep_starts_no_further_run(tmp_path):
     assert "CONFIG" not in text + err
 
 
+def test_run_together_runs_several_sweeps_through_one_pool_in_order(local_sweep, tmp_path):
+    """Two planned sweeps, three selected runs, one pool of two workers: the runs are queued in the
+    items' order, each sweep's manifest and report hold its own runs, a directory may come twice, and
+    the results are bitwise those of the sweeps run one by one (local_sweep)."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    rows = {d: _plan_small(d) for d in (a, b)}
+    started = []
+    reps = sweep.run_together([(a, {"adhesion.sigma": 0.5}), (b, {"adhesion.sigma": 1.5, "adhesion.tau": 10.0}),
+                               (a, {"adhesion.sigma": 0.5})],        # the same selection again: queued once
+                              jobs=2, threads=1, on_finished=started.append)
+    assert [r.directory for r in reps] == [a, b, a]
+    assert [sorted(r.statuses.values()) for r in reps] == [["complete"] * 2, ["complete"], ["complete"] * 2]
+    assert sorted(o.id for o in started) == sorted([*(r.id for r in rows[a] if r.values["adhesion.sigma"] == 0.5),
+                                                    *(r.id for r in rows[b] if r.values["adhesion.sigma"] == 1.5
+                                                      and r.values["adhesion.tau"] == 10.0)])
+    for d in (a, b):                                   # each manifest rewritten with its own statuses
+        st = {r.id: r.status for r in sweep.read_manifest(d)[1]}
+        assert sorted(st.values()) == (["complete"] * 2 + ["pending"] * 2 if d == a else ["complete"] + ["pending"] * 3)
+    ref = {r.id: r for r in sweep.read_manifest(local_sweep)[1]}
+    for rep in reps[:2]:                               # the same ids and the same last frame as local_sweep's
+        for rid in rep.statuses:
+            with open_trajectory(rep.directory / "runs" / rid / "out.h5") as tr, \
+                    open_trajectory(local_sweep / "runs" / rid / "out.h5") as t0:
+                assert rid in ref and np.array_equal(tr.com[-1], t0.com[-1]) and np.array_equal(tr.omega, t0.omega)
+    # nothing left: a second call runs nothing and reports the same
+    again = sweep.run_together([(a, None), (b, None)], jobs=2, threads=1)
+    assert again[0].count("complete") == 4 and again[1].count("complete") == 4
+    with pytest.raises(sweep.ConfigError, match="--jobs"):
+        sweep.run_together([(a, None)], jobs=0)
+
+
 # ---- slurm and run-one --------------------------------------------------------------------------
 def test_sbatch_and_run_one(tmp_path):
     d = tmp_path / "short"

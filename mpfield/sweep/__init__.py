@@ -37,13 +37,13 @@ from ..errors import ConfigError
 from ..io.sweep_layout import (COMPLETE, FAILED, INTERRUPTED, PENDING, RUNNING, SIG_DIGITS, STATUSES, Row,
                                read_manifest, round_sig, run_dir)
 from .execute import (NUMERICAL_KEYS, Outcome, SweepInterrupted, SweepReport, local_threads, override_runs, run,
-                      run_one, select, status, write_sbatch)
+                      run_one, run_together, select, status, write_sbatch)
 from .spec import (EXECUTORS, PlanResult, Point, Spec, expand, failure_reason, parse_spec, plan, point_id,
                    refresh_manifest, run_status, write_manifest)
 from .summary import Summary, analyse, summarise_run
 from .peak import PEAK, Peak, locate_peak, peaks
 
-__all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "select", "analyse", "status",
+__all__ = ["parse_spec", "expand", "plan", "point_id", "round_sig", "run", "run_one", "run_together", "select", "analyse", "status",
            "override_runs", "NUMERICAL_KEYS",
            "write_sbatch", "peaks", "locate_peak", "Peak", "PEAK", "read_manifest", "write_manifest", "refresh_manifest", "run_status", "run_dir",
            "failure_reason", "summarise_run", "local_threads", "Spec", "Point", "Row",

@@ -460,27 +460,33 @@ def _main_hidden_from_new_workers():
 
 
 def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_failed: bool, done) -> int | None:
+    return _run_pool([(directory, r) for r in todo], jobs, threads, retry_failed, lambda d, o: done(o))
+
+
+def _run_pool(tasks: list[tuple[Path, Row]], jobs: int, threads: int, retry_failed: bool, done) -> int | None:
+    """Run ``tasks`` ((sweep directory, row), queued in this order) in one pool of ``jobs`` worker
+    processes; ``done(directory, outcome)`` after each. Returns the signal that stopped it, or None."""
     import multiprocessing
-    if not todo:
+    if not tasks:
         return None
     ctx = multiprocessing.get_context("spawn")     # numba's OpenMP layer is not fork-safe
     me = os.getpid()
     stopped = ctx.RawValue("b", 0)    # a lock-free flag: a worker killed while reading it holds no lock
-    ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_pool_init,
+    ex = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx, initializer=_pool_init,
                              initargs=(me, stopped))
     with StopSignals(on_signal=_stop_forwarder(stopped)) as stop:
         try:
             with _main_hidden_from_new_workers():        # the pool starts its workers as the tasks are queued
-                futs = {ex.submit(_pool_task, str(directory), r.id, threads, retry_failed, me): r for r in todo}
+                futs = {ex.submit(_pool_task, str(d), r.id, threads, retry_failed, me): (d, r) for d, r in tasks}
             for f in as_completed(futs):
-                r = futs[f]
+                d, r = futs[f]
                 try:
                     o = f.result()
                 except BrokenProcessPool:
-                    o = Outcome(r.id, run_status(run_dir(directory, r.id)), "worker stopped")
+                    o = Outcome(r.id, run_status(run_dir(d, r.id)), "worker stopped")
                 except CancelledError:              # still queued when the stop came
-                    o = Outcome(r.id, run_status(run_dir(directory, r.id)), NOT_STARTED)
-                done(o)
+                    o = Outcome(r.id, run_status(run_dir(d, r.id)), NOT_STARTED)
+                done(d, o)
                 if stop.signum is not None:
                     for g in futs:
                         g.cancel()
@@ -592,6 +598,56 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         raise SweepInterrupted(signum, directory)
     statuses = {r.id: run_status(run_dir(directory, r.id)) for r in picked}     # the selection's
     return SweepReport(directory, statuses, outcomes)
+
+
+def run_together(items, *, jobs: int | None = None, threads: int | None = None, retry_failed: bool = False,
+                 on_finished: Callable[[Outcome], None] | None = None) -> list[SweepReport]:
+    """The local executor of :func:`run` for several planned sweeps at once: ``items`` is a list of
+    (directory, ``only``) pairs, and the runs they select, not complete, go through one pool of ``jobs``
+    workers in that order (each sweep's in manifest order). A worker that finishes the last run of one
+    sweep starts the next sweep's first at once, where one :func:`run` after another would leave it
+    idle until the slowest run of the first ended. A directory may appear twice (two selections).
+    Each sweep's manifest is rewritten after each of its runs; ``on_finished`` as in :func:`run`.
+    Returns one report per item, in order; raises SweepInterrupted after a SIGTERM/SIGINT, naming the
+    first directory with a run left."""
+    jobs = 1 if jobs is None else jobs
+    lthreads = local_threads(jobs, threads)     # a bad jobs / threads: ConfigError before anything is read
+    manifests, picks, outcomes, tasks, queued = {}, [], {}, [], set()
+    for d, only in items:
+        d = Path(d)
+        if d not in manifests:
+            manifests[d] = read_manifest(d)
+            outcomes[d] = []
+        picked = select(d, only)
+        todo, skipped = _todo(d, picked, retry_failed)
+        for o in skipped:
+            logger.warning("%s: %s: %s", o.id, o.status, o.message)
+        outcomes[d] += skipped
+        picks.append((d, picked))
+        tasks += [(d, r) for r in todo if (d, r.id) not in queued]
+        queued |= {(d, r.id) for r in todo}
+
+    def done(d: Path, o: Outcome) -> None:
+        outcomes[d].append(o)
+        write_manifest(d, *manifests[d])
+        if o.status not in (COMPLETE,):
+            logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
+        if on_finished is not None:
+            on_finished(o)
+
+    signum = _run_pool(tasks, jobs, lthreads, retry_failed, done)
+    for d, (keys, rows) in manifests.items():
+        write_manifest(d, keys, rows)
+    reports = []
+    for d, picked in picks:
+        statuses = {r.id: run_status(run_dir(d, r.id)) for r in picked}
+        ids = set(statuses)
+        reports.append(SweepReport(d, statuses, [o for o in outcomes[d] if o.id in ids]))
+    if signum is not None:
+        left = next((r.directory for r in reports if any(v != COMPLETE for v in r.statuses.values())),
+                    reports[0].directory if reports else "")
+        raise SweepInterrupted(signum, left)
+    return reports
 
 
 def status(directory) -> SweepReport:

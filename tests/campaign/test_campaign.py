@@ -498,6 +498,34 @@ def test_run_and_record_a_tiny_campaign_end_to_end(tmp_path):
     assert not (run_dir(d, rows[1].id) / "out.h5").exists()
 
 
+def test_the_parts_of_both_tiers_go_through_one_pool(tmp_path):
+    """--tier all with two parts of one run each and two jobs: both run at once (one pool for every
+    part, so a part's last run never leaves a worker idle), both are recorded, and the log has the
+    invocation and one entry naming both parts."""
+    c = _campaign(tmp_path, [("one", "core", [1.1], [10.0], [0]), ("two", "second", [1.1], [100.0], [0])])
+    assert main(["run", "--tier", "all", "--jobs", "2", "--threads", "1"], campaign=c) == 0
+    recs = rec.load_all(c.records)
+    assert [(r["part"], r["tau"]) for r in recs] == [("one", 10.0), ("two", 100.0)]
+    log = rec.read_jsonl(c.log)
+    assert [e.get("part") for e in log] == [None, "one,two"]
+    a, b = (r["timing"]["segments"][0] for r in recs)
+    assert b["started"] <= a["ended"]        # side by side: the second part's run began before the first's ended
+
+
+def test_a_stopped_run_says_how_to_continue_the_campaign(tmp_path, capsys, monkeypatch):
+    import signal
+    from mpfield.sweep import SweepInterrupted
+    c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])
+
+    def stopped(*a, **k):
+        raise SweepInterrupted(signal.SIGTERM, tmp_path / "runs" / "tiny")
+    monkeypatch.setattr(runs, "run", stopped)
+    assert main(["run", "--tier", "all"], campaign=c) == 143
+    err = capsys.readouterr().err.strip()
+    assert err == ("campaign interrupted by SIGTERM: its runs stopped at a checkpoint or before writing anything; "
+                   "continue with: python -m benchmarks.paper.campaign run --tier all")
+
+
 def test_a_second_run_at_the_same_time_is_refused_in_one_line(tmp_path, capsys):
     c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])
     with runs.coordinator_lock(c):

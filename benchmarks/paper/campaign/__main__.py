@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 
 from . import PAPER
@@ -25,7 +26,7 @@ def main(argv=None, campaign=PAPER) -> int:
     p = sub.add_parser("status", help="list what is missing, running and done")
     p.add_argument("--tier", **tiers)
     p = sub.add_parser("run", help="plan and start or resume the missing runs through mpfield sweep")
-    p.add_argument("--tier", **{**tiers, "default": "core"})
+    p.add_argument("--tier", **tiers)
     p.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2)")
     p.add_argument("--threads", type=int, default=1, help="numba threads per run (default 1)")
     p.add_argument("--no-record", action="store_true", help="do not record each run as it completes")
@@ -70,7 +71,12 @@ def main(argv=None, campaign=PAPER) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except Interrupted as e:
-        print(str(e), file=sys.stderr)
+        if a.cmd == "run":
+            print(f"campaign interrupted by {signal.Signals(e.signum).name}: its runs stopped at a checkpoint or before "
+                  f"writing anything; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}",
+                  file=sys.stderr)
+        else:
+            print(str(e), file=sys.stderr)
         return e.exit_code
     return 0
 

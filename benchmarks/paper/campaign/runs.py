@@ -138,9 +138,8 @@ def format_status(states: list[PointState]) -> str:
 
 def _log_start(c: Campaign, jobs: int, threads: int, tiers, part: str | None = None) -> None:
     """Append the UTC time and the checkout's git state to the campaign's log: once per ``run`` invocation,
-    and again just before each ``mpfield sweep run`` it starts (``part`` named), because that sweep's
-    worker processes import the package then, from the tree as it is at that moment, which may be a later
-    commit than the one the invocation started from."""
+    and again just before it starts its runs (``part``: the parts, comma-separated), because the worker
+    processes import the package then, from the tree as it is at that moment."""
     c.runs.mkdir(parents=True, exist_ok=True)
     entry = {"started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
              **rec.git_state(ROOT), "jobs": jobs, "threads": threads, "tiers": sorted(tiers)}
@@ -203,8 +202,9 @@ def coordinator_lock(c: Campaign):
 
 def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: bool = True, dry_run: bool = False):
     """Plan each part of ``tiers`` (in the campaign's order) into its sweep directory (existing runs kept)
-    and start or resume its missing runs through :func:`mpfield.sweep.run` (local executor, ``jobs`` runs
-    of ``threads`` numba threads each); each run that completes is recorded at once (``record_done``).
+    and start or resume the missing runs of all of them through :func:`mpfield.sweep.run_together` (one
+    pool of ``jobs`` runs of ``threads`` numba threads each, the parts in order); each run that completes
+    is recorded at once (``record_done``).
     Returns the sweep reports. One invocation at a time (:func:`coordinator_lock`)."""
     from mpfield import analysis              # noqa: F401  (imported now: records name this commit for it)
     from mpfield.sweep.execute import local_threads
@@ -220,7 +220,7 @@ def _run(c: Campaign, tiers, jobs: int, threads: int, record_done: bool, dry_run
     analysed_with = rec.git_state(ROOT)
     if not dry_run:
         _log_start(c, jobs, threads, tiers)
-    reports = []
+    items, names = [], []
     for part in c.parts:
         if part.tier not in tiers:
             continue
@@ -236,15 +236,19 @@ def _run(c: Campaign, tiers, jobs: int, threads: int, record_done: bool, dry_run
             continue
         d.mkdir(parents=True, exist_ok=True)
         sweep.plan(part.spec, d)
+        items += [(d, sel) for sel in sels]
+        names.append(part.name)
+    if not items:
+        return []
 
-        def finished(o, part=part):
-            if o.status == "complete" and record_done:
-                for outcome in record(c, only_ids={o.id}, analysed_with=analysed_with):
-                    logger.warning("%s: %s", outcome[0], outcome[1])
-        for sel in sels:
-            _log_start(c, jobs, threads, tiers, part=part.name)
-            reports.append(sweep.run(d, executor="local", jobs=jobs, threads=threads, only=sel, on_finished=finished))
-    return reports
+    def finished(o):
+        if o.status == "complete" and record_done:
+            for outcome in record(c, only_ids={o.id}, analysed_with=analysed_with):
+                logger.warning("%s: %s", outcome[0], outcome[1])
+    # every part's runs in one pool, in the campaign's order: a worker freed by one part's last run
+    # starts the next part's first at once (one sweep after another left it idle until the slowest ended)
+    _log_start(c, jobs, threads, tiers, part=",".join(names))
+    return sweep.run_together(items, jobs=jobs, threads=threads, on_finished=finished)
 
 
 def record(c: Campaign, *, force: bool = False, only_ids=None, analysed_with: dict | None = None) -> list[tuple[str, str]]:
