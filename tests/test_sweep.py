@@ -641,6 +641,54 @@ def test_run_together_runs_several_sweeps_through_one_pool_in_order(local_sweep,
         sweep.run_together([(a, None)], jobs=0)
 
 
+def test_run_together_queues_in_the_items_order_and_says_a_skipped_run_once(tmp_path, monkeypatch, caplog):
+    from mpfield.sweep import execute
+    a, b = tmp_path / "a", tmp_path / "b"
+    rows = {d: _plan_small(d) for d in (a, b)}
+    queued = []
+    monkeypatch.setattr(execute, "_run_pool", lambda tasks, *args: queued.extend(tasks))
+    (a / "runs" / rows[a][0].id / "error.txt").write_text("boom")       # a failed run, selected twice
+    reps = sweep.run_together([(b, {"adhesion.sigma": 1.5}), (a, None), (tmp_path / "x" / ".." / "a", None)])
+    assert [(d.name, r.id) for d, r in queued] == [("b", r.id) for r in rows[b] if r.values["adhesion.sigma"] == 1.5] + \
+        [("a", r.id) for r in rows[a][1:]]                              # b's first, then a's in manifest order
+    assert [len(r.failed) for r in reps] == [0, 1, 1]                  # one outcome, in each report that selects it
+    assert sum("boom" in m for m in caplog.messages) == 1
+
+
+def test_a_worker_killed_outright_is_replaced_and_its_run_resumed(local_sweep, tmp_path):
+    """SIGKILL to the pool worker running a run (what the out-of-memory killer does) broke the pool, and
+    every run left was reported "worker stopped" and dropped, exit 0. Now a new pool takes them up: the
+    killed run resumes from its checkpoint, and both end bitwise as in the uninterrupted sweep."""
+    d = tmp_path / "small"
+    rows = [r for r in _plan_small(d) if r.values["adhesion.sigma"] == 0.5]
+    outs = [d / "runs" / r.id / "out.h5" for r in rows]
+    proc = subprocess.Popen([sys.executable, "-m", "mpfield.cli", "sweep", "run", str(d), "--jobs", "1",
+                             "--only", "adhesion.sigma=0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:          # the first run mid-way, with a checkpoint
+            ready = [o for o in outs if o.with_name("out.ckpt.h5").exists() and holder(o)]
+            if ready:
+                worker = holder(ready[0])
+                break
+            assert proc.poll() is None, "the sweep finished before a worker could be killed"
+            time.sleep(0.05)
+        else:
+            pytest.fail("no run reached a checkpoint")
+        assert worker != proc.pid
+        os.kill(worker, signal.SIGKILL)
+        text, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "a worker process died" in err and "a new pool takes them up (restart 1 of 2)" in err, err
+    for r, o in zip(rows, outs):
+        assert sweep.run_status(o.parent) == "complete"
+        with open_trajectory(o) as tr, open_trajectory(local_sweep / "runs" / r.id / "out.h5") as t0:
+            assert np.array_equal(tr.com[:], t0.com[:]) and np.array_equal(tr.omega, t0.omega)
+
+
 # ---- slurm and run-one --------------------------------------------------------------------------
 def test_sbatch_and_run_one(tmp_path):
     d = tmp_path / "short"

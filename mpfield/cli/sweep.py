@@ -89,7 +89,10 @@ def run_cmd(directory, executor, jobs, threads, scheduler, retry_failed, time_, 
         rep = run(directory, executor=executor, jobs=jobs, threads=threads, scheduler=scheduler,
                   retry_failed=retry_failed, on_finished=finished, only=only, overrides=overrides)
     click.echo(f"mpfield: {rep.summary()}", err=True)
-    if rep.count(FAILED):
+    if rep.not_done:
+        click.echo(f"mpfield: {len(rep.not_done)} runs not done: worker processes died (killed, or out of memory?) "
+                   f"through every restart of the pool; run the same command again to continue them", err=True)
+    if rep.count(FAILED) or rep.not_done:
         raise SystemExit(1)
 
 

@@ -216,6 +216,11 @@ class SweepReport:
     def failed(self) -> list[Outcome]:
         return [o for o in self.outcomes if o.status == FAILED]
 
+    @property
+    def not_done(self) -> list[Outcome]:
+        """Runs left undone because worker processes kept dying (:data:`WORKER_DIED`)."""
+        return [o for o in self.outcomes if o.message == WORKER_DIED]
+
     def summary(self) -> str:
         parts = [f"{self.count(s)} {s}" for s in STATUSES if self.count(s)]
         return f"{len(self.statuses)} runs: " + ", ".join(parts)
@@ -463,17 +468,40 @@ def _run_local(directory: Path, todo: list[Row], jobs: int, threads: int, retry_
     return _run_pool([(directory, r) for r in todo], jobs, threads, retry_failed, lambda d, o: done(o))
 
 
+POOL_RESTARTS = 2      # new pools after a worker process died outright (killed, out of memory)
+WORKER_DIED = "worker stopped: a worker process died (killed, or out of memory?)"
+
+
 def _run_pool(tasks: list[tuple[Path, Row]], jobs: int, threads: int, retry_failed: bool, done) -> int | None:
-    """Run ``tasks`` ((sweep directory, row), queued in this order) in one pool of ``jobs`` worker
-    processes; ``done(directory, outcome)`` after each. Returns the signal that stopped it, or None."""
+    """Run ``tasks`` ((sweep directory, row), queued in this order) in a pool of ``jobs`` worker
+    processes; ``done(directory, outcome)`` after each. A worker that dies outright breaks the pool:
+    every run not done then stops (the other workers are sent SIGTERM, so theirs checkpoint), and a
+    new pool takes them up, at most :data:`POOL_RESTARTS` times; after that they are reported
+    :data:`WORKER_DIED`. Returns the signal that stopped it, or None."""
+    left = list(tasks)
+    for attempt in range(POOL_RESTARTS + 1):
+        signum, broken = _one_pool(left, jobs, threads, retry_failed, done, last=attempt == POOL_RESTARTS)
+        if signum is not None or not broken:
+            return signum
+        logger.warning("a worker process died (killed, or out of memory?): %d run%s not done; a new pool takes "
+                       "them up (restart %d of %d)", len(broken), "s" * (len(broken) != 1), attempt + 1,
+                       POOL_RESTARTS)
+        left = broken
+    return None
+
+
+def _one_pool(tasks, jobs: int, threads: int, retry_failed: bool, done, last: bool):
+    """One pool over ``tasks``: (the stopping signal or None, the tasks a broken pool left undone: not
+    passed to ``done`` unless ``last``)."""
     import multiprocessing
     if not tasks:
-        return None
+        return None, []
     ctx = multiprocessing.get_context("spawn")     # numba's OpenMP layer is not fork-safe
     me = os.getpid()
     stopped = ctx.RawValue("b", 0)    # a lock-free flag: a worker killed while reading it holds no lock
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx, initializer=_pool_init,
                              initargs=(me, stopped))
+    broken = []
     with StopSignals(on_signal=_stop_forwarder(stopped)) as stop:
         try:
             with _main_hidden_from_new_workers():        # the pool starts its workers as the tasks are queued
@@ -483,7 +511,11 @@ def _run_pool(tasks: list[tuple[Path, Row]], jobs: int, threads: int, retry_fail
                 try:
                     o = f.result()
                 except BrokenProcessPool:
-                    o = Outcome(r.id, run_status(run_dir(d, r.id)), "worker stopped")
+                    if stop.signum is None and not last:
+                        broken.append((d, r))           # a new pool takes it up (after this one is gone)
+                        continue
+                    o = Outcome(r.id, run_status(run_dir(d, r.id)),
+                                "worker stopped" if stop.signum is not None else WORKER_DIED)
                 except CancelledError:              # still queued when the stop came
                     o = Outcome(r.id, run_status(run_dir(d, r.id)), NOT_STARTED)
                 done(d, o)
@@ -493,8 +525,12 @@ def _run_pool(tasks: list[tuple[Path, Row]], jobs: int, threads: int, retry_fail
         finally:
             if stop.signum is not None:
                 _terminate_children()
-            ex.shutdown(wait=True, cancel_futures=True)
-    return stop.signum
+            ex.shutdown(wait=True, cancel_futures=True)     # the broken pool's workers have exited (checkpointed)
+    if stop.signum is not None:                 # stopped: those a broken pool left are reported, not retried
+        for d, r in broken:
+            done(d, Outcome(r.id, run_status(run_dir(d, r.id)), "worker stopped"))
+        return stop.signum, []
+    return None, broken
 
 
 def _dask_task(directory: str, run_id: str, threads: int | None, retry_failed: bool) -> Outcome:
@@ -614,18 +650,19 @@ def run_together(items, *, jobs: int | None = None, threads: int | None = None, 
     lthreads = local_threads(jobs, threads)     # a bad jobs / threads: ConfigError before anything is read
     manifests, picks, outcomes, tasks, queued = {}, [], {}, [], set()
     for d, only in items:
-        d = Path(d)
+        d = Path(d).resolve()                       # one directory however it is spelt
         if d not in manifests:
             manifests[d] = read_manifest(d)
             outcomes[d] = []
         picked = select(d, only)
         todo, skipped = _todo(d, picked, retry_failed)
         for o in skipped:
-            logger.warning("%s: %s: %s", o.id, o.status, o.message)
-        outcomes[d] += skipped
+            if (d, o.id) not in queued:             # a run selected twice is skipped (and said) once
+                logger.warning("%s: %s: %s", o.id, o.status, o.message)
+                outcomes[d].append(o)
         picks.append((d, picked))
         tasks += [(d, r) for r in todo if (d, r.id) not in queued]
-        queued |= {(d, r.id) for r in todo}
+        queued |= {(d, r.id) for r in todo} | {(d, o.id) for o in skipped}
 
     def done(d: Path, o: Outcome) -> None:
         outcomes[d].append(o)

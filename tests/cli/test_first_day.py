@@ -188,6 +188,8 @@ def test_sweep_progress_bar_writes_no_carriage_returns_into_a_log(tmp_path, monk
     assert invoke("sweep", "plan", spec, "-d", d).exit_code == 0
 
     class Report:
+        not_done = []
+
         def summary(self):
             return "2 complete"
 

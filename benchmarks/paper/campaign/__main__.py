@@ -48,7 +48,12 @@ def main(argv=None, campaign=PAPER) -> int:
                             dry_run=a.dry_run)
             for r in reps:
                 print(f"{runs.relpath(r.directory)}: {r.summary()}")
-            if any(r.failed for r in reps):
+            lost = sum(len(r.not_done) for r in reps)
+            if lost:
+                print(f"{lost} runs not done: worker processes died (killed, or out of memory?) through every "
+                      f"restart of the pool; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}",
+                      file=sys.stderr)
+            if any(r.failed for r in reps) or lost:
                 return 1
         elif a.cmd == "record":
             done = runs.record(campaign, force=a.force)
