@@ -797,15 +797,21 @@ def test_unequal_spacing_warning_and_no_neighbour_warning():
     assert "1 of 3 cells have no neighbour" in w
 
 
-def test_analyse_with_removal():
-    # 4 cells; cell 2 removed between frames 1 and 2; psi6 over the living cells
-    F, N = 4, 4
+def _walk_with_cell_2_removed(F: int, N: int, seed: int):
+    """Frame times 0, 10, ...; random-walk centres of N cells; cell 2 removed from frame 2 on."""
     t = np.arange(F) * 10.0
-    rng = np.random.default_rng(14)
+    rng = np.random.default_rng(seed)
     com = 20 + np.cumsum(rng.normal(size=(F, N, 2)), axis=0)
     com[2:, 2] = np.nan
     alive = np.ones((F, N), bool)
     alive[2:, 2] = False
+    return t, com, alive
+
+
+def test_analyse_with_removal():
+    # 4 cells; cell 2 removed between frames 1 and 2; psi6 over the living cells
+    F, N = 4, 4
+    t, com, alive = _walk_with_cell_2_removed(F, N, 14)
     frames = [
         [(0, 1), (1, 2), (0, 2), (2, 3)],
         [(0, 1), (1, 2), (0, 2), (2, 3), (1, 3)],
@@ -843,12 +849,7 @@ def test_analyse_with_removal():
 def test_analyse_drift_with_removal_is_finite():
     # docs: R(t) = <r_i(t)>_i -- over which cells when one is removed is not specified
     F, N = 4, 3
-    t = np.arange(F) * 10.0
-    rng = np.random.default_rng(15)
-    com = 20 + np.cumsum(rng.normal(size=(F, N, 2)), axis=0)
-    com[2:, 2] = np.nan
-    alive = np.ones((F, N), bool)
-    alive[2:, 2] = False
+    t, com, alive = _walk_with_cell_2_removed(F, N, 15)
     frames = [[(0, 1), (1, 2)], [(0, 1), (1, 2)], [(0, 1)], [(0, 1)]]
     ex = FakeExtrusions([15], [15.0], [2], [[1]])
     a = analyse(FakeTraj(t, com, frames, alive=alive, extrusions=ex), drift=True, n_boot=0)
