@@ -12,8 +12,9 @@ quartiles. Before timing, the outputs are compared: "bitwise equal", or the larg
     python benchmarks/ab_kernels.py mpfield/engine/kernels/fields.py     # A/A: the control (about 1.00)
 
 ``rhs`` times ``fields.rhs`` (the stage's RHS); ``gather`` times ``_gather_y`` (the adhesion field
-Y_i = sum_j omega_ij b(phi_j)) over every cell, serially. Give the variant a fresh ``NUMBA_CACHE_DIR``
-when its file name was used for another variant before (numba's cache is keyed by the file's path).
+Y_i = sum_j omega_ij b(phi_j)) over every cell, serially; ``prepare`` times ``fields.prepare`` with the
+summed-area tables (as a step's first stage calls it), ``predict`` ``fields.heun_predict`` without
+noise. Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant before (numba's cache is keyed by the file's path).
 """
 
 from __future__ import annotations
@@ -71,6 +72,20 @@ def callers(kernel: str, stp, st, pe, threads: int):
             def run():
                 mod.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, out, threads)
             return run, lambda: out
+        if kernel == "prepare":
+            u, area = np.zeros_like(w.u), np.zeros_like(w.area)
+            tables = np.zeros((st.phi.shape[0], st.phi.shape[1] + 1, st.phi.shape[2] + 1))
+
+            def run():
+                mod.prepare(st.phi, st.shape, stp.params, u, area, tables)
+            return run, lambda: np.concatenate([u.ravel(), area, tables.ravel()])
+        if kernel == "predict":
+            u, area, out = np.zeros_like(w.u), np.zeros_like(w.area), np.zeros_like(st.phi)
+            no_noise = np.zeros((0, *st.phi.shape[1:]))
+
+            def run():
+                mod.heun_predict(st.phi, st.shape, stp.k1, no_noise, stp.cfg.dt, out, stp.params, u, area)
+            return run, lambda: np.concatenate([u.ravel(), area, out.ravel()])
         g = mod._gather_y
         h = stp.params.halo
 
@@ -98,7 +113,7 @@ def callers(kernel: str, stp, st, pe, threads: int):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("variant", type=Path)
-    ap.add_argument("--kernel", choices=("rhs", "gather"), default="rhs")
+    ap.add_argument("--kernel", choices=("rhs", "gather", "prepare", "predict"), default="rhs")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--blocks", type=int, default=40)
     ap.add_argument("--calls", type=int, default=20, help="calls per block")
