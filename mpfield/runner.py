@@ -366,8 +366,6 @@ def run(cfg: Config, out, *, resume: bool = False, force: bool = False, on_progr
     try:
         with StopSignals(handle_signals, immediate=True) as sig:
             try:
-                from .engine import warmup   # a cold cache: said, and compiled before any file is touched
-                warmup.compile_kernels(cfg, log=logger.info)
                 acquire(out)
                 try:
                     return _run(cfg, out, resume, on_progress, command, base_dir, sig)
@@ -492,6 +490,8 @@ def _run(cfg: Config, out: Path, resume: bool, on_progress, command, base_dir: P
             pins["init.frame"] = int(init_attrs[S.A_INIT_FRAME])
         cfg = cfg.replace(pins)            # the stored config names the very state it started from
         text = cfg.to_toml(include_output_path=False)
+    from .engine import warmup    # a cold cache: said, and compiled once every input has been checked
+    warmup.compile_kernels(cfg, log=logger.info)      # (the source, the resume), before anything is written
     if ck is not None:
         sim = Simulation.from_state(cfg, ck.state)
     else:

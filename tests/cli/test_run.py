@@ -82,6 +82,20 @@ def test_bad_config_exit_2_one_line_no_file(tmp_path, case, tables, extra, needl
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
 
 
+@pytest.mark.parametrize("case,tables,extra,needle", BAD, ids=[b[0] for b in BAD])
+def test_bad_config_answered_before_any_compile(tmp_path, monkeypatch, case, tables, extra, needle):
+    """On a cold numba cache a run compiles for about 30 s first: every bad input must be answered
+    before that, not after (the missing [init] from file was answered only after the compile)."""
+    from mpfield.engine import warmup
+    called = []
+    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: called.append(a))
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(tables if isinstance(tables, str) else dump_toml(tables))
+    r = invoke("run", cfg, *extra)
+    assert r.exit_code == 2 and needle in r.stderr, r.stderr
+    assert called == [], f"{case}: the kernels were compiled before the error"
+
+
 def test_missing_config_file(tmp_path):
     r = invoke("run", tmp_path / "nope.toml")
     assert r.exit_code == 2 and "not found" in r.stderr and len(r.stderr.strip().splitlines()) == 1
