@@ -120,3 +120,38 @@ def test_every_mpfield_command_of_reproduce_sh_parses():
         if argv[0] == "run" and argv[1].startswith("configs/"):      # not a sweep point (made by the script)
             sets = [argv[k + 1] for k, a in enumerate(argv) if a == "--set"]
             load_config(ROOT / argv[1], sets)            # raises ConfigError naming the bad key or value
+
+
+# ---- issue 23's audit: its defects must not come back ---------------------------------------------
+def _summary_row(item: str) -> str:
+    """The summary table's row of item ``item`` ("5." for "| 5. SI, adhesion forms | ...")."""
+    rows = [ln for ln in DOC.splitlines() if ln.startswith(f"| {item} ")]
+    assert len(rows) == 1, f"the summary table has {len(rows)} rows for item {item}"
+    return rows[0]
+
+
+def test_the_audits_stale_header_and_times_are_gone():
+    assert "every run recorded here had fixed square boxes" not in DOC
+    assert "≈ 68 min" not in DOC            # the best early rate, not the run's (≈ 74 min on its quiet segment)
+    header = "\n".join(ln for ln in (ROOT / "configs/paper_fluid.toml").read_text().splitlines() if ln.startswith("#"))
+    assert "76 steps/s" not in header and "3.8 h" not in header
+
+
+def test_the_extrusion_verdict_says_extrusion_is_not_the_papers():
+    row = _summary_row("5.")
+    assert "extrusion" in row and "no extrusion" in row
+
+
+def test_the_two_seed_bootstrap_is_never_quoted_as_evidence_alone():
+    for m in re.finditer(r"94 %", DOC):
+        around = DOC[max(0, m.start() - 400):m.end() + 400]
+        assert "15/16" in around, f"'94 %' without its 15/16 explanation: ...{DOC[m.start() - 80:m.end() + 80]}..."
+
+
+def test_every_reduced_scan_says_how_far_apart_its_frames_are():
+    """⟨ΔN_i⟩ depends on the frame spacing (the paper counts on frames 1000 apart)."""
+    heads = [ln for ln in DOC.splitlines() if ln.startswith("### Reduced") or ln.startswith("### Long scan")]
+    assert heads
+    for h in heads:
+        if "τ–σ" in h or "scan" in h.lower() or "⟨ΔN_i⟩" in h:
+            assert re.search(r"frames \d+ apart", h), h
