@@ -136,6 +136,32 @@ def test_resume_refusal_and_nothing_to_do_come_before_any_compile(tiny_run, monk
     assert called == []
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("mode", ["resume", "force"])
+def test_a_signal_during_the_compile_writes_nothing_and_frees_the_lock(tmp_path, monkeypatch, signum, mode):
+    """The compile runs under the output's lock: a signal there stops the run with every file as it
+    was and no lock left, for a resume (extended) and for --force alike."""
+    import hashlib
+    from mpfield.engine import warmup
+    cfg = Config.from_dict(tiny(time={"equilibrate": 0.0, "duration": 4.0, "output_every": 2.0}))
+    out = tmp_path / "t.h5"
+    runner.run(cfg, out)
+
+    def files():
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp_path.iterdir())}
+    before, seen = files(), {}
+
+    def compile_then_signal(*a, **k):
+        seen["locked"] = lock_path(out).exists()
+        os.kill(os.getpid(), signum)
+    monkeypatch.setattr(warmup, "compile_kernels", compile_then_signal)
+    kw = {"resume": True} if mode == "resume" else {"force": True}
+    with pytest.raises(runner.StartupInterrupted):
+        runner.run(cfg.replace({"time.duration": 8.0}) if mode == "resume" else cfg, out, **kw)
+    assert seen == {"locked": True}
+    assert files() == before and not lock_path(out).exists()
+
+
 def test_resume_of_a_complete_run_does_nothing(tiny_run):
     cfg, out, _, _ = tiny_run
     before = out.stat().st_mtime_ns

@@ -96,6 +96,20 @@ def test_bad_config_answered_before_any_compile(tmp_path, monkeypatch, case, tab
     assert called == [], f"{case}: the kernels were compiled before the error"
 
 
+def test_a_source_read_and_refused_is_answered_before_any_compile(tmp_path, monkeypatch):
+    """The [init] from source is found but refused once read (its digest is not [init] sha256): the
+    error comes before the compile, as for a missing source."""
+    cfg = write_toml(tmp_path / "a.toml", _tables())
+    assert invoke("run", cfg, "-o", tmp_path / "src.h5").exit_code == 0
+    from mpfield.engine import warmup
+    called = []
+    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: called.append(a))
+    r = invoke("run", cfg, "--set", f"init.from={tmp_path / 'src.h5'}", "--set", "init.sha256=" + "0" * 64,
+               "-o", tmp_path / "b.h5")
+    assert r.exit_code == 2 and "has changed since this config was written" in r.stderr, r.stderr
+    assert called == [] and not (tmp_path / "b.h5").exists()
+
+
 def test_missing_config_file(tmp_path):
     r = invoke("run", tmp_path / "nope.toml")
     assert r.exit_code == 2 and "not found" in r.stderr and len(r.stderr.strip().splitlines()) == 1
