@@ -14,7 +14,8 @@ quartiles. Before timing, the outputs are compared: "bitwise equal", or the larg
 ``rhs`` times ``fields.rhs`` (the stage's RHS); ``gather`` times ``_gather_y`` (the adhesion field
 Y_i = sum_j omega_ij b(phi_j)) over every cell, serially; ``prepare`` times ``fields.prepare`` with the
 summed-area tables (as a step's first stage calls it), ``predict`` ``fields.heun_predict`` without
-noise. Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant before (numba's cache is keyed by the file's path).
+noise. Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant
+before (numba's cache is keyed by the file's path).
 """
 
 from __future__ import annotations

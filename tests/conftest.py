@@ -94,6 +94,16 @@ def pairs_set(sim):
 
 
 @pytest.fixture
+def compile_calls(monkeypatch):
+    """``warmup.compile_kernels`` replaced by a recorder: the list of its calls (a cold numba cache
+    compiles for about 30 s, so a test asserts that an input is answered before that)."""
+    from mpfield.engine import warmup
+    calls = []
+    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: calls.append(a))
+    return calls
+
+
+@pytest.fixture
 def rng():
     return np.random.default_rng(20240101)
 

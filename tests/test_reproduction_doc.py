@@ -149,9 +149,11 @@ def test_the_two_seed_bootstrap_is_never_quoted_as_evidence_alone():
 
 
 def test_every_reduced_scan_says_how_far_apart_its_frames_are():
-    """⟨ΔN_i⟩ depends on the frame spacing (the paper counts on frames 1000 apart)."""
-    heads = [ln for ln in DOC.splitlines() if ln.startswith("### Reduced") or ln.startswith("### Long scan")]
-    assert heads
+    """⟨ΔN_i⟩ depends on the frame spacing (the paper counts on frames 1000 apart): every smaller-scale
+    heading of §2 (Fig. 2) and §3 (the τ–σ scan), the sections that count it, says its spacing."""
+    sections = {m.group(1): m.start() for m in re.finditer(r"^## (\d+)\. ", DOC, re.M)}
+    text = DOC[sections["2"]:sections["4"]]
+    heads = [ln for ln in text.splitlines() if ln.startswith(("### Reduced", "### Long scan"))]
+    assert len(heads) >= 3, heads
     for h in heads:
-        if "τ–σ" in h or "scan" in h.lower() or "⟨ΔN_i⟩" in h:
-            assert re.search(r"frames \d+ apart", h), h
+        assert re.search(r"frames \d+ apart", h), h

@@ -123,17 +123,14 @@ def test_resume_refuses_a_different_config(tiny_run):
         runner.run(cfg.replace({"box.size": "auto"}), out, resume=True)
 
 
-def test_resume_refusal_and_nothing_to_do_come_before_any_compile(tiny_run, monkeypatch):
+def test_resume_refusal_and_nothing_to_do_come_before_any_compile(tiny_run, compile_calls):
     """On a cold numba cache the kernels take about 30 s to compile: a refused resume and a complete
     run's resume are answered without that."""
-    from mpfield.engine import warmup
-    called = []
-    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: called.append(a))
     cfg, out, _, _ = tiny_run
     with pytest.raises(ConfigError, match="model.kappa"):
         runner.run(cfg.replace({"model.kappa": 2.0}), out, resume=True)
     assert runner.run(cfg, out, resume=True).status == "complete"
-    assert called == []
+    assert compile_calls == []
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])

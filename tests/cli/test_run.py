@@ -72,7 +72,9 @@ BAD = [
 
 
 @pytest.mark.parametrize("case,tables,extra,needle", BAD, ids=[b[0] for b in BAD])
-def test_bad_config_exit_2_one_line_no_file(tmp_path, case, tables, extra, needle):
+def test_bad_config_exit_2_one_line_no_file(tmp_path, compile_calls, case, tables, extra, needle):
+    """One line, exit 2, nothing written, and before any compile (on a cold numba cache the missing
+    [init] from file was answered only after 30 s of it)."""
     cfg = tmp_path / "bad.toml"
     cfg.write_text(tables if isinstance(tables, str) else dump_toml(tables))
     r = invoke("run", cfg, *extra)
@@ -80,30 +82,15 @@ def test_bad_config_exit_2_one_line_no_file(tmp_path, case, tables, extra, needl
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+    assert compile_calls == [], f"{case}: the kernels were compiled before the error"
 
 
-@pytest.mark.parametrize("case,tables,extra,needle", BAD, ids=[b[0] for b in BAD])
-def test_bad_config_answered_before_any_compile(tmp_path, monkeypatch, case, tables, extra, needle):
-    """On a cold numba cache a run compiles for about 30 s first: every bad input must be answered
-    before that, not after (the missing [init] from file was answered only after the compile)."""
-    from mpfield.engine import warmup
-    called = []
-    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: called.append(a))
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(tables if isinstance(tables, str) else dump_toml(tables))
-    r = invoke("run", cfg, *extra)
-    assert r.exit_code == 2 and needle in r.stderr, r.stderr
-    assert called == [], f"{case}: the kernels were compiled before the error"
-
-
-def test_a_source_read_and_refused_is_answered_before_any_compile(tmp_path, monkeypatch):
+def test_a_source_read_and_refused_is_answered_before_any_compile(tmp_path, request):
     """The [init] from source is found but refused once read (its digest is not [init] sha256): the
     error comes before the compile, as for a missing source."""
     cfg = write_toml(tmp_path / "a.toml", _tables())
     assert invoke("run", cfg, "-o", tmp_path / "src.h5").exit_code == 0
-    from mpfield.engine import warmup
-    called = []
-    monkeypatch.setattr(warmup, "compile_kernels", lambda *a, **k: called.append(a))
+    called = request.getfixturevalue("compile_calls")        # the source run above compiles for real
     r = invoke("run", cfg, "--set", f"init.from={tmp_path / 'src.h5'}", "--set", "init.sha256=" + "0" * 64,
                "-o", tmp_path / "b.h5")
     assert r.exit_code == 2 and "has changed since this config was written" in r.stderr, r.stderr
