@@ -284,7 +284,7 @@ def test_health_check_area(radius, R, cell):
 # ---- field noise (MODEL §3, §5) -----------------------------------------------------------------
 def test_noise_is_white_interface_localised_with_amplitude_D_sqrt_dt(relaxed_4x4):
     """With the deterministic flow made negligible (J0 = 1e-9, xi = 1e9: drift ~1e-9 per step), one
-    step changes phi by w = D_phi sqrt(dt) g(phi) zeta with g = 4 c (1 - c), c = clip(phi, 0, 1),
+    step changes phi by w = D_phi sqrt(dt) g(phi) zeta with g = 4 u (1 - u), u = clip(phi, 0, 1),
     g from the state at the start of the step."""
     D, dt = 0.1, 0.2
     cfg = make_cfg(model={"J0": 1e-9, "xi": 1e9, "D_phi": D})

@@ -762,7 +762,7 @@ def heun_correct(phi, shape, k1, k2, w, dt, diag):
 
 @njit(cache=True, parallel=True)
 def interface_noise(phi, shape, zeta, offset, amp, out):
-    """out = amp g(phi) zeta with g = 4 c (1 - c), c = clip(phi, 0, 1) (MODEL §3).
+    """out = amp g(phi) zeta with g = 4 u (1 - u), u = clip(phi, 0, 1) (MODEL §3).
 
     zeta : (sum of window sizes,) float64, cell i's window in x-major order at ``offset[i]``.
     """
