@@ -505,17 +505,37 @@ def _check_box(check_fixed_box, cfg: Config, where: str) -> None:
             raise ConfigError(f"{where}: {e}") from None
 
 
-def _spec_copy_text(spec_path: Path, text: str) -> str:
+PLANNED_WITH = "# planned with --set "
+
+
+def planned_overrides(text: str) -> str | None:
+    """The ``--set`` a spec copy's header says its sweep was planned with (``box.size=60 ...``), or None."""
+    for line in text.splitlines()[:3]:
+        if line.startswith(PLANNED_WITH):
+            return line.removeprefix(PLANNED_WITH).split(" (", 1)[0]
+    return None
+
+
+def _spec_copy_text(spec_path: Path, text: str, overrides: dict | None = None) -> str:
     """The text of DIR/spec.toml: the spec as given, with a relative ``base = "file.toml"`` made
-    absolute (the copy lives elsewhere; planning from it must find the same base), and a header line."""
+    absolute (the copy lives elsewhere; planning from it must find the same base), a header line,
+    and a second one naming the plan's ``--set`` overrides (they are in the runs' configs, not in the
+    spec's text: planning from the copy without them would change the runs)."""
     head = f"# copied by mpfield sweep plan from {spec_path.resolve()}\n"
+    if overrides:
+        head_set = f"{PLANNED_WITH}{format_overrides(overrides)} (in every run's config; plan from this copy with the same --set to keep them)\n"
+    else:
+        head_set = ""
     if text.startswith("# copied by mpfield sweep plan from "):
         first, text = (text.split("\n", 1) + [""])[:2]
+        if text.startswith(PLANNED_WITH):       # the previous plan's line: replaced by this plan's
+            text = (text.split("\n", 1) + [""])[1]
         if spec_path.name == SPEC_COPY and (spec_path.parent / MANIFEST).exists():
             head = first + "\n"         # a sweep re-planned from its own copy: it still names the original
         else:                            # a copy edited or moved: this file, and where it came from
             origin = first.removeprefix("# copied by mpfield sweep plan from ")
             head = f"# copied by mpfield sweep plan from {spec_path.resolve()} (itself copied from {origin})\n"
+    head += head_set
     data = parse_toml(text, f"sweep spec {spec_path}")
     base = data.get("base")
     if isinstance(base, str) and not Path(base).expanduser().is_absolute():
@@ -542,6 +562,10 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
     directory = Path(directory)
     check_sweep_directory(directory, planning=True)
     spec = parse_spec(spec_path, overrides)
+    was, now = planned_overrides(spec.text), format_overrides(overrides or {})
+    if was is not None and was != now:         # a re-plan from a copy whose plan had other --set
+        logger.warning("%s says its sweep was planned with --set %s; this plan has %s", spec_path, was,
+                       f"--set {now}" if now else "none (give them again to keep the runs as planned)")
     points = expand(spec)
     new, kept, updated = [], [], []
     changes: dict[str, set] = {}     # key -> {(old, new)} over the updated runs
@@ -607,7 +631,7 @@ def plan(spec_path, directory, overrides: dict | None = None) -> PlanResult:
                 raise ConfigError(f"-d {directory}: cannot create the sweep's directories there "
                                   f"({e.strerror or e})") from None
             atomic_write(run_dir(directory, p.id) / CONFIG, configs[p.id].to_toml(include_output_path=True))
-    atomic_write(directory / SPEC_COPY, _spec_copy_text(Path(spec_path), spec.text))
+    atomic_write(directory / SPEC_COPY, _spec_copy_text(Path(spec_path), spec.text, overrides))
     try:
         before = [r.id for r in read_manifest(directory)[1]] if (directory / MANIFEST).exists() else None
     except (ConfigError, OSError, ValueError, StopIteration):     # a damaged manifest is rewritten below

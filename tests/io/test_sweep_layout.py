@@ -91,6 +91,30 @@ def test_the_spec_copy_plans_the_same_sweep_from_its_own_directory(tmp_path):
         f"# copied by mpfield sweep plan from {edited} (itself copied from {spec})"
 
 
+def test_the_spec_copy_names_the_plans_set_and_a_replan_without_it_is_warned(tmp_path, caplog):
+    """--set at plan time changes every run's config but not the spec's text: the copy says so in
+    its header, a re-plan from the copy with the same --set keeps every run, one without is warned."""
+    (tmp_path / "q.toml").write_text(SWEEP_BASE.replace("[base.", "["))
+    spec = tmp_path / "s.toml"
+    spec.write_text('base = "q.toml"\n[sweep]\n"adhesion.sigma" = [0.5, 1.1]\n')
+    d = tmp_path / "d"
+    res = plan(spec, d, {"time.duration": 40.0, "box.leak": 0.02})
+    lines = (d / L.SPEC_COPY).read_text().splitlines()
+    assert lines[1].startswith("# planned with --set box.leak=0.02 time.duration=40.0 (")
+    with caplog.at_level("WARNING"):
+        again = plan(d / L.SPEC_COPY, d, {"box.leak": 0.02, "time.duration": 40.0})
+    assert sorted(again.kept) == sorted(p.id for p in res.points) and not again.updated
+    assert "planned with" not in caplog.text
+    text = (d / L.SPEC_COPY).read_text()
+    assert text.count("# planned with --set") == 1 and text.count("# copied by") == 1
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        bare = plan(d / L.SPEC_COPY, d)
+    assert "says its sweep was planned with --set box.leak=0.02 time.duration=40.0; this plan has none" in caplog.text
+    assert sorted(bare.updated) == sorted(p.id for p in res.points)     # not started: rewritten as planned now
+    assert "# planned with" not in (d / L.SPEC_COPY).read_text()
+
+
 def test_missing_tables_name_the_command_that_writes_them(tmp_path):
     with pytest.raises(ConfigError, match="not a planned sweep .*no manifest.csv.*sweep plan"):
         L.read_manifest(tmp_path)
