@@ -187,6 +187,7 @@ def local_sweep(tmp_path_factory):
     rep = sweep.run(d, executor="local", jobs=2, on_finished=finished.append)
     print(f"local sweep: {time.monotonic() - t0:.1f} s")
     assert rep.count("complete") == 4 and sorted(o.id for o in finished) == sorted(r.id for r in rows)
+    assert all(o.directory == d for o in finished)
     sweep.analyse(d)
     return d
 
@@ -622,9 +623,10 @@ def test_run_together_runs_several_sweeps_through_one_pool_in_order(local_sweep,
                               jobs=2, threads=1, on_finished=started.append)
     assert [r.directory for r in reps] == [a, b, a]
     assert [sorted(r.statuses.values()) for r in reps] == [["complete"] * 2, ["complete"], ["complete"] * 2]
-    assert sorted(o.id for o in started) == sorted([*(r.id for r in rows[a] if r.values["adhesion.sigma"] == 0.5),
-                                                    *(r.id for r in rows[b] if r.values["adhesion.sigma"] == 1.5
-                                                      and r.values["adhesion.tau"] == 10.0)])
+    # each finished run named with its sweep's directory (two sweeps share the pool)
+    assert sorted((o.directory, o.id) for o in started) == sorted(
+        [*((a, r.id) for r in rows[a] if r.values["adhesion.sigma"] == 0.5),
+         *((b, r.id) for r in rows[b] if r.values["adhesion.sigma"] == 1.5 and r.values["adhesion.tau"] == 10.0)])
     for d in (a, b):                                   # each manifest rewritten with its own statuses
         st = {r.id: r.status for r in sweep.read_manifest(d)[1]}
         assert sorted(st.values()) == (["complete"] * 2 + ["pending"] * 2 if d == a else ["complete"] + ["pending"] * 3)

@@ -4,6 +4,7 @@ script (see :mod:`mpfield.sweep`; the analysis of the runs is :mod:`mpfield.swee
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import ctypes
 import datetime
 import json
@@ -36,10 +37,12 @@ logger = logging.getLogger(__name__)
 # ---- one run -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Outcome:
-    """What one attempt at a run did: status afterwards and a message."""
+    """What one attempt at a run did: status afterwards and a message; ``directory``, the sweep's,
+    is set on the outcome given to an ``on_finished`` callback (several sweeps may share a pool)."""
     id: str
     status: str
     message: str = ""
+    directory: Path | None = None
 
 
 def _row(directory, index_or_id) -> Row:
@@ -621,7 +624,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         if o.status not in (COMPLETE,):
             logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
         if on_finished is not None:
-            on_finished(o)
+            on_finished(dataclasses.replace(o, directory=directory))
 
     signum = None
     if executor == "local":
@@ -670,7 +673,7 @@ def run_together(items, *, jobs: int | None = None, threads: int | None = None, 
         if o.status not in (COMPLETE,):
             logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
         if on_finished is not None:
-            on_finished(o)
+            on_finished(dataclasses.replace(o, directory=d))
 
     signum = _run_pool(tasks, jobs, lthreads, retry_failed, done)
     for d, (keys, rows) in manifests.items():
