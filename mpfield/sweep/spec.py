@@ -528,8 +528,8 @@ def _spec_copy_text(spec_path: Path, text: str, overrides: dict | None = None) -
         head_set = ""
     if text.startswith("# copied by mpfield sweep plan from "):
         first, text = (text.split("\n", 1) + [""])[:2]
-        if text.startswith(PLANNED_WITH):       # the previous plan's line: replaced by this plan's
-            text = (text.split("\n", 1) + [""])[1]
+        while text.startswith((PLANNED_WITH, "# its base = ")):     # the previous plan's lines: this plan's
+            text = (text.split("\n", 1) + [""])[1]                    # are written below
         if spec_path.name == SPEC_COPY and (spec_path.parent / MANIFEST).exists():
             head = first + "\n"         # a sweep re-planned from its own copy: it still names the original
         else:                            # a copy edited or moved: this file, and where it came from
