@@ -526,6 +526,33 @@ def test_a_stopped_run_says_how_to_continue_the_campaign(tmp_path, capsys, monke
                    "continue with: python -m benchmarks.paper.campaign run --tier all")
 
 
+def test_part_runs_only_the_named_parts_and_a_bad_name_is_refused(tmp_path, capsys, caplog, monkeypatch):
+    """--part picks parts of the tier (the second tier's σ = 0.9 run can go before the σ = 1.5 ones); a name
+    that is not a part, or is in another tier, exits 2 in one line with nothing written; a stopped run's
+    "continue with" line repeats the --part."""
+    import signal
+    from mpfield.sweep import SweepInterrupted
+    c = _campaign(tmp_path, [("one", "core", [1.1], [10.0], [0]), ("two", "second", [1.1], [100.0], [0]),
+                             ("three", "second", [0.9], [100.0], [0])])
+    with caplog.at_level("WARNING"):
+        assert main(["run", "--tier", "second", "--part", "three", "--dry-run"], campaign=c) == 0
+    said = [m for m in caplog.messages if m.startswith("would run")]
+    assert len(said) == 1 and said[0].startswith(f"would run {c.sweep_dir(c.parts[2])}")
+    for argv, why in ((["--part", "four"], "'four' is not a part of the campaign; its parts: one, two, three"),
+                      (["--tier", "second", "--part", "one"], "'one' is in the core tier, not in --tier second")):
+        capsys.readouterr()
+        assert main(["run", *argv], campaign=c) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"error: --part {why}" and not c.runs.exists()
+
+    def stopped(*a, **k):
+        raise SweepInterrupted(signal.SIGTERM, tmp_path / "runs" / "three")
+    monkeypatch.setattr(runs, "run", stopped)
+    assert main(["run", "--tier", "second", "--part", "three"], campaign=c) == 143
+    assert capsys.readouterr().err.strip().endswith("continue with: python -m benchmarks.paper.campaign run "
+                                                    "--tier second --part three")
+
+
 def test_a_second_run_at_the_same_time_is_refused_in_one_line(tmp_path, capsys):
     c = _campaign(tmp_path, [("tiny", "core", [1.1], [10.0], [0])])
     with runs.coordinator_lock(c):

@@ -15,6 +15,11 @@ import sys
 from . import PAPER
 
 
+def _parts(a) -> str:
+    """The --part options of a run invocation, to repeat in its "continue with" line."""
+    return "".join(f" --part {p}" for p in (getattr(a, "part", None) or ()))
+
+
 def main(argv=None, campaign=PAPER) -> int:
     from mpfield.errors import ConfigError, Interrupted
 
@@ -29,6 +34,8 @@ def main(argv=None, campaign=PAPER) -> int:
     p.add_argument("--tier", **tiers)
     p.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2)")
     p.add_argument("--threads", type=int, default=1, help="numba threads per run (default 1)")
+    p.add_argument("--part", action="append", metavar="NAME",
+                   help="only this part of the tier (repeatable; the parts: python -m benchmarks.paper.campaign status)")
     p.add_argument("--no-record", action="store_true", help="do not record each run as it completes")
     p.add_argument("--dry-run", action="store_true", help="print the mpfield sweep selections, run nothing")
     p = sub.add_parser("record", help="write the records of the complete runs")
@@ -45,13 +52,13 @@ def main(argv=None, campaign=PAPER) -> int:
             print(runs.remaining_text(states, runs.recorded_rates(campaign)))
         elif a.cmd == "run":
             reps = runs.run(campaign, chosen, jobs=a.jobs, threads=a.threads, record_done=not a.no_record,
-                            dry_run=a.dry_run)
+                            dry_run=a.dry_run, parts=a.part)
             for r in reps:
                 print(f"{runs.relpath(r.directory)}: {r.summary()}")
             lost = sum(len(r.not_done) for r in reps)
             if lost:
                 print(f"{lost} runs not done: worker processes died (killed, or out of memory?) through every "
-                      f"restart of the pool; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}",
+                      f"restart of the pool; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}{_parts(a)}",
                       file=sys.stderr)
             if any(r.failed for r in reps) or lost:
                 return 1
@@ -78,7 +85,7 @@ def main(argv=None, campaign=PAPER) -> int:
     except Interrupted as e:
         if a.cmd == "run":
             print(f"campaign interrupted by {signal.Signals(e.signum).name}: its runs stopped at a checkpoint or before "
-                  f"writing anything; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}",
+                  f"writing anything; continue with: python -m benchmarks.paper.campaign run --tier {a.tier}{_parts(a)}",
                   file=sys.stderr)
         else:
             print(str(e), file=sys.stderr)

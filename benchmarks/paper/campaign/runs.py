@@ -200,29 +200,42 @@ def coordinator_lock(c: Campaign):
         fh.close()
 
 
-def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: bool = True, dry_run: bool = False):
-    """Plan each part of ``tiers`` (in the campaign's order) into its sweep directory (existing runs kept)
-    and start or resume the missing runs of all of them through :func:`mpfield.sweep.run_together` (one
-    pool of ``jobs`` runs of ``threads`` numba threads each, the parts in order); each run that completes
-    is recorded at once (``record_done``).
+def check_parts(c: Campaign, tiers, parts) -> None:
+    """ConfigError unless every name of ``parts`` is a part of the campaign in one of ``tiers``."""
+    from mpfield.errors import ConfigError
+    names = {p.name: p.tier for p in c.parts}
+    for name in parts or ():
+        if name not in names:
+            raise ConfigError(f"--part {name!r} is not a part of the campaign; its parts: {', '.join(names)}")
+        if names[name] not in tiers:
+            raise ConfigError(f"--part {name!r} is in the {names[name]} tier, not in --tier {', '.join(tiers)}")
+
+
+def run(c: Campaign, tiers, *, jobs: int = 2, threads: int = 1, record_done: bool = True, dry_run: bool = False,
+        parts=None):
+    """Plan each part of ``tiers`` (in the campaign's order; only those named in ``parts``, if given) into
+    its sweep directory (existing runs kept) and start or resume the missing runs of all of them through
+    :func:`mpfield.sweep.run_together` (one pool of ``jobs`` runs of ``threads`` numba threads each, the
+    parts in order); each run that completes is recorded at once (``record_done``).
     Returns the sweep reports. One invocation at a time (:func:`coordinator_lock`)."""
     from mpfield import analysis              # noqa: F401  (imported now: records name this commit for it)
     from mpfield.sweep.execute import local_threads
     local_threads(jobs, threads)              # a bad --jobs / --threads exits 2 before anything is written
+    check_parts(c, tiers, parts)
     if dry_run:
-        return _run(c, tiers, jobs, threads, record_done, dry_run)
+        return _run(c, tiers, jobs, threads, record_done, dry_run, parts)
     with coordinator_lock(c):
-        return _run(c, tiers, jobs, threads, record_done, dry_run)
+        return _run(c, tiers, jobs, threads, record_done, dry_run, parts)
 
 
-def _run(c: Campaign, tiers, jobs: int, threads: int, record_done: bool, dry_run: bool):
+def _run(c: Campaign, tiers, jobs: int, threads: int, record_done: bool, dry_run: bool, parts=None):
     from mpfield import sweep
     analysed_with = rec.git_state(ROOT)
     if not dry_run:
         _log_start(c, jobs, threads, tiers)
     items, names = [], []
     for part in c.parts:
-        if part.tier not in tiers:
+        if part.tier not in tiers or (parts and part.name not in parts):
             continue
         d = c.sweep_dir(part)
         states = [s for s in status(c, [part.tier]) if s.part == part.name]
