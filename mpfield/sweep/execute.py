@@ -4,7 +4,6 @@ script (see :mod:`mpfield.sweep`; the analysis of the runs is :mod:`mpfield.swee
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import ctypes
 import datetime
 import json
@@ -16,7 +15,7 @@ import signal
 import sys
 from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -624,7 +623,7 @@ def run(directory, *, executor: str = "local", jobs: int | None = None, threads:
         if o.status not in (COMPLETE,):
             logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
         if on_finished is not None:
-            on_finished(dataclasses.replace(o, directory=directory))
+            on_finished(replace(o, directory=directory))
 
     signum = None
     if executor == "local":
@@ -673,7 +672,7 @@ def run_together(items, *, jobs: int | None = None, threads: int | None = None, 
         if o.status not in (COMPLETE,):
             logger.warning("%s: %s%s", o.id, o.status, f": {o.message}" if o.message else "")
         if on_finished is not None:
-            on_finished(dataclasses.replace(o, directory=d))
+            on_finished(replace(o, directory=d))
 
     signum = _run_pool(tasks, jobs, lthreads, retry_failed, done)
     for d, (keys, rows) in manifests.items():

@@ -522,10 +522,8 @@ def _spec_copy_text(spec_path: Path, text: str, overrides: dict | None = None) -
     and a second one naming the plan's ``--set`` overrides (they are in the runs' configs, not in the
     spec's text: planning from the copy without them would change the runs)."""
     head = f"# copied by mpfield sweep plan from {spec_path.resolve()}\n"
-    if overrides:
-        head_set = f"{PLANNED_WITH}{format_overrides(overrides)} (in every run's config; plan from this copy with the same --set to keep them)\n"
-    else:
-        head_set = ""
+    head_set = (f"{PLANNED_WITH}{format_overrides(overrides)} (in every run's config; plan from this copy with the "
+                "same --set to keep them)\n") if overrides else ""
     if text.startswith("# copied by mpfield sweep plan from "):
         first, text = (text.split("\n", 1) + [""])[:2]
         while text.startswith((PLANNED_WITH, "# its base = ")):     # the previous plan's lines: this plan's
