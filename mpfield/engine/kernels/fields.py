@@ -343,14 +343,27 @@ def _mu_or_rhs(i, shape, params, area_i, pad, P2, T, out, need_y, local_rhs, J0v
 
 
 @njit(cache=True, inline="always")
-def _mu_or_rhs_value(m, up, dn, cm, cp, local_rhs, J0v, inv_xi):
-    """mu's value m, or with ``local_rhs`` the local RHS -J0v m - m |grad phi|^2 inv_xi from the four
-    neighbours of the site (``local_rhs`` a constant at each call)."""
+def _mu_or_rhs_value(m, up, dn, cm, cp, local_rhs, J0v, q_xi):
+    """mu's value m, or with ``local_rhs`` the local RHS -m (J0v + |grad phi|^2 / xi) from the four
+    neighbours of the site, |grad phi|^2 / xi = q_xi ((dn - up)^2 + (cp - cm)^2) with q_xi = 1/(4 xi)
+    (``local_rhs`` a constant at each call)."""
     if local_rhs:
-        gx = 0.5 * (dn - up)
-        gy = 0.5 * (cp - cm)
-        return -J0v * m - m * (gx * gx + gy * gy) * inv_xi
+        gx = dn - up
+        gy = cp - cm
+        return -m * (J0v + q_xi * (gx * gx + gy * gy))
     return m
+
+
+@njit(cache=True, inline="always")
+def _adhesion_db_scaled(p, form, k_lo, k_hi, k_slope):
+    """c_adh b'(phi) with c_adh > 0 folded into the constants of :func:`_mu_rows` (the regularised
+    form's max(0, min(2 phi, 2 - 2 (phi - 1)/c)) as max(0, min(k_lo phi, k_hi - k_slope phi)): no
+    division per site)."""
+    if form == FORM_REGULARISED:
+        return max(0.0, min(k_lo * p, k_hi - k_slope * p))
+    if form == FORM_SQUARED:
+        return k_lo * p
+    return k_hi
 
 
 @njit(cache=True, inline="always")
@@ -359,7 +372,20 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
     """The loops of :func:`_mu_or_rhs`, one row at a time with 0-based inner indices (so LLVM drops
     the negative-index checks and vectorises them); ``need_y``, ``form`` and ``local_rhs`` are
     constants at each call. ``out`` gets mu's value m, or with ``local_rhs``
-    -J0v m - m |grad phi|^2 inv_xi."""
+    -m (J0v + |grad phi|^2 inv_xi).
+
+    Per site, mu = c_bulk phi (1 - phi)(1 - 2 phi) - c_lap L phi + phi (c_rep P2 - c_area)
+    - c_adh b'(phi) T, the constants folded so that the loop has no division and few of them (it is
+    bound by the latency of its longest chain of operations, not by their number)."""
+    q_xi = 0.25 * inv_xi
+    if form == FORM_REGULARISED:                # c_adh b'(phi) = max(0, min(k_lo phi, k_hi - k_slope phi))
+        k_lo = 2.0 * c_adh
+        k_slope = 2.0 * c_adh / c
+        k_hi = 2.0 * c_adh + k_slope
+    elif form == FORM_SQUARED:                  # c_adh b'(phi) = k_lo phi
+        k_lo, k_hi, k_slope = 2.0 * c_adh, 0.0, 0.0
+    else:                                       # linear: c_adh b'(phi) = k_hi
+        k_lo, k_hi, k_slope = 0.0, c_adh, 0.0
     for a in range(sx):
         up, dn = pad[a, 1:sy + 1], pad[a + 2, 1:sy + 1]
         cm, c0, cp = pad[a + 1, 0:sy], pad[a + 1, 1:sy + 1], pad[a + 1, 2:sy + 2]
@@ -368,16 +394,18 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
             tr = T[a + h, h:h + sy]
             for b in range(sy):
                 p = c0[b]
-                lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
-                m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
-                m = m - c_adh * adhesion_db_select(p, form, c) * tr[b]
-                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, inv_xi)
+                u_, d_, l_, r_ = up[b], dn[b], cm[b], cp[b]
+                lap = (u_ + d_) + (l_ + r_) - 4.0 * p
+                m = (c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2[b] - c_area)
+                     - _adhesion_db_scaled(p, form, k_lo, k_hi, k_slope) * tr[b])
+                mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
         else:
             for b in range(sy):
                 p = c0[b]
-                lap = up[b] + dn[b] + cm[b] + cp[b] - 4.0 * p
-                m = c_bulk * p * (1.0 - p) * (1.0 - 2.0 * p) - c_lap * lap - c_area * p + c_rep * p * p2[b]
-                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, inv_xi)
+                u_, d_, l_, r_ = up[b], dn[b], cm[b], cp[b]
+                lap = (u_ + d_) + (l_ + r_) - 4.0 * p
+                m = c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2[b] - c_area)
+                mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
 
 
 def rhs(phi, origin, shape, pe, params, work, out, threads):
@@ -663,7 +691,8 @@ def _inner_piece(pieces, k, p, h, s):
 
 @njit(cache=True, parallel=True)
 def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
-    """n_ij = sum_x phi_i phi_j for every directed edge with j > i (others set to 0).
+    """n_ij = sum_x phi_i phi_j for every directed edge with j > i (others set to 0), summed in the
+    order of :func:`_overlap_sum`.
 
     A pair is summed exactly only when the Cauchy-Schwarz bound sum_t sqrt(sum_t phi_i^2 sum_t phi_j^2)
     over 8 x 8 tiles t of the box intersection reaches ``threshold``; otherwise ``out`` holds that
@@ -677,6 +706,7 @@ def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
     for ii in prange(n):
         i = np.int64(ii)
         sx, sy = shape[i, 0], shape[i, 1]
+        cols = np.empty(max(sy, 1))
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             out[k] = 0.0
@@ -697,15 +727,34 @@ def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
             if bound < threshold * (1.0 - 1e-9):
                 out[k] = bound
                 continue
-            s = 0.0
-            for px in range(nxp[k]):
-                a0, a1, oa = _inner_piece(xp, k, px, h, sx)
-                for py in range(nyp[k]):
-                    b0, b1, ob = _inner_piece(yp, k, py, h, sy)
-                    for a in range(a0, a1):
-                        for b in range(b0, b1):
-                            s += phi[i, a - h, b - h] * phi[j, a + oa, b + ob]
-            out[k] = s
+            out[k] = _overlap_sum(phi, i, j, k, xp, nxp, yp, nyp, h, sx, sy, cols)
+
+
+@njit(cache=True, inline="always")
+def _overlap_sum(phi, i, j, k, xp, nxp, yp, nyp, h, sx, sy, cols):
+    """n_ij = sum_x phi_i phi_j over the intersection of boxes i and j (edge k), piece by piece: per
+    column of the piece the rows in order (``cols``: a 1-D accumulator of at least sy values), then
+    the columns in order. A fixed order, as a single chain over the sites had, whose adds within a
+    row do not wait on one another (measured: 0.72x the time of the chain for the whole kernel)."""
+    fi, fj = phi[i], phi[j]
+    s = 0.0
+    for px in range(nxp[k]):
+        a0, a1, oa = _inner_piece(xp, k, px, h, sx)
+        for py in range(nyp[k]):
+            b0, b1, ob = _inner_piece(yp, k, py, h, sy)
+            m = b1 - b0
+            if a1 <= a0 or m <= 0:
+                continue
+            ac = cols[0:m]
+            for t in range(m):
+                ac[t] = 0.0
+            for a in range(a0, a1):
+                ri, rj = fi[a - h, b0 - h:b1 - h], fj[a + oa, b0 + ob:b1 + ob]
+                for t in range(m):
+                    ac[t] += ri[t] * rj[t]
+            for t in range(m):
+                s += ac[t]
+    return s
 
 
 # ---- time stepping -----------------------------------------------------------------------------
