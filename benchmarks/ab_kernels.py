@@ -14,7 +14,8 @@ quartiles. Before timing, the outputs are compared: "bitwise equal", or the larg
 ``rhs`` times ``fields.rhs`` (the stage's RHS); ``gather`` times ``_gather_y`` (the adhesion field
 Y_i = sum_j omega_ij b(phi_j)) over every cell, serially; ``prepare`` times ``fields.prepare`` with the
 summed-area tables (as a step's first stage calls it), ``predict`` ``fields.heun_predict`` without
-noise. Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant
+noise, ``correct`` ``fields.heun_correct`` with the box statistics, without noise (phi copied back
+before each call, the copy timed on both sides). Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant
 before (numba's cache is keyed by the file's path).
 """
 
@@ -87,6 +88,15 @@ def callers(kernel: str, stp, st, pe, threads: int):
             def run():
                 mod.heun_predict(st.phi, st.shape, stp.k1, no_noise, stp.cfg.dt, out, stp.params, u, area)
             return run, lambda: np.concatenate([u.ravel(), area, out.ravel()])
+        if kernel == "correct":
+            phi, diag = st.phi.copy(), np.zeros((st.phi.shape[0], stp.diag.shape[1]))
+            k2 = stp.k1[:, ::-1, ::-1].copy()          # a second stage unlike the first
+            no_noise = np.zeros((0, *st.phi.shape[1:]))
+
+            def run():                                 # in place: from the same phi every call
+                phi[...] = st.phi
+                mod.heun_correct(phi, st.shape, stp.k1, k2, no_noise, stp.cfg.dt, diag)
+            return run, lambda: np.concatenate([phi.ravel(), diag.ravel()])
         g = mod._gather_y
         h = stp.params.halo
 
@@ -114,7 +124,7 @@ def callers(kernel: str, stp, st, pe, threads: int):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("variant", type=Path)
-    ap.add_argument("--kernel", choices=("rhs", "gather", "prepare", "predict"), default="rhs")
+    ap.add_argument("--kernel", choices=("rhs", "gather", "prepare", "predict", "correct"), default="rhs")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--blocks", type=int, default=40)
     ap.add_argument("--calls", type=int, default=20, help="calls per block")
