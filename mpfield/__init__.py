@@ -5,7 +5,7 @@ Public API::
     from mpfield import Config, Simulation, SimulationError, ConfigError, open_trajectory
 """
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 from .errors import ConfigError, MpfieldError, SchemaError, SimulationError
 
