@@ -136,8 +136,9 @@ def test_rhs_reads_no_stale_scratch_on_mixed_boxes(stepped):
 
 @pytest.mark.parametrize("form", ["regularised", "squared", "linear"])
 def test_select_forms_equal_the_branches(form):
-    """b and b' written as selects (the vectorised loops) equal the branch forms bit for bit, on both
-    sides of every kink (0, 1, 1 + cap) and between them."""
+    """b written as a select (the vectorised loops) equals the branch form bit for bit, on both sides
+    of every kink (0, 1, 1 + cap) and between them; so does c_adh b' as mu's loop computes it, but for
+    the rounding of the cap piece."""
     code = K.FORM_CODES[form]
     c = 0.3
     kinks = np.array([0.0, 1.0, 1.0 + c])
@@ -145,9 +146,16 @@ def test_select_forms_equal_the_branches(form):
                         [-0.0, np.inf, -np.inf]])
     b = np.array([fields.adhesion_b(x, code, c) for x in p])
     bs = np.array([fields.adhesion_b_select(x, code, c) for x in p])
-    db = np.array([fields.adhesion_db(x, code, c) for x in p])
-    dbs = np.array([fields.adhesion_db_select(x, code, c) for x in p])
-    assert b.tobytes() == bs.tobytes() and db.tobytes() == dbs.tobytes()
+    assert b.tobytes() == bs.tobytes()
+    # c_adh b'(phi) as mu's loop computes it (one select, no division) equals c_adh times the branch
+    # form: exactly outside the cap piece [1, 1 + c] (and its ends), within rounding on it
+    c_adh = 4.0
+    k = fields.adhesion_db_constants(code, c_adh, c)
+    db = np.array([c_adh * fields.adhesion_db(x, code, c) for x in p[np.isfinite(p)]])
+    dbs = np.array([fields.adhesion_db_scaled(x, code, *k) for x in p[np.isfinite(p)]])
+    cap = (p[np.isfinite(p)] >= 1.0) & (p[np.isfinite(p)] <= 1.0 + c + 1e-9)
+    assert db[~cap].tobytes() == dbs[~cap].tobytes()
+    assert np.allclose(dbs[cap], db[cap], rtol=1e-15, atol=1e-14) and (form != "regularised" or cap.sum() > 100)
     # b's select also keeps NaN's branch (every comparison false: 1 + cap for the regularised form)
     nan_b, nan_bs = fields.adhesion_b(np.nan, code, c), fields.adhesion_b_select(np.nan, code, c)
     assert np.array([nan_b]).tobytes() == np.array([nan_bs]).tobytes()

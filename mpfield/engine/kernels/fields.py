@@ -9,8 +9,9 @@ stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n
 extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box index ``a - h``.
 Every per-step loop over cells is a ``prange`` (the per-frame ``energy_terms`` and
 ``chemical_potential`` are serial: a parallel region costs seconds of compile); each iteration
-writes only its own cell's slices and sums over its own window in a fixed serial order, so results
-depend neither on the number of threads nor on the size of the buffer. The RHS kernels
+writes only its own cell's slices and sums over its own window in a fixed order (a chain over the
+sites, or, for the overlaps n_ij, per column then over the columns), so results depend neither on the
+number of threads nor on the size of the buffer. The RHS kernels
 (:func:`rhs_local`, :func:`rhs_cell`, one per velocity reading behind :func:`rhs`) range over one
 contiguous chunk of cells per thread instead, each chunk with its own scratch (``Work.t*``), which
 every cell overwrites before it reads it: the same independence, with a cell's intermediates kept in
@@ -74,17 +75,6 @@ def adhesion_db(p, form, c):
         if e <= c:
             return 2.0 - 2.0 * e / c
         return 0.0
-    if form == FORM_SQUARED:
-        return 2.0 * p
-    return 1.0
-
-
-@njit(cache=True, inline="always")
-def adhesion_db_select(p, form, c):
-    """b'(phi) as :func:`adhesion_db`, the regularised form with min/max instead of branches (bitwise
-    equal for every finite phi; the loops over a box vectorise with it)."""
-    if form == FORM_REGULARISED:
-        return max(0.0, min(2.0 * p, 2.0 - 2.0 * (p - 1.0) / c))
     if form == FORM_SQUARED:
         return 2.0 * p
     return 1.0
@@ -355,10 +345,23 @@ def _mu_or_rhs_value(m, up, dn, cm, cp, local_rhs, J0v, q_xi):
 
 
 @njit(cache=True, inline="always")
-def _adhesion_db_scaled(p, form, k_lo, k_hi, k_slope):
-    """c_adh b'(phi) with c_adh > 0 folded into the constants of :func:`_mu_rows` (the regularised
-    form's max(0, min(2 phi, 2 - 2 (phi - 1)/c)) as max(0, min(k_lo phi, k_hi - k_slope phi)): no
-    division per site)."""
+def adhesion_db_constants(form, c_adh, c):
+    """(k_lo, k_hi, k_slope) of :func:`adhesion_db_scaled` for the factor c_adh > 0 and the cap c."""
+    if form == FORM_REGULARISED:
+        k_slope = 2.0 * c_adh / c
+        return 2.0 * c_adh, 2.0 * c_adh + k_slope, k_slope
+    if form == FORM_SQUARED:
+        return 2.0 * c_adh, 0.0, 0.0
+    return 0.0, c_adh, 0.0
+
+
+@njit(cache=True, inline="always")
+def adhesion_db_scaled(p, form, k_lo, k_hi, k_slope):
+    """c_adh b'(phi), the factor folded into the constants (:func:`adhesion_db_constants`): for the
+    regularised form max(0, min(2 phi, 2 - 2 (phi - 1)/c)) scaled as max(0, min(k_lo phi, k_hi - k_slope
+    phi)), a select with no division per site (mu's loop vectorises with it); 2 c_adh phi and c_adh for
+    the squared and linear forms. Equal to c_adh :func:`adhesion_db` up to the rounding of the cap piece
+    (exactly equal on the others)."""
     if form == FORM_REGULARISED:
         return max(0.0, min(k_lo * p, k_hi - k_slope * p))
     if form == FORM_SQUARED:
@@ -375,17 +378,10 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
     -m (J0v + |grad phi|^2 inv_xi).
 
     Per site, mu = c_bulk phi (1 - phi)(1 - 2 phi) - c_lap L phi + phi (c_rep P2 - c_area)
-    - c_adh b'(phi) T, the constants folded so that the loop has no division and few of them (it is
-    bound by the latency of its longest chain of operations, not by their number)."""
+    - c_adh b'(phi) T, the constants folded so that the loop has no division and fewer of them
+    (measured: 0.94x the time of the RHS with the literal expression, benchmarks/RESULTS.md)."""
     q_xi = 0.25 * inv_xi
-    if form == FORM_REGULARISED:                # c_adh b'(phi) = max(0, min(k_lo phi, k_hi - k_slope phi))
-        k_lo = 2.0 * c_adh
-        k_slope = 2.0 * c_adh / c
-        k_hi = 2.0 * c_adh + k_slope
-    elif form == FORM_SQUARED:                  # c_adh b'(phi) = k_lo phi
-        k_lo, k_hi, k_slope = 2.0 * c_adh, 0.0, 0.0
-    else:                                       # linear: c_adh b'(phi) = k_hi
-        k_lo, k_hi, k_slope = 0.0, c_adh, 0.0
+    k_lo, k_hi, k_slope = adhesion_db_constants(form, c_adh, c)
     for a in range(sx):
         up, dn = pad[a, 1:sy + 1], pad[a + 2, 1:sy + 1]
         cm, c0, cp = pad[a + 1, 0:sy], pad[a + 1, 1:sy + 1], pad[a + 1, 2:sy + 2]
@@ -397,7 +393,7 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
                 u_, d_, l_, r_ = up[b], dn[b], cm[b], cp[b]
                 lap = (u_ + d_) + (l_ + r_) - 4.0 * p
                 m = (c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2[b] - c_area)
-                     - _adhesion_db_scaled(p, form, k_lo, k_hi, k_slope) * tr[b])
+                     - adhesion_db_scaled(p, form, k_lo, k_hi, k_slope) * tr[b])
                 mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
         else:
             for b in range(sy):
