@@ -15,8 +15,8 @@ quartiles. Before timing, the outputs are compared: "bitwise equal", or the larg
 Y_i = sum_j omega_ij b(phi_j)) over every cell, serially; ``prepare`` times ``fields.prepare`` with the
 summed-area tables (as a step's first stage calls it), ``predict`` ``fields.heun_predict`` without
 noise, ``correct`` ``fields.heun_correct`` with the box statistics, without noise (phi copied back
-before each call, the copy timed on both sides). Give the variant a fresh ``NUMBA_CACHE_DIR`` when its file name was used for another variant
-before (numba's cache is keyed by the file's path).
+before each call, the copy timed on both sides). Give the variant a fresh ``NUMBA_CACHE_DIR`` when
+its file name was used for another variant before (numba's cache is keyed by the file's path).
 """
 
 from __future__ import annotations

@@ -46,12 +46,13 @@ def test_a_signal_while_importing_is_one_line_and_128_plus_signal(signum):
 def test_without_a_signal_the_command_runs_and_the_handlers_are_given_back():
     r = _entry(0)
     assert r.returncode == 0 and r.stdout.startswith("mpfield, version "), r.stderr
-    # the handlers the process started with (SIGINT is SIG_IGN, not Python's default_int_handler, when
-    # the suite runs as a background job of a shell: `pytest &`)
-    code = ("import signal; from mpfield import _entry; import mpfield.cli as c; "
-            "was = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)); "
-            "c.main = lambda argv=None: print(signal.getsignal(signal.SIGTERM) is was[0], "
-            "signal.getsignal(signal.SIGINT) is was[1]); _entry.main()")
+    # handlers of the process's own set before the entry point (not the defaults, which a background
+    # job of a shell does not have: its SIGINT is ignored from the start) must be the ones it runs with
+    code = ("def mine(*a): pass\n"
+            "import signal; from mpfield import _entry; import mpfield.cli as c; "
+            "signal.signal(signal.SIGTERM, mine); signal.signal(signal.SIGINT, mine); "
+            "c.main = lambda argv=None: print(signal.getsignal(signal.SIGTERM) is mine, "
+            "signal.getsignal(signal.SIGINT) is mine); _entry.main()")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.split() == ["True", "True"], (r.stdout, r.stderr)
 

@@ -153,9 +153,11 @@ def test_select_forms_equal_the_branches(form):
     k = fields.adhesion_db_constants(code, c_adh, c)
     db = np.array([c_adh * fields.adhesion_db(x, code, c) for x in p[np.isfinite(p)]])
     dbs = np.array([fields.adhesion_db_scaled(x, code, *k) for x in p[np.isfinite(p)]])
-    cap = (p[np.isfinite(p)] >= 1.0) & (p[np.isfinite(p)] <= 1.0 + c + 1e-9)
+    x = p[np.isfinite(p)]
+    cap = (x >= 1.0) & (x <= 1.0 + c + 1e-9) if form == "regularised" else np.zeros(len(x), bool)
     assert db[~cap].tobytes() == dbs[~cap].tobytes()
-    assert np.allclose(dbs[cap], db[cap], rtol=1e-15, atol=1e-14) and (form != "regularised" or cap.sum() > 100)
+    assert np.all(np.abs(dbs[cap] - db[cap]) <= 8 * np.spacing(2.0 * c_adh))    # a few ulp of the largest value
+    assert form != "regularised" or cap.sum() > 100
     # b's select also keeps NaN's branch (every comparison false: 1 + cap for the regularised form)
     nan_b, nan_bs = fields.adhesion_b(np.nan, code, c), fields.adhesion_b_select(np.nan, code, c)
     assert np.array([nan_b]).tobytes() == np.array([nan_bs]).tobytes()
