@@ -82,7 +82,9 @@ def adhesion_db(p, form, c):
 
 # ---- the stencils, written once -----------------------------------------------------------------
 # Each takes one cell's 2-D slice (``f[i]``): per-cell views keep the index arithmetic simple enough
-# for LLVM to vectorise the inner loops (measured: the adhesion gather 2.4x faster than on the 3-D arrays).
+# for LLVM to vectorise the inner loops (measured: the adhesion gather 2.4x faster than on the 3-D arrays;
+# the gather itself now slices flat views, 0.84x the time of per-cell 2-D rows, while the smoothing passes
+# measured 1.07x slower that way and keep their rows).
 @njit(cache=True, inline="always")
 def _smooth_x(src, dst, a0, a1, nb):
     """dst = 1/4 [1 2 1] along x of src on rows [a0, a1), columns [0, nb)."""
@@ -239,7 +241,7 @@ def _gather_y(i, u, pe, ex, ey, Yi):
         return False
     for a in range(ex):
         Yi[a, :ey] = 0.0
-    # the rows as 1-D slices of flat views (both arrays C-contiguous): 0.80x the time of 2-D row slices
+    # the rows as 1-D slices of flat views (both arrays C-contiguous): 0.84x the time of 2-D row slices
     yf = Yi.reshape(Yi.size)
     uf = u.reshape(u.size)
     wy = Yi.shape[1]
