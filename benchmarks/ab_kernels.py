@@ -65,28 +65,30 @@ def callers(kernel: str, stp, st, pe, threads: int):
     (for the gather, each cell's Y on its own extended window, zeros for a cell without partners;
     made once, outside the timing)."""
     from numba import njit
+    from mpfield.engine.kernels.chunks import even_bounds
     w = stp.work.arrays
+    bounds = even_bounds(st.phi.shape[0], threads)     # the equal counts of a step's even split
 
     def make(mod):
         if kernel == "rhs":
             out = np.zeros_like(stp.k1)
 
             def run():
-                mod.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, out, threads)
+                mod.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, out, bounds)
             return run, lambda: out
         if kernel == "prepare":
             u, area = np.zeros_like(w.u), np.zeros_like(w.area)
             tables = np.zeros((st.phi.shape[0], st.phi.shape[1] + 1, st.phi.shape[2] + 1))
 
             def run():
-                mod.prepare(st.phi, st.shape, stp.params, u, area, tables)
+                mod.prepare(st.phi, st.shape, stp.params, u, area, tables, bounds)
             return run, lambda: np.concatenate([u.ravel(), area, tables.ravel()])
         if kernel == "predict":
             u, area, out = np.zeros_like(w.u), np.zeros_like(w.area), np.zeros_like(st.phi)
             no_noise = np.zeros((0, *st.phi.shape[1:]))
 
             def run():
-                mod.heun_predict(st.phi, st.shape, stp.k1, no_noise, stp.cfg.dt, out, stp.params, u, area)
+                mod.heun_predict(st.phi, st.shape, stp.k1, no_noise, stp.cfg.dt, out, stp.params, u, area, bounds)
             return run, lambda: np.concatenate([u.ravel(), area, out.ravel()])
         if kernel == "correct":
             phi, diag = st.phi.copy(), np.zeros((st.phi.shape[0], stp.diag.shape[1]))
@@ -95,7 +97,7 @@ def callers(kernel: str, stp, st, pe, threads: int):
 
             def run():                                 # in place: from the same phi every call
                 phi[...] = st.phi
-                mod.heun_correct(phi, st.shape, stp.k1, k2, no_noise, stp.cfg.dt, diag)
+                mod.heun_correct(phi, st.shape, stp.k1, k2, no_noise, stp.cfg.dt, diag, bounds)
             return run, lambda: np.concatenate([phi.ravel(), diag.ravel()])
         g = mod._gather_y
         h = stp.params.halo

@@ -30,6 +30,7 @@ def _targets(pkg: str = "mpfield"):
     mods = {}
     for name, mod in (("fields", "engine.kernels.fields"), ("boxmoves", "engine.kernels.boxmoves"),
                       ("heun", "engine.kernels.heun"), ("pairs", "engine.kernels.pairs"),
+                      ("chunks", "engine.kernels.chunks"),
                       ("energy", "engine.energy"), ("neighbours", "engine.neighbours"),
                       ("adhesion", "engine.adhesion"), ("integrator", "engine.integrator")):
         try:
@@ -46,7 +47,7 @@ def _targets(pkg: str = "mpfield"):
             if getattr(obj, "__module__", "") != mod.__name__ and not hasattr(obj, "py_func"):
                 continue
             out.append((mod, name, f"{mname}.{name}"))
-    for name in ("edges", "partners", "move_boxes", "check_health", "_heun_fused"):
+    for name in ("edges", "partners", "chunk_bounds", "move_boxes", "check_health", "_heun_fused"):
         if not hasattr(integrator.Stepper, name):
             continue
         out.append((integrator.Stepper, name, f"Stepper.{name}"))

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import kernels as K
 from .kernels import fields
+from .kernels.chunks import even_bounds
 from .neighbours import Edges
 
 
@@ -84,7 +85,7 @@ NO_TABLES = np.zeros((0, 1, 1))     # fields.prepare without the summed-area tab
 def _prepare(phi, origin, shape, params, work, prepared=False):
     work.fit(phi.shape[1], phi.shape[2])
     if not prepared:
-        fields.prepare(phi, shape, params, work.u, work.area, NO_TABLES)
+        fields.prepare(phi, shape, params, work.u, work.area, NO_TABLES, even_bounds(phi.shape[0]))
     fields.scatter_sum(phi, origin, shape, True, work.sum2)
 
 
@@ -114,12 +115,14 @@ def free_energy(phi, origin, shape, pedges, params, work: Workspace) -> dict[str
 
 
 def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray,
-        prepared: bool = False) -> np.ndarray:
+        prepared: bool = False, bounds: np.ndarray | None = None) -> np.ndarray:
     """RHS = -J0 mu - v . grad phi into ``out`` (n_cells, Mx, My) (MODEL §3), on each window.
 
     The rigid velocities of the "cell" and "pressure" readings are left in ``work.vel``.
     ``prepared``: ``work.u`` and ``work.area`` already hold b(phi) and A_i of this ``phi`` (made in
     the pass that wrote it: :func:`fields.heun_predict`, or :func:`fields.prepare` with the tables).
+    ``bounds``: the chunks of cells the kernels share among threads (the step's, weighted by their
+    work: :func:`mpfield.engine.kernels.chunks.step_bounds`); default equal counts, one per thread.
     """
     _prepare(phi, origin, shape, params, work, prepared)
     if params.velocity == K.VELOCITY_PRESSURE:
@@ -127,5 +130,7 @@ def rhs(phi, origin, shape, pedges, params, work: Workspace, out: np.ndarray,
         fields.scatter_sum(work.pm, origin, shape, False, work.press)
         fields.pressure_rhs(phi, origin, shape, params, work.arrays, out)
     else:
-        fields.rhs(phi, origin, shape, pedges, params, work.arrays, out, numba.get_num_threads())
+        if bounds is None:
+            bounds = even_bounds(phi.shape[0], min(numba.get_num_threads(), work.scratch[0].shape[0]))
+        fields.rhs(phi, origin, shape, pedges, params, work.arrays, out, bounds)
     return out

@@ -7,12 +7,13 @@ import logging
 import math
 import warnings
 
+import numba
 import numpy as np
 
 from . import adhesion, energy, neighbours
 from ..errors import SimulationError
 from . import kernels as K
-from .kernels import boxmoves, fields, pairs as pair_kernels
+from .kernels import boxmoves, chunks, fields, pairs as pair_kernels
 from .state import Extrusion, TissueState
 
 logger = logging.getLogger(__name__)
@@ -54,6 +55,7 @@ class Stepper:
         self._warned_squared = False
         self._edges_key = None
         self._edges = None
+        self.bounds = np.zeros((chunks.N_CHUNK_KINDS, 2), np.int64)   # the step's chunks of cells
 
     def fit(self, Mx: int, My: int) -> None:
         """Work arrays for a box buffer of (Mx, My) (grown only, never shrunk)."""
@@ -83,6 +85,17 @@ class Stepper:
             self._edges = neighbours.interaction_edges(origin, shape, self.halo, d.Lx, d.Ly)
             self._edges_key = key
         return self._edges
+
+    def chunk_bounds(self, st: TissueState, edges: neighbours.Edges) -> np.ndarray:
+        """The step's chunks of cells, one per thread (``numba.get_num_threads()``, at most the RHS's
+        scratch arrays), of about equal work for each kind of pass (rows ``chunks.CHUNK_*``, from
+        the boxes, the edges and the pairs at the step's start: :func:`chunks.step_bounds`). They
+        change only how the work is shared, never a result."""
+        nt = max(1, min(numba.get_num_threads(), self.work.scratch[0].shape[0], self.n_cells))
+        if self.bounds.shape[1] != nt + 1:
+            self.bounds = np.zeros((chunks.N_CHUNK_KINDS, nt + 1), np.int64)
+        chunks.step_bounds(st.shape, edges.start, edges.nbr, st.pairs, self.bounds)
+        return self.bounds
 
     def active_pins(self, step, alive=None):
         """Pins active during ``step`` (pairs, values), without those naming a removed cell."""
@@ -123,10 +136,12 @@ class Stepper:
         self.fit(st.phi.shape[1], st.phi.shape[2])
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
         edges = self.edges(st.origin, st.shape)
+        bounds = self.chunk_bounds(st, edges)
+        b_sites = bounds[chunks.CHUNK_SITES]
         # b(phi), A_i (the predictor's RHS) and the summed-area tables (the overlaps) in one pass
-        fields.prepare(st.phi, st.shape, self.params, self.work.u, self.work.area, self.tables)
+        fields.prepare(st.phi, st.shape, self.params, self.work.u, self.work.area, self.tables, b_sites)
         pairs = neighbours.neighbour_pairs(st.phi, st.shape, edges, self.halo, cfg.neighbours.overlap,
-                                           self.tables, tables_filled=True)
+                                           self.tables, tables_filled=True, bounds=bounds[chunks.CHUNK_PAIRS])
         omega = adhesion.carry_over(st.pairs, st.omega, pairs, n, a.mean)
         # 2. OU increment for every current pair
         zeta = st.rng.standard_normal(len(pairs)) if a.sigma > 0 else None
@@ -149,11 +164,13 @@ class Stepper:
             zeta_f = st.rng.standard_normal(int(offset[-1]))
             fields.interface_noise(st.phi, st.shape, zeta_f, offset, cfg.model.D_phi * math.sqrt(dt), self.w)
         # 4. Heun predictor-corrector
-        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1, prepared=True)
+        energy.rhs(st.phi, st.origin, st.shape, pedges, self.params, self.work, self.k1, prepared=True,
+                   bounds=b_sites)
         fields.heun_predict(st.phi, st.shape, self.k1, self.w, dt, self.phi_star, self.params, self.work.u,
-                            self.work.area)
-        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2, prepared=True)
-        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt, self.diag)   # + box statistics
+                            self.work.area, b_sites)
+        energy.rhs(self.phi_star, st.origin, st.shape, pedges, self.params, self.work, self.k2, prepared=True,
+                   bounds=b_sites)
+        fields.heun_correct(st.phi, st.shape, self.k1, self.k2, self.w, dt, self.diag, b_sites)   # + box statistics
         # 5. re-centring (fixed boxes) or per-side resizing (auto), then health checks (which remove
         # the collapsed cells when cells.on_collapse = "extrude")
         self.move_boxes(st, stats_ready=True)

@@ -13,6 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from .kernels import boxmaps, fields, pairs as pair_kernels
+from .kernels.chunks import even_bounds
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ def interaction_edges(origin: np.ndarray, shape: np.ndarray, halo: int, Lx: int,
 
 
 def _edge_overlaps(phi, shape, edges: Edges, halo: int, threshold: float, tables,
-                   tables_filled=False) -> np.ndarray:
+                   tables_filled=False, bounds=None) -> np.ndarray:
     """n_ij (or its bound below ``threshold``) of every directed edge with j > i, 0 for the others."""
     n, Mx, My = phi.shape
     if tables is None or tables.shape[1] < Mx + 1 or tables.shape[2] < My + 1:
@@ -58,8 +59,10 @@ def _edge_overlaps(phi, shape, edges: Edges, halo: int, threshold: float, tables
     if not tables_filled:
         fields.square_tables(phi, shape, tables)
     out = np.empty(len(edges.nbr))
+    if bounds is None:
+        bounds = even_bounds(n)
     fields.pair_overlaps(phi, shape, tables, (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp,
-                                              edges.nyp), halo, threshold, out)
+                                              edges.nyp), halo, threshold, out, bounds)
     return out
 
 
@@ -83,12 +86,14 @@ def pair_overlaps(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, t
 
 
 def neighbour_pairs(phi: np.ndarray, shape: np.ndarray, edges: Edges, halo: int, threshold: float,
-                    tables: np.ndarray | None = None, tables_filled: bool = False) -> np.ndarray:
+                    tables: np.ndarray | None = None, tables_filled: bool = False,
+                    bounds: np.ndarray | None = None) -> np.ndarray:
     """Geometric neighbour pairs (n_pairs, 2) int64, i < j, sorted: n_ij >= threshold.
 
     ``tables_filled``: ``tables`` already holds the summed-area tables of this phi
-    (:func:`mpfield.engine.kernels.fields.prepare` made them)."""
-    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables, tables_filled)
+    (:func:`mpfield.engine.kernels.fields.prepare` made them); ``bounds``: the chunks of cells of the
+    overlap kernel (default equal counts, one per thread)."""
+    out = _edge_overlaps(phi, shape, edges, halo, threshold, tables, tables_filled, bounds)
     return pair_kernels.overlap_pairs(edges.start, edges.nbr, out, float(threshold))
 
 

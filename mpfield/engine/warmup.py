@@ -109,12 +109,14 @@ def compile_stage_kernels(cfg) -> None:
     its helpers) and the Heun updates: about half a run's compile time."""
     from . import energy, kernels
     from .kernels import fields
+    from .kernels.chunks import even_bounds
     params, work, phi, origin, shape, pe, w = _stage_args(cfg)
     n = phi.shape[0]
     out = energy.rhs(phi, origin, shape, pe, params, work, np.zeros_like(phi))
     energy.free_energy(phi, origin, shape, pe, params, work)   # shares rhs's helpers
-    fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi), params, work.u, work.area)
-    fields.heun_correct(phi.copy(), shape, out, out, w, 0.1, np.zeros((n, kernels.N_DIAG)))
+    b = even_bounds(n)
+    fields.heun_predict(phi, shape, out, w, 0.1, np.zeros_like(phi), params, work.u, work.area, b)
+    fields.heun_correct(phi.copy(), shape, out, out, w, 0.1, np.zeros((n, kernels.N_DIAG)), b)
 
 
 def _compile_parent_share(cfg) -> None:

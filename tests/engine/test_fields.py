@@ -11,6 +11,7 @@ from conftest import make_cfg, new_sim
 from mpfield.engine import energy, neighbours
 from mpfield.engine import kernels as K
 from mpfield.engine.kernels import boxmoves, fields
+from mpfield.engine.kernels.chunks import even_bounds
 
 
 @pytest.fixture(scope="module", params=["local", "cell"])
@@ -33,10 +34,10 @@ def stepped(request):
 def test_prepare_with_tables_equals_prepare_and_square_tables(stepped):
     stp, st, _ = stepped
     w = stp.work
-    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, stp.tables)
+    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, stp.tables, even_bounds(stp.n_cells))
     u, area, tab = w.u.copy(), w.area.copy(), stp.tables.copy()
     w.u[:] = 0.0
-    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, energy.NO_TABLES)
+    fields.prepare(st.phi, st.shape, stp.params, w.u, w.area, energy.NO_TABLES, even_bounds(stp.n_cells))
     ref = np.full_like(tab, np.nan)
     fields.square_tables(st.phi, st.shape, ref)
     assert np.array_equal(u, w.u) and np.array_equal(area, w.area)
@@ -49,9 +50,10 @@ def test_predictor_makes_b_and_area_of_what_it_writes(stepped):
     w = stp.work
     energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, stp.k1)
     star = np.zeros_like(st.phi)
-    fields.heun_predict(st.phi, st.shape, stp.k1, stp.w, 0.2, star, stp.params, w.u, w.area)
+    fields.heun_predict(st.phi, st.shape, stp.k1, stp.w, 0.2, star, stp.params, w.u, w.area,
+                        even_bounds(stp.n_cells))
     u, area = w.u.copy(), w.area.copy()
-    fields.prepare(star, st.shape, stp.params, w.u, w.area, energy.NO_TABLES)
+    fields.prepare(star, st.shape, stp.params, w.u, w.area, energy.NO_TABLES, even_bounds(stp.n_cells))
     assert np.array_equal(u, w.u) and np.array_equal(area, w.area)
     assert not np.array_equal(star, st.phi)
 
@@ -62,9 +64,10 @@ def test_corrector_statistics_equal_the_separate_pass(stepped):
     energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, stp.k1)
     phi = st.phi.copy()
     diag = np.full((stp.n_cells, K.N_DIAG), np.nan)
-    fields.heun_correct(phi, st.shape, stp.k1, stp.k1, stp.w, 0.2, diag)
+    fields.heun_correct(phi, st.shape, stp.k1, stp.k1, stp.w, 0.2, diag, even_bounds(stp.n_cells))
     plain = st.phi.copy()
-    fields.heun_correct(plain, st.shape, stp.k1, stp.k1, stp.w, 0.2, np.zeros((0, K.N_DIAG)))
+    fields.heun_correct(plain, st.shape, stp.k1, stp.k1, stp.w, 0.2, np.zeros((0, K.N_DIAG)),
+                        even_bounds(stp.n_cells))
     assert np.array_equal(phi, plain)
     ref = np.full_like(diag, np.nan)
     made, fresh = np.zeros_like(stp.plan), np.zeros_like(stp.plan)
@@ -74,8 +77,8 @@ def test_corrector_statistics_equal_the_separate_pass(stepped):
 
 
 def test_rhs_does_not_depend_on_the_chunks(stepped):
-    """fields.rhs takes the cells in `threads` chunks, each with its own scratch: 1, 3 and 5 chunks
-    (run serially or not) give the same bits."""
+    """fields.rhs takes the cells in the chunks of `bounds`, each with its own scratch: 1, 3 and 5
+    chunks of equal counts and 3 of very unequal ones (run serially or not) give the same bits."""
     stp, st, pe = stepped
     w = stp.work
     energy._prepare(st.phi, st.origin, st.shape, stp.params, w)
@@ -85,9 +88,10 @@ def test_rhs_does_not_depend_on_the_chunks(stepped):
                       tY=np.zeros((m,) + a.tY.shape[1:]), tT=np.zeros((m,) + a.tT.shape[1:]),
                       tmu=np.zeros((m,) + a.tmu.shape[1:]))
     outs = []
-    for chunks in (1, 3, 5):
+    n = stp.n_cells
+    for bounds in (even_bounds(n, 1), even_bounds(n, 3), even_bounds(n, 5), np.array([0, 1, n - 2, n])):
         out = np.zeros_like(st.phi)
-        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, wide, out, chunks)
+        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, wide, out, np.asarray(bounds, np.int64))
         outs.append(out)
     assert np.any(outs[0] != 0.0)
     assert all(np.array_equal(outs[0], o) for o in outs[1:])
@@ -126,9 +130,9 @@ def test_rhs_reads_no_stale_scratch_on_mixed_boxes(stepped):
         return s
 
     one = np.zeros_like(phi)
-    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(1), one, 1)
+    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(1), one, even_bounds(n, 1))
     each = np.zeros_like(phi)
-    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(n), each, n)
+    fields.rhs(phi, st.origin, shape, pe, stp.params, scratch(n), each, even_bounds(n, n))
     for i, (sx, sy) in enumerate(shape):
         assert np.all(np.isfinite(one[i, :sx, :sy])), i
         assert np.array_equal(one[i, :sx, :sy], each[i, :sx, :sy]), i

@@ -7,15 +7,17 @@ All arrays are x-major. ``phi`` is the zero-padded buffer ``(n_cells, Mx, My)``;
 the window ``[0, sx) x [0, sy)`` with ``(sx, sy) = shape[i]`` and the field is zero outside it, so
 stencils see 0 beyond the border. Work arrays on the extended box (halo ``h = 2n+1``) hold cell i's
 extended window ``[0, sx + 2h) x [0, sy + 2h)``; extended index ``a`` is box index ``a - h``.
-Every per-step loop over cells is a ``prange`` (the per-frame ``energy_terms`` and
-``chemical_potential`` are serial: a parallel region costs seconds of compile); each iteration
-writes only its own cell's slices and sums over its own window in a fixed order (a chain over the
-sites, or, for the overlaps n_ij, per column then over the columns), so results depend neither on the
-number of threads nor on the size of the buffer. The RHS kernels
-(:func:`rhs_local`, :func:`rhs_cell`, one per velocity reading behind :func:`rhs`) range over one
-contiguous chunk of cells per thread instead, each chunk with its own scratch (``Work.t*``), which
-every cell overwrites before it reads it: the same independence, with a cell's intermediates kept in
-one thread's cache. Passes that write a field also make what the next pass needs of it (b(phi),
+Every per-step loop over cells is parallel (the per-frame ``energy_terms`` and
+``chemical_potential`` are serial: a parallel region costs seconds of compile); each cell writes
+only its own slices and sums over its own window in a fixed order (a chain over the sites, or, for
+the overlaps n_ij, per column then over the columns), so results depend neither on the number of
+threads nor on the size of the buffer. The step's kernels (:func:`prepare`, the RHS kernels
+:func:`rhs_local` and :func:`rhs_cell` behind :func:`rhs`, :func:`pair_overlaps` and the Heun stages)
+range over contiguous chunks of cells of about equal work, one per thread (``bounds``,
+:mod:`mpfield.engine.kernels.chunks`); the RHS kernels give each chunk its own scratch (``Work.t*``),
+which every cell overwrites before it reads it: the same independence, with a cell's
+intermediates kept in one thread's cache. The others (the pressure reading's, the noise) are a
+``prange`` over the cells. Passes that write a field also make what the next pass needs of it (b(phi),
 A_i, the summed-area tables, the box statistics), in the order the separate passes used. The loop
 index is cast to int64 (``i = np.int64(ii)``) before any use: numba types a prange body with an
 int64 index and then again, after the parfor pass, with a uint64 one, so every helper called with
@@ -117,44 +119,45 @@ def _grad_at(f, a, b):
 
 # ---- lattice sums ------------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def prepare(phi, shape, params, u, area, tables):
+def prepare(phi, shape, params, u, area, tables, bounds):
     """u = b(phi) on every box and A_i = sum phi_i^2 (serial sum per cell); with ``tables`` of
     n_cells slices also the summed-area tables of phi^2 of :func:`square_tables`, in the same pass.
 
     phi, u : (n_cells, Mx, My) float64; shape : (n_cells, 2) int64; area : (n_cells,) float64;
-    tables : (n_cells, Mx + 1, My + 1) float64, or (0, 1, 1): no tables.
+    tables : (n_cells, Mx + 1, My + 1) float64, or (0, 1, 1): no tables; bounds : (nt + 1,) int64,
+    the chunks of cells (:mod:`mpfield.engine.kernels.chunks`), as in every per-cell kernel of the step.
     """
     n = phi.shape[0]
     form = params.form
     c = params.cap
     with_tables = tables.shape[0] == n
-    for ii in prange(n):
-        i = np.int64(ii)
-        s = 0.0
-        f, ui = phi[i], u[i]
-        sx, sy = shape[i, 0], shape[i, 1]
-        if with_tables:
-            tab = tables[i]
-            for b in range(sy + 1):
-                tab[0, b] = 0.0
-        for a in range(sx):
-            fr, ur = f[a, 0:sy], ui[a, 0:sy]
-            for b in range(sy):                  # vectorised: no chain
-                ur[b] = adhesion_b_select(fr[b], form, c)
-            if with_tables:                      # the two chains side by side (each in its order)
-                t0, t1 = tab[a, 1:sy + 1], tab[a + 1, 1:sy + 1]
-                tab[a + 1, 0] = 0.0
-                row = 0.0
-                for b in range(sy):
-                    q = fr[b]
-                    s += q * q
-                    row += q * q
-                    t1[b] = t0[b] + row
-            else:
-                for b in range(sy):
-                    q = fr[b]
-                    s += q * q
-        area[i] = s
+    for tt in prange(bounds.shape[0] - 1):
+        for i in range(bounds[tt], bounds[tt + 1]):
+            s = 0.0
+            f, ui = phi[i], u[i]
+            sx, sy = shape[i, 0], shape[i, 1]
+            if with_tables:
+                tab = tables[i]
+                for b in range(sy + 1):
+                    tab[0, b] = 0.0
+            for a in range(sx):
+                fr, ur = f[a, 0:sy], ui[a, 0:sy]
+                for b in range(sy):                  # vectorised: no chain
+                    ur[b] = adhesion_b_select(fr[b], form, c)
+                if with_tables:                      # the two chains side by side (each in its order)
+                    t0, t1 = tab[a, 1:sy + 1], tab[a + 1, 1:sy + 1]
+                    tab[a + 1, 0] = 0.0
+                    row = 0.0
+                    for b in range(sy):
+                        q = fr[b]
+                        s += q * q
+                        row += q * q
+                        t1[b] = t0[b] + row
+                else:
+                    for b in range(sy):
+                        q = fr[b]
+                        s += q * q
+            area[i] = s
 
 
 @njit(cache=True, parallel=True)
@@ -413,11 +416,11 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
                 mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
 
 
-def rhs(phi, origin, shape, pe, params, work, out, threads):
+def rhs(phi, origin, shape, pe, params, work, out, bounds):
     """RHS = -J0 mu - v . grad phi for every cell (MODEL §3), readings "local" (:func:`rhs_local`) and
     "cell" (:func:`rhs_cell`): one kernel per reading, so that a run compiles only its own.
 
-    The kernels take the cells in contiguous chunks, one per thread, each with its own scratch
+    The kernels take the cells in contiguous chunks (``bounds``), one per thread, each with its own scratch
     (``work.tpad``, ``tP2``, ``tY``, ``tT``, and ``tmu`` for "cell": the per-cell intermediates stay in
     one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
     from its inputs alone, so it does not depend on the chunk, the thread or the thread count.
@@ -432,10 +435,11 @@ def rhs(phi, origin, shape, pe, params, work, out, threads):
     "pressure" is :func:`interaction_terms` + :func:`scatter_sum` + :func:`pressure_rhs`. The "cell"
     velocities go to ``work.vel``.
     out : (n_cells, Mx, My) float64, written on each window.
-    threads : the number of chunks of cells (``numba.get_num_threads()``, passed in: a parallel kernel
-        that asks numba itself cannot be cached).
+    bounds : (nt + 1,) int64, the chunks of cells, one per thread and at most one per scratch
+        (:mod:`mpfield.engine.kernels.chunks`; passed in: a parallel kernel that asks numba for its
+        thread count cannot be cached).
     """
-    rhs_kernel(params.velocity)(phi, origin, shape, pe, params, work, out, threads)
+    rhs_kernel(params.velocity)(phi, origin, shape, pe, params, work, out, bounds)
 
 
 def rhs_kernel(velocity):
@@ -445,39 +449,40 @@ def rhs_kernel(velocity):
 
 
 @njit(cache=True, inline="always")
-def _n_chunks(threads, work, n):
-    """How many chunks the RHS kernels split n cells into: one per thread, at most one per scratch."""
-    return max(1, min(threads, work.tpad.shape[0], n))
+def _n_chunks(bounds, work):
+    """The number of chunks of the RHS kernels, checked against their scratch (one per chunk)."""
+    nt = bounds.shape[0] - 1
+    if nt > work.tpad.shape[0]:
+        raise ValueError("more chunks of cells than the RHS has scratch arrays")
+    return nt
 
 
 @njit(cache=True, parallel=True)
-def rhs_local(phi, origin, shape, pe, params, work, out, threads):
+def rhs_local(phi, origin, shape, pe, params, work, out, bounds):
     """:func:`rhs` of the "local" reading: -J0 mu_i - mu_i |grad phi_i|^2 / xi, made in mu's pass."""
-    n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
-    nt = _n_chunks(threads, work, n)
+    nt = _n_chunks(bounds, work)
     for tt in prange(nt):
         t = np.int64(tt)
         pd, P2, Y, T = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t]
-        for i in range(t * n // nt, (t + 1) * n // nt):
+        for i in range(bounds[t], bounds[t + 1]):
             need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
             _mu_or_rhs(i, shape, params, work.area[i], pd, P2, T, out[i], need_y, True, J0v, inv_xi)
 
 
 @njit(cache=True, parallel=True)
-def rhs_cell(phi, origin, shape, pe, params, work, out, threads):
+def rhs_cell(phi, origin, shape, pe, params, work, out, bounds):
     """:func:`rhs` of the "cell" reading: the rigid velocity v_i = (1/xi) sum_x mu_i grad phi_i (into
     ``work.vel``), then -J0 mu_i - v_i . grad phi_i."""
-    n = phi.shape[0]
     J0v = params.J0
     inv_xi = 1.0 / params.xi
     vel = work.vel
-    nt = _n_chunks(threads, work, n)
+    nt = _n_chunks(bounds, work)
     for tt in prange(nt):
         t = np.int64(tt)
         pd, P2, Y, T, m_i = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t], work.tmu[t]
-        for i in range(t * n // nt, (t + 1) * n // nt):
+        for i in range(bounds[t], bounds[t + 1]):
             _rhs_cell_velocity(i, phi, origin, shape, pe, params, work, pd, P2, Y, T, m_i, out[i], J0v,
                                inv_xi, vel)
 
@@ -695,7 +700,7 @@ def _inner_piece(pieces, k, p, h, s):
 
 
 @njit(cache=True, parallel=True)
-def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
+def pair_overlaps(phi, shape, tables, edges, h, threshold, out, bounds):
     """n_ij = sum_x phi_i phi_j for every directed edge with j > i (others set to 0), summed in the
     order of :func:`_overlap_sum`.
 
@@ -704,35 +709,34 @@ def pair_overlaps(phi, shape, tables, edges, h, threshold, out):
     bound (< threshold; the decision is exact up to the round-off of the summed-area tables, ~1e-13
     of a cell's area, far below the margin of any real junction).
     edges : tuple (start, nbr, xp, nxp, yp, nyp) of the interaction edges; tables : from
-    :func:`square_tables`; out : (n_edges,) float64.
+    :func:`square_tables`; out : (n_edges,) float64; bounds : the chunks of cells.
     """
     start, nbr, xp, nxp, yp, nyp = edges
-    n = phi.shape[0]
-    for ii in prange(n):
-        i = np.int64(ii)
-        sx, sy = shape[i, 0], shape[i, 1]
-        cols = np.empty(max(sy, 1))
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            out[k] = 0.0
-            if j <= i:
-                continue
-            bound = 0.0
-            for px in range(nxp[k]):
-                a0, a1, oa = _inner_piece(xp, k, px, h, sx)
-                for py in range(nyp[k]):
-                    b0, b1, ob = _inner_piece(yp, k, py, h, sy)
-                    for ta in range(a0, a1, 8):
-                        ta1 = min(ta + 8, a1)
-                        for tb in range(b0, b1, 8):
-                            tb1 = min(tb + 8, b1)
-                            si = _rect(tables, i, ta - h, ta1 - h, tb - h, tb1 - h)
-                            sj = _rect(tables, j, ta + oa, ta1 + oa, tb + ob, tb1 + ob)
-                            bound += math.sqrt(max(si, 0.0) * max(sj, 0.0))
-            if bound < threshold * (1.0 - 1e-9):
-                out[k] = bound
-                continue
-            out[k] = _overlap_sum(phi, i, j, k, xp, nxp, yp, nyp, h, sx, sy, cols)
+    for tt in prange(bounds.shape[0] - 1):
+        cols = np.empty(max(phi.shape[2], 1))
+        for i in range(bounds[tt], bounds[tt + 1]):
+            sx, sy = shape[i, 0], shape[i, 1]
+            for k in range(start[i], start[i + 1]):
+                j = nbr[k]
+                out[k] = 0.0
+                if j <= i:
+                    continue
+                bound = 0.0
+                for px in range(nxp[k]):
+                    a0, a1, oa = _inner_piece(xp, k, px, h, sx)
+                    for py in range(nyp[k]):
+                        b0, b1, ob = _inner_piece(yp, k, py, h, sy)
+                        for ta in range(a0, a1, 8):
+                            ta1 = min(ta + 8, a1)
+                            for tb in range(b0, b1, 8):
+                                tb1 = min(tb + 8, b1)
+                                si = _rect(tables, i, ta - h, ta1 - h, tb - h, tb1 - h)
+                                sj = _rect(tables, j, ta + oa, ta1 + oa, tb + ob, tb1 + ob)
+                                bound += math.sqrt(max(si, 0.0) * max(sj, 0.0))
+                if bound < threshold * (1.0 - 1e-9):
+                    out[k] = bound
+                    continue
+                out[k] = _overlap_sum(phi, i, j, k, xp, nxp, yp, nyp, h, sx, sy, cols)
 
 
 @njit(cache=True, inline="always")
@@ -764,30 +768,30 @@ def _overlap_sum(phi, i, j, k, xp, nxp, yp, nyp, h, sx, sy, cols):
 
 # ---- time stepping -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def heun_predict(phi, shape, k1, w, dt, out, params, u, area):
+def heun_predict(phi, shape, k1, w, dt, out, params, u, area, bounds):
     """out = phi + dt k1 + w on every window (w may be an empty array: no noise), and, in the same
     pass, u = b(out) and A_i = sum out_i^2 as :func:`prepare` makes them for the corrector's RHS."""
     n = phi.shape[0]
     noise = w.shape[0] == n
     form = params.form
     c = params.cap
-    for ii in prange(n):
-        i = np.int64(ii)
-        f, k, o, ui = phi[i], k1[i], out[i], u[i]
-        s = 0.0
-        for a in range(shape[i, 0]):
-            for b in range(shape[i, 1]):
-                v = f[a, b] + dt * k[a, b]
-                if noise:
-                    v += w[i, a, b]
-                o[a, b] = v
-                s += v * v
-                ui[a, b] = adhesion_b(v, form, c)
-        area[i] = s
+    for tt in prange(bounds.shape[0] - 1):
+        for i in range(bounds[tt], bounds[tt + 1]):
+            f, k, o, ui = phi[i], k1[i], out[i], u[i]
+            s = 0.0
+            for a in range(shape[i, 0]):
+                for b in range(shape[i, 1]):
+                    v = f[a, b] + dt * k[a, b]
+                    if noise:
+                        v += w[i, a, b]
+                    o[a, b] = v
+                    s += v * v
+                    ui[a, b] = adhesion_b(v, form, c)
+            area[i] = s
 
 
 @njit(cache=True, parallel=True)
-def heun_correct(phi, shape, k1, k2, w, dt, diag):
+def heun_correct(phi, shape, k1, k2, w, dt, diag, bounds):
     """phi <- phi + dt (k1 + k2)/2 + w, in place on every window; with ``diag`` of n_cells rows also
     the box statistics of the new phi (:func:`mpfield.engine.kernels.boxmoves._box_stats`, its sums
     in its order) in the same pass; ``diag`` of 0 rows: none."""
@@ -795,23 +799,23 @@ def heun_correct(phi, shape, k1, k2, w, dt, diag):
     noise = w.shape[0] == n
     stats = diag.shape[0] == n
     half = 0.5 * dt
-    for ii in prange(n):
-        i = np.int64(ii)
-        f, ka, kb = phi[i], k1[i], k2[i]
-        lo, hi, ar, m0, mx, my = np.inf, -np.inf, 0.0, 0.0, 0.0, 0.0     # as boxmoves._box_stats
-        for a in range(shape[i, 0]):
-            ra = 0.0
-            for b in range(shape[i, 1]):
-                v = f[a, b] + half * (ka[a, b] + kb[a, b])
-                if noise:
-                    v += w[i, a, b]
-                f[a, b] = v
-                if stats:
-                    lo, hi, ar, ra, my = stats_site(v, b, lo, hi, ar, ra, my)
-            m0 += ra
-            mx += a * ra
-        if stats:
-            box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my)
+    for tt in prange(bounds.shape[0] - 1):
+        for i in range(bounds[tt], bounds[tt + 1]):
+            f, ka, kb = phi[i], k1[i], k2[i]
+            lo, hi, ar, m0, mx, my = np.inf, -np.inf, 0.0, 0.0, 0.0, 0.0     # as boxmoves._box_stats
+            for a in range(shape[i, 0]):
+                ra = 0.0
+                for b in range(shape[i, 1]):
+                    v = f[a, b] + half * (ka[a, b] + kb[a, b])
+                    if noise:
+                        v += w[i, a, b]
+                    f[a, b] = v
+                    if stats:
+                        lo, hi, ar, ra, my = stats_site(v, b, lo, hi, ar, ra, my)
+                m0 += ra
+                mx += a * ra
+            if stats:
+                box_stats_tail(phi, shape, i, diag, lo, hi, ar, m0, mx, my)
 
 
 @njit(cache=True, parallel=True)
