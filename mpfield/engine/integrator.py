@@ -56,6 +56,8 @@ class Stepper:
         self._edges_key = None
         self._edges = None
         self.bounds = np.zeros((chunks.N_CHUNK_KINDS, 2), np.int64)   # the step's chunks of cells
+        self._index_key = None                     # (edges, pair bytes) of the edge -> pair index
+        self._index = None
 
     def fit(self, Mx: int, My: int) -> None:
         """Work arrays for a box buffer of (Mx, My) (grown only, never shrunk)."""
@@ -85,6 +87,17 @@ class Stepper:
             self._edges = neighbours.interaction_edges(origin, shape, self.halo, d.Lx, d.Ly)
             self._edges_key = key
         return self._edges
+
+    def edge_omega(self, edges: neighbours.Edges, pairs: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """omega_ij of each interaction edge from the sorted pairs (as :func:`neighbours.edge_omega`),
+        the edge -> pair index kept while the edges and the pairs stay the same (most steps: only
+        omega changes)."""
+        pairs = np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2)
+        key = pairs.tobytes()
+        if self._index_key is None or self._index_key[0] is not edges or self._index_key[1] != key:
+            self._index = pair_kernels.edge_pair_index(edges.start, edges.nbr, pairs, self.n_cells)
+            self._index_key = (edges, key)
+        return pair_kernels.values_at(self._index, np.ascontiguousarray(omega, dtype=np.float64))
 
     def chunk_bounds(self, st: TissueState, edges: neighbours.Edges) -> np.ndarray:
         """The step's chunks of cells, one per thread (``numba.get_num_threads()``, at most the RHS's
@@ -155,7 +168,7 @@ class Stepper:
             warnings.warn(f"adhesion.form = 'squared' with |omega| = {np.abs(all_omega).max():.3g} > 0.6: "
                           "the paper's literal adhesion is ill-posed above omega ~ 0.65 (docs/model.md); "
                           "use form = 'regularised'", RuntimeWarning, stacklevel=3)
-        pedges = energy.partner_edges(edges, neighbours.edge_omega(edges, all_pairs, all_omega, n))
+        pedges = energy.partner_edges(edges, self.edge_omega(edges, all_pairs, all_omega))
         # noise w = D_phi sqrt(dt) g(phi(t)) zeta, one draw per box site per step (cell by cell, x-major)
         if cfg.model.D_phi > 0:
             sizes = st.shape[:, 0] * st.shape[:, 1]

@@ -49,13 +49,14 @@ def carry_omega(old_pairs, old_omega, new_pairs, n_cells, mean):
 
 
 @njit(cache=True)
-def edge_values(start, nbr, pairs, values, n_cells):
-    """values of each directed edge (i, j) from the sorted pair list (pair (min, max)); 0 if absent.
+def edge_pair_index(start, nbr, pairs, n_cells):
+    """For each directed edge (i, j), the index of the pair (min, max) in the sorted pair list, -1
+    if absent.
 
     The pairs of each first index form one sorted block; each edge scans the block of its smaller
     cell (a few pairs) instead of searching the whole list."""
     n = start.shape[0] - 1
-    out = np.zeros(nbr.shape[0])
+    out = np.full(nbr.shape[0], -1, np.int64)
     m = pairs.shape[0]
     if m == 0:
         return out
@@ -72,9 +73,26 @@ def edge_values(start, nbr, pairs, values, n_cells):
             for q in range(first[a], first[a + 1]):
                 if pairs[q, 1] >= b:
                     if pairs[q, 1] == b:
-                        out[k] = values[q]
+                        out[k] = q
                     break
     return out
+
+
+@njit(cache=True)
+def values_at(index, values):
+    """values[index[k]] for each k, 0 where index[k] < 0."""
+    out = np.zeros(index.shape[0])
+    for k in range(index.shape[0]):
+        q = index[k]
+        if q >= 0:
+            out[k] = values[q]
+    return out
+
+
+@njit(cache=True)
+def edge_values(start, nbr, pairs, values, n_cells):
+    """values of each directed edge (i, j) from the sorted pair list (pair (min, max)); 0 if absent."""
+    return values_at(edge_pair_index(start, nbr, pairs, n_cells), values)
 
 
 @njit(cache=True)
