@@ -99,12 +99,14 @@ class Stepper:
             self._index_key = (edges, key)
         return pair_kernels.values_at(self._index, np.ascontiguousarray(omega, dtype=np.float64))
 
-    def chunk_bounds(self, st: TissueState, edges: neighbours.Edges) -> np.ndarray:
-        """The step's chunks of cells, one per thread (``numba.get_num_threads()``, at most the RHS's
-        scratch arrays), of about equal work for each kind of pass (rows ``chunks.CHUNK_*``, from
-        the boxes, the edges and the pairs at the step's start: :func:`chunks.step_bounds`). They
-        change only how the work is shared, never a result."""
-        nt = max(1, min(numba.get_num_threads(), self.work.scratch[0].shape[0], self.n_cells))
+    def chunk_bounds(self, st: TissueState, edges: neighbours.Edges, threads: int | None = None) -> np.ndarray:
+        """The step's chunks of cells, one per thread (``threads``, default ``numba.get_num_threads()``,
+        which costs 18 us a call; at most the RHS's scratch arrays), of about equal work for each kind
+        of pass (rows ``chunks.CHUNK_*``, from the boxes, the edges and the pairs at the step's start:
+        :func:`chunks.step_bounds`). They change only how the work is shared, never a result."""
+        if threads is None:
+            threads = numba.get_num_threads()
+        nt = max(1, min(threads, self.work.scratch[0].shape[0], self.n_cells))
         if self.bounds.shape[1] != nt + 1:
             self.bounds = np.zeros((chunks.N_CHUNK_KINDS, nt + 1), np.int64)
         chunks.step_bounds(st.shape, edges.start, edges.nbr, st.pairs, self.bounds)
@@ -125,8 +127,9 @@ class Stepper:
         return adhesion.overlay(pairs, omega, pin_pairs, pin_value, self.n_cells)
 
     # ---- the step ---------------------------------------------------------------------------
-    def step(self, st: TissueState) -> None:
-        """Advance ``st`` by one time step dt (MODEL §5), in place, in this order:
+    def step(self, st: TissueState, threads: int | None = None) -> None:
+        """Advance ``st`` by one time step dt (MODEL §5), in place, on ``threads`` threads (default
+        ``numba.get_num_threads()``; a loop of steps asks once), in this order:
 
         1. neighbours: the pairs with overlap n_ij >= neighbours.overlap in phi(t) (MODEL §4); pairs
            kept keep their OU value, lost pairs forget it, new pairs start at adhesion.mean;
@@ -149,7 +152,7 @@ class Stepper:
         self.fit(st.phi.shape[1], st.phi.shape[2])
         # 1. neighbours from phi(t); lost pairs forget, new pairs start at omega0
         edges = self.edges(st.origin, st.shape)
-        bounds = self.chunk_bounds(st, edges)
+        bounds = self.chunk_bounds(st, edges, threads)
         b_sites = bounds[chunks.CHUNK_SITES]
         # b(phi), A_i (the predictor's RHS) and the summed-area tables (the overlaps) in one pass
         fields.prepare(st.phi, st.shape, self.params, self.work.u, self.work.area, self.tables, b_sites)

@@ -17,6 +17,7 @@ active at the current step) (MODEL §5).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from . import adhesion, boxes, energy, initial, neighbours
@@ -134,8 +135,9 @@ class Simulation:
         if nsteps < 0:
             raise ValueError(f"nsteps must be >= 0, got {nsteps}")
         step = self._stepper.step
+        threads = numba.get_num_threads()           # asked once: 18 us a call
         for _ in range(nsteps):
-            step(self._state)
+            step(self._state, threads)
             if on_step is not None:
                 on_step(1)
 
