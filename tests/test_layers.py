@@ -25,7 +25,7 @@ LAYERS = {
 SUBLAYERS = {
     ("engine",): {"kernels": 0, "boxes": 1, "state": 1, "neighbours": 2, "energy": 3, "adhesion": 3,
                   "initial": 3, "integrator": 4, "simulation": 5, "warmup": 6, "__init__": 7},
-    ("engine", "kernels"): {"__init__": 0, "boxmaps": 1, "boxmoves": 1, "fields": 2, "pairs": 1},
+    ("engine", "kernels"): {"__init__": 0, "boxmaps": 1, "boxmoves": 1, "chunks": 1, "fields": 2, "pairs": 1},
     ("cli",): {"_common": 0, "run": 1, "analyse": 1, "export": 1, "plot": 1, "sweep": 1, "__init__": 2, "__main__": 3},
     ("io",): {"schema": 0, "lock": 0, "compose": 0, "h5safe": 1, "sweep_layout": 1, "trajectory": 2, "writer": 2, "checkpoint": 2,
               "export": 3, "sweep_tables": 3, "__init__": 4},
