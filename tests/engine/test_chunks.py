@@ -86,14 +86,15 @@ def test_step_bounds_balance_the_overlaps_and_the_boxes(stepped):
 
 def test_per_cell_kernels_do_not_depend_on_the_chunks(stepped):
     """prepare (with the tables), the overlaps and both Heun stages give the same bits for equal
-    counts, very unequal chunks and one chunk per cell."""
+    counts, very unequal chunks, empty chunks and one chunk per cell."""
     stp, st = stepped
     n = stp.n_cells
     edges = stp.edges(st.origin, st.shape)
     e = (edges.start, edges.nbr, edges.xp, edges.nxp, edges.yp, edges.nyp)
     k1 = np.random.default_rng(0).normal(size=st.phi.shape) * 0.01
     results = []
-    for b in (even_bounds(n, 1), even_bounds(n, 2), np.array([0, 1, 2, n - 1, n], np.int64), even_bounds(n, n)):
+    for b in (even_bounds(n, 1), even_bounds(n, 2), np.array([0, 1, 2, n - 1, n], np.int64),
+              np.array([0, 0, n // 3, n // 3, n], np.int64), even_bounds(n, n)):   # with empty chunks
         u, area = np.zeros_like(st.phi), np.zeros(n)
         tables = np.zeros_like(stp.tables)
         fields.prepare(st.phi, st.shape, stp.params, u, area, tables, b)
@@ -116,14 +117,19 @@ def test_rhs_with_the_step_bounds_equals_the_even_split(stepped):
     _, ap, ao = stp.partners(st.pairs, st.omega, st.step, st.alive)
     pe = energy.partner_edges(edges, neighbours.edge_omega(edges, ap, ao, stp.n_cells))
     w = energy.Workspace(stp.n_cells, *st.phi.shape[1:], stp.halo, stp.cfg.domain.Lx, stp.cfg.domain.Ly)
-    m = w.scratch[0].shape[0]
-    b = np.zeros((chunks.N_CHUNK_KINDS, min(m, 2) + 1), np.int64)
+    energy._prepare(st.phi, st.origin, st.shape, stp.params, w)
+    x = w.arrays
+    two = x._replace(**{k: np.zeros((2,) + getattr(x, k).shape[1:]) for k in ("tpad", "tP2", "tY", "tT", "tmu")})
+    b = np.zeros((chunks.N_CHUNK_KINDS, 3), np.int64)      # two chunks, whatever the thread count
     chunks.step_bounds(st.shape, edges.start, edges.nbr, st.pairs, b)
-    a = energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, np.zeros_like(st.phi),
-                   bounds=b[chunks.CHUNK_SITES]).copy()
-    c = energy.rhs(st.phi, st.origin, st.shape, pe, stp.params, w, np.zeros_like(st.phi),
-                   bounds=even_bounds(stp.n_cells, 1))
-    assert np.any(a != 0.0) and np.array_equal(a, c)
+    assert not np.array_equal(b[chunks.CHUNK_PAIRS], even_bounds(stp.n_cells, 2))
+    c = np.zeros_like(st.phi)
+    fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, two, c, even_bounds(stp.n_cells, 1))
+    assert np.any(c != 0.0)
+    for row in (chunks.CHUNK_SITES, chunks.CHUNK_PAIRS):      # the step's bounds, and uneven ones
+        a = np.zeros_like(st.phi)
+        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, two, a, b[row])
+        assert np.array_equal(a, c)
 
 
 def test_more_chunks_than_scratch_is_refused(stepped):
@@ -132,6 +138,7 @@ def test_more_chunks_than_scratch_is_refused(stepped):
     m = w.scratch[0].shape[0]
     pe = energy.partner_edges(stp.edges(st.origin, st.shape), np.zeros(len(stp.edges(st.origin, st.shape).nbr)))
     energy._prepare(st.phi, st.origin, st.shape, stp.params, w)
+    b = np.minimum(np.arange(m + 2), stp.n_cells).astype(np.int64)   # m + 1 chunks (empty ones too)
+    b[-1] = stp.n_cells
     with pytest.raises(ValueError, match="more chunks of cells than the RHS has scratch"):
-        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, w.arrays, np.zeros_like(st.phi),
-                   even_bounds(stp.n_cells, m + 1))
+        fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, w.arrays, np.zeros_like(st.phi), b)

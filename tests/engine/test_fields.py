@@ -167,3 +167,49 @@ def test_select_forms_equal_the_branches(form):
     assert np.array([nan_b]).tobytes() == np.array([nan_bs]).tobytes()
     if form == "regularised":
         assert b.max() == 1.0 + c and b.min() == 0.0 and len(np.unique(b)) > 1000
+
+
+def test_local_rhs_in_place_equals_the_ringed_path(stepped):
+    """rhs_local reads phi's windows in place; the ringed copy path (_interactions + _mu_or_rhs with
+    the local RHS, as the kernel was before) gives the same bits on every window: boxes that wrap
+    the periodic lattice, cropped boxes, and boxes as large as the buffer (the buffer cut to the
+    largest box), with and without adhesion partners."""
+    from numba import njit
+    stp, st, pe = stepped
+    if stp.params.velocity != K.VELOCITY_LOCAL:
+        pytest.skip("the local reading's kernel")
+
+    @njit
+    def ringed_local(phi, origin, shape, pe, params, work, out, J0v, inv_xi):
+        for i in range(phi.shape[0]):
+            need_y = fields._interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, work.pad[i],
+                                          work.P2[i], work.Y[i], work.T[i])
+            fields._mu_or_rhs(i, shape, params, work.area[i], work.pad[i], work.P2[i], work.T[i], out[i],
+                              need_y, True, J0v, inv_xi)
+
+    n = stp.n_cells
+    d = stp.cfg.domain
+    shape = st.shape.copy()
+    shape[1::3] -= (3, 5)                                  # cropped boxes among the others
+    mx, my = shape[:, 0].max(), shape[:, 1].max()
+    phi = np.ascontiguousarray(st.phi[:, :mx, :my])       # the largest boxes fill the buffer
+    for i in range(n):
+        phi[i, shape[i, 0]:, :] = 0.0
+        phi[i, :, shape[i, 1]:] = 0.0
+    assert np.any(shape[:, 0] == mx) and np.any(shape[:, 1] == my)
+    assert np.any(st.origin[:, 1] % d.Ly + shape[:, 1] > d.Ly)       # some boxes wrap
+    edges = neighbours.interaction_edges(st.origin, shape, stp.halo, d.Lx, d.Ly)
+    omega = np.where(np.arange(len(edges.nbr)) % 4 == 0, 0.0, 0.6)
+    back = {(int(i), int(j)): w for i, j, w in zip(edges.src, edges.nbr, omega) if j > i and w}
+    omega = np.array([back.get((min(i, j), max(i, j)), 0.0) for i, j in zip(edges.src, edges.nbr)])
+    pe2 = energy.partner_edges(edges, omega)
+    w = energy.Workspace(n, mx, my, stp.halo, d.Lx, d.Ly)
+    energy._prepare(phi, st.origin, shape, stp.params, w)
+    J0v, inv_xi = stp.params.J0, 1.0 / stp.params.xi
+    want = np.full_like(phi, np.nan)
+    ringed_local(phi, st.origin, shape, pe2, stp.params, w.arrays, want, J0v, inv_xi)
+    got = np.full_like(phi, np.nan)
+    fields.rhs_local(phi, st.origin, shape, pe2, stp.params, w.arrays, got, even_bounds(n, 1))
+    for i, (sx, sy) in enumerate(shape):
+        assert np.all(np.isfinite(got[i, :sx, :sy])), i
+        assert np.array_equal(got[i, :sx, :sy], want[i, :sx, :sy]), i

@@ -62,6 +62,7 @@ def test_health_ok_fails_on_each_check_and_skips_removed_cells():
 def test_stepper_edge_omega_follows_new_pairs_and_new_omega():
     """The stepper keeps the edge -> pair index while edges and pairs stay; a changed pair list or
     new edges rebuild it, and every answer equals the uncached look-up."""
+    import dataclasses
     from conftest import make_cfg, new_sim
     from mpfield.engine import neighbours
     sim = new_sim(make_cfg({"adhesion.sigma": 1.1, "adhesion.tau": 100.0}))
@@ -70,13 +71,17 @@ def test_stepper_edge_omega_follows_new_pairs_and_new_omega():
     edges = stp.edges(st.origin, st.shape)
     rng = np.random.default_rng(3)
     pairs = st.pairs
+    index = None
     for trial in range(6):
         if trial == 3:                                       # a pair lost: a new list, same edges
             pairs = np.delete(pairs, 1, axis=0)
-        if trial == 5:                                       # new edges (the same boxes, rebuilt)
-            edges = neighbours.interaction_edges(st.origin, st.shape, stp.halo, stp.cfg.domain.Lx,
-                                                 stp.cfg.domain.Ly)
+        if trial == 5:                                       # new edges: cell 0's in reverse order
+            nbr = edges.nbr.copy()
+            nbr[edges.start[0]:edges.start[1]] = nbr[edges.start[0]:edges.start[1]][::-1]
+            edges = dataclasses.replace(edges, nbr=nbr)
         omega = rng.normal(size=len(pairs))
         got = stp.edge_omega(edges, pairs, omega)
         assert np.array_equal(got, neighbours.edge_omega(edges, pairs, omega, stp.n_cells))
         assert np.count_nonzero(got) == 2 * len(pairs)      # each pair on its two directed edges
+        assert (stp._index is index) == (trial in (1, 2, 4))   # kept, or rebuilt for new pairs or edges
+        index = stp._index

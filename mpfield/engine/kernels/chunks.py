@@ -3,8 +3,9 @@ among threads.
 
 A per-cell kernel of the step (:func:`mpfield.engine.kernels.fields.prepare`, the RHS kernels, the
 Heun stages, the overlaps) ranges over ``nt`` chunks, chunk t the cells ``bounds[t]:bounds[t + 1]``,
-as a ``prange`` over the chunks: with one chunk per thread numba gives each thread one chunk, so the
-bounds, not numba's split of the cells into equal counts, decide how the work is shared. Equal counts
+as a ``prange`` over the chunks: with one chunk per thread numba's static schedule (the OpenMP and
+workqueue layers) gives each thread one chunk, so the bounds, not an even split of the cells by
+count, decide how the work is shared (another schedule changes only the speed). Equal counts
 are not equal work: boxes differ in size, and a cell takes the overlaps only with cells j > i, so in
 the lattice's order the first half of the cells has about twice the second half's share (942 edges
 against 486 in the fluid paper system; there the overlaps took 148 us on two threads with equal
@@ -47,9 +48,10 @@ def step_bounds(shape, start, nbr, pairs, out):
     """The bounds of a step's two kinds of pass (rows of ``out``, (2, nt + 1) int64):
 
     - CHUNK_SITES, the passes over each box (b(phi), the right-hand side, the Heun stages): 64 + sx sy
-      for a box of sx x sy sites. (One RHS of the fluid paper system costs 6.5 ns per box site per
-      cell, within the 9 % scatter of its per-cell timings; its extended box and its partners'
-      overlaps explain no more of it.)
+      for a box of sx x sy sites. The RHS of one cell of the fluid paper system, timed cell by cell,
+      fits 6.5 ns a site plus 0.6 us a cell (about 90 sites' worth; 64 is of that order and keeps a
+      removed cell's 0 x 0 box from weighing nothing), within the 9 % scatter of the timings; the
+      extended box and the partners' overlaps explain no more of it.
     - CHUNK_PAIRS, the overlaps: 1 + the edges to cells j > i (a tile bound each) + 3 per neighbour
       pair (i, j) of ``pairs`` (its exact sum).
 
@@ -70,8 +72,8 @@ def step_bounds(shape, start, nbr, pairs, out):
 
 
 def even_bounds(n: int, nt: int | None = None) -> np.ndarray:
-    """Bounds of ``nt`` chunks of equal cell counts (numba's split; ``nt`` defaults to the threads
-    numba runs now, at most n): for calls outside the step, which have no weights to share by."""
+    """Bounds of ``nt`` chunks of equal cell counts (``nt`` defaults to the threads numba runs now, at
+    most n): for calls outside the step, which have no weights to share by."""
     if nt is None:
         import numba
         nt = numba.get_num_threads()

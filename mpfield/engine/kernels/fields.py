@@ -17,12 +17,13 @@ range over contiguous chunks of cells of about equal work, one per thread (``bou
 :mod:`mpfield.engine.kernels.chunks`); the RHS kernels give each chunk its own scratch (``Work.t*``),
 which every cell overwrites before it reads it: the same independence, with a cell's
 intermediates kept in one thread's cache. The "local" RHS reads phi's windows in place; the other
-readings and the energy read a copy of each window with a zero ring round it. The others (the pressure reading's, the noise) are a
-``prange`` over the cells. Passes that write a field also make what the next pass needs of it (b(phi),
-A_i, the summed-area tables, the box statistics), in the order the separate passes used. The loop
-index is cast to int64 (``i = np.int64(ii)``) before any use: numba types a prange body with an
-int64 index and then again, after the parfor pass, with a uint64 one, so every helper called with
-the bare index was compiled twice.
+readings and the energy read a copy of each window with a zero ring round it. The other parallel
+kernels (the pressure reading's, the noise) are a ``prange`` over the cells. Passes that write a
+field also make what the next pass needs of it (b(phi), A_i, the summed-area tables, the box
+statistics), in the order the separate passes used. A prange's loop index is cast to int64
+(``i = np.int64(ii)``) before a helper sees it: numba types a prange body with an int64 index and
+then again, after the parfor pass, with a uint64 one, so every helper called with the bare index was
+compiled twice (the chunked kernels' cell index comes from the int64 ``bounds``).
 """
 
 import math
@@ -436,9 +437,10 @@ def rhs(phi, origin, shape, pe, params, work, out, bounds):
     "cell" (:func:`rhs_cell`): one kernel per reading, so that a run compiles only its own.
 
     The kernels take the cells in contiguous chunks (``bounds``), one per thread, each with its own scratch
-    (``work.tpad``, ``tP2``, ``tY``, ``tT``, and ``tmu`` for "cell": the per-cell intermediates stay in
-    one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
-    from its inputs alone, so it does not depend on the chunk, the thread or the thread count.
+    (``work.tY``, ``tT``, and for "cell" ``tpad``, ``tP2`` and ``tmu``: the per-cell intermediates stay
+    in one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
+    from its inputs alone, so it does not depend on the chunk, the thread or the thread count. ``out``
+    must not be ``phi`` ("local" reads phi after it writes a cell's ``out``).
 
     Parameters
     ----------
@@ -495,7 +497,8 @@ def _local_rhs(i, phi, origin, shape, params, area_i, sum2, T, out, need_y, J0v,
     phi_i read from its window in place instead of a ringed copy of the whole box: the rows beyond
     the first and last are the zero row ``zrow``, and each row is copied with a zero on either side
     into ``crow[0]`` (in L1) beside its P2_i in ``crow[1]``. Bitwise what :func:`_mu_or_rhs` makes
-    from the ringed copy (measured: 0.94x the time of the RHS, ``benchmarks/ab_kernels.py rhs``)."""
+    from the ringed copy (measured: about 0.97x the time of the RHS, the median of five runs of
+    ``benchmarks/ab_kernels.py rhs``, 0.94-1.005)."""
     sx, sy = shape[i, 0], shape[i, 1]
     lam = params.lam
     a0 = params.area0
