@@ -39,8 +39,8 @@ Work = namedtuple("Work", [
     "pm",     # (n, Mx, My) phi_i mu_i^int ("pressure" reading)
     "press",  # (Lx, Ly) interaction pressure P = sum_m phi_m mu_m^int on the lattice ("pressure")
     "vel",    # (n, 2) rigid cell velocities of the last RHS ("cell" and "pressure")
-    # one thread's scratch of the RHS kernels (fields.rhs_cell all five, fields.rhs_local tY and tT;
-    # leading axis: the most threads numba may run)
+    # one thread's scratch of the RHS kernels (fields.rhs_local, rhs_cell; leading axis: the most
+    # threads numba may run)
     "tpad",   # (threads, Mx + 2, My + 2) as pad
     "tP2",    # (threads, Mx, My) as P2
     "tY",     # (threads, Mx + 2h, My + 2h) as Y

@@ -16,14 +16,13 @@ threads nor on the size of the buffer. The step's kernels (:func:`prepare`, the 
 range over contiguous chunks of cells of about equal work, one per thread (``bounds``,
 :mod:`mpfield.engine.kernels.chunks`); the RHS kernels give each chunk its own scratch (``Work.t*``),
 which every cell overwrites before it reads it: the same independence, with a cell's
-intermediates kept in one thread's cache. The "local" RHS reads phi's windows in place; the other
-readings and the energy read a copy of each window with a zero ring round it. The other parallel
-kernels (the pressure reading's, the noise) are a ``prange`` over the cells. Passes that write a
-field also make what the next pass needs of it (b(phi), A_i, the summed-area tables, the box
-statistics), in the order the separate passes used. A prange's loop index is cast to int64
-(``i = np.int64(ii)``) before a helper sees it: numba types a prange body with an int64 index and
-then again, after the parfor pass, with a uint64 one, so every helper called with the bare index was
-compiled twice (the chunked kernels' cell index comes from the int64 ``bounds``).
+intermediates kept in one thread's cache. The other parallel kernels (the pressure reading's, the
+noise) are a ``prange`` over the cells. Passes that write a field also make what the next pass needs
+of it (b(phi), A_i, the summed-area tables, the box statistics), in the order the separate passes
+used. A prange's loop index is cast to int64 (``i = np.int64(ii)``) before a helper sees it: numba
+types a prange body with an int64 index and then again, after the parfor pass, with a uint64 one, so
+every helper called with the bare index was compiled twice (the chunked kernels' cell index comes
+from the int64 ``bounds``).
 """
 
 import math
@@ -299,17 +298,9 @@ def _smooth_lap_smooth(n, ex, ey, Yi, Ti):
 @njit(cache=True)
 def _interactions(i, phi, origin, shape, pe, params, u, sum2, pad, P2, Y, T):
     """Per cell: the zero-ringed copy ``pad`` of phi_i, P2_i, and T = S^n L S^n Y_i when P_i is not
-    empty (pad, P2, Y, T: 2-D arrays, cell i's own slices or a thread's scratch); the readings but
-    "local" (:func:`rhs_local` reads phi in place)."""
-    _copy_and_others(i, phi, origin, shape, sum2, pad, P2)
-    return _adhesion_field(i, shape, pe, params, u, Y, T)
-
-
-@njit(cache=True, inline="always")
-def _adhesion_field(i, shape, pe, params, u, Y, T):
-    """T = S^n L S^n Y_i on cell i's extended window (Y, T: 2-D arrays) when P_i is not empty;
-    returns whether it is (need_y)."""
+    empty (pad, P2, Y, T: 2-D arrays, cell i's own slices or a thread's scratch)."""
     sx, sy = shape[i, 0], shape[i, 1]
+    _copy_and_others(i, phi, origin, shape, sum2, pad, P2)
     h = params.halo
     need_y = _gather_y(i, u, pe, sx + 2 * h, sy + 2 * h, Y)
     if need_y:
@@ -411,25 +402,19 @@ def _mu_rows(pad, P2, T, out, sx, sy, h, c_bulk, c_lap, c_area, c_rep, c_adh, c,
         if need_y:
             tr = T[a + h, h:h + sy]
             for b in range(sy):
-                m = _mu_site(c0[b], up[b], dn[b], cm[b], cp[b], p2[b], tr[b], c_bulk, c_lap, c_area, c_rep, True,
-                             form, k_lo, k_hi, k_slope)
-                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, q_xi)
+                p = c0[b]
+                u_, d_, l_, r_ = up[b], dn[b], cm[b], cp[b]
+                lap = (u_ + d_) + (l_ + r_) - 4.0 * p
+                m = (c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2[b] - c_area)
+                     - adhesion_db_scaled(p, form, k_lo, k_hi, k_slope) * tr[b])
+                mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
         else:
             for b in range(sy):
-                m = _mu_site(c0[b], up[b], dn[b], cm[b], cp[b], p2[b], 0.0, c_bulk, c_lap, c_area, c_rep, False,
-                             form, k_lo, k_hi, k_slope)
-                mr[b] = _mu_or_rhs_value(m, up[b], dn[b], cm[b], cp[b], local_rhs, J0v, q_xi)
-
-
-@njit(cache=True, inline="always")
-def _mu_site(p, u_, d_, l_, r_, p2, t, c_bulk, c_lap, c_area, c_rep, need_y, form, k_lo, k_hi, k_slope):
-    """mu at one site from phi = p, its four neighbours (up, down, left, right), P2 and, with
-    ``need_y`` (a constant at each call), T = S^n L S^n Y_i: the per-site expression of :func:`_mu_rows`."""
-    lap = (u_ + d_) + (l_ + r_) - 4.0 * p
-    if need_y:
-        return (c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2 - c_area)
-                - adhesion_db_scaled(p, form, k_lo, k_hi, k_slope) * t)
-    return c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2 - c_area)
+                p = c0[b]
+                u_, d_, l_, r_ = up[b], dn[b], cm[b], cp[b]
+                lap = (u_ + d_) + (l_ + r_) - 4.0 * p
+                m = c_bulk * (p * (1.0 - p)) * (1.0 - 2.0 * p) - c_lap * lap + p * (c_rep * p2[b] - c_area)
+                mr[b] = _mu_or_rhs_value(m, u_, d_, l_, r_, local_rhs, J0v, q_xi)
 
 
 def rhs(phi, origin, shape, pe, params, work, out, bounds):
@@ -437,10 +422,9 @@ def rhs(phi, origin, shape, pe, params, work, out, bounds):
     "cell" (:func:`rhs_cell`): one kernel per reading, so that a run compiles only its own.
 
     The kernels take the cells in contiguous chunks (``bounds``), one per thread, each with its own scratch
-    (``work.tY``, ``tT``, and for "cell" ``tpad``, ``tP2`` and ``tmu``: the per-cell intermediates stay
-    in one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
-    from its inputs alone, so it does not depend on the chunk, the thread or the thread count. ``out``
-    must not be ``phi`` ("local" reads phi after it writes a cell's ``out``).
+    (``work.tpad``, ``tP2``, ``tY``, ``tT``, and ``tmu`` for "cell": the per-cell intermediates stay in
+    one thread's cache instead of streaming through n_cells arrays); every cell's result is computed
+    from its inputs alone, so it does not depend on the chunk, the thread or the thread count.
 
     Parameters
     ----------
@@ -482,104 +466,10 @@ def rhs_local(phi, origin, shape, pe, params, work, out, bounds):
     nt = _n_chunks(bounds, work)
     for tt in prange(nt):
         t = np.int64(tt)
-        Y, T = work.tY[t], work.tT[t]
-        zrow = np.zeros(phi.shape[2])           # the zero rows beyond the window's first and last
-        crow = np.zeros((2, phi.shape[2] + 2))  # one row with a zero ring, and its P2_i
+        pd, P2, Y, T = work.tpad[t], work.tP2[t], work.tY[t], work.tT[t]
         for i in range(bounds[t], bounds[t + 1]):
-            need_y = _adhesion_field(i, shape, pe, params, work.u, Y, T)
-            _local_rhs(i, phi, origin, shape, params, work.area[i], work.sum2, T, out[i], need_y, J0v,
-                       inv_xi, zrow, crow)
-
-
-@njit(cache=True, inline="always")
-def _local_rhs(i, phi, origin, shape, params, area_i, sum2, T, out, need_y, J0v, inv_xi, zrow, crow):
-    """The "local" RHS -m (J0 + |grad phi_i|^2 / xi) of cell i into ``out`` (2-D), m = mu_i, with
-    phi_i read from its window in place instead of a ringed copy of the whole box: the rows beyond
-    the first and last are the zero row ``zrow``, and each row is copied with a zero on either side
-    into ``crow[0]`` (in L1) beside its P2_i in ``crow[1]``. Bitwise what :func:`_mu_or_rhs` makes
-    from the ringed copy (measured: about 0.97x the time of the RHS, the median of five runs of
-    ``benchmarks/ab_kernels.py rhs``, 0.94-1.005)."""
-    sx, sy = shape[i, 0], shape[i, 1]
-    lam = params.lam
-    a0 = params.area0
-    form = params.form
-    c_bulk = params.gamma / lam * 8.0
-    c_lap = 2.0 * params.gamma * lam
-    c_area = 4.0 * params.mu / a0 * (1.0 - area_i / a0)
-    c_rep = 4.0 * params.kappa / lam
-    c_adh = 2.0 * lam
-    Lx, Ly = sum2.shape
-    ox = origin[i, 0] % Lx
-    oy = origin[i, 1] % Ly
-    f = phi[i]
-    if not need_y:
-        _local_rows(f, sum2, ox, oy, sx, sy, params.halo, T, out, zrow, crow, c_bulk, c_lap, c_area, c_rep,
-                    c_adh, params.cap, False, FORM_LINEAR, J0v, inv_xi)
-    elif form == FORM_REGULARISED:
-        _local_rows(f, sum2, ox, oy, sx, sy, params.halo, T, out, zrow, crow, c_bulk, c_lap, c_area, c_rep,
-                    c_adh, params.cap, True, FORM_REGULARISED, J0v, inv_xi)
-    elif form == FORM_SQUARED:
-        _local_rows(f, sum2, ox, oy, sx, sy, params.halo, T, out, zrow, crow, c_bulk, c_lap, c_area, c_rep,
-                    c_adh, params.cap, True, FORM_SQUARED, J0v, inv_xi)
-    else:
-        _local_rows(f, sum2, ox, oy, sx, sy, params.halo, T, out, zrow, crow, c_bulk, c_lap, c_area, c_rep,
-                    c_adh, params.cap, True, FORM_LINEAR, J0v, inv_xi)
-
-
-@njit(cache=True, inline="always")
-def _local_site(p, u_, d_, l_, r_, p2, t, c_bulk, c_lap, c_area, c_rep, need_y, form, k_lo, k_hi, k_slope, J0v,
-                q_xi):
-    """One site of :func:`_local_rows`: :func:`_mu_rows`'s with ``local_rhs``."""
-    m = _mu_site(p, u_, d_, l_, r_, p2, t, c_bulk, c_lap, c_area, c_rep, need_y, form, k_lo, k_hi, k_slope)
-    return _mu_or_rhs_value(m, u_, d_, l_, r_, True, J0v, q_xi)
-
-
-@njit(cache=True, inline="always")
-def _local_rows(f, sum2, ox, oy, sx, sy, h, T, out, zrow, crow, c_bulk, c_lap, c_area, c_rep, c_adh, c,
-                need_y, form, J0v, inv_xi):
-    """The rows of :func:`_local_rhs` (``need_y`` and ``form`` constants at each call), the first and
-    last against the zero row (:func:`_local_row`)."""
-    Lx, Ly = sum2.shape
-    q_xi = 0.25 * inv_xi
-    k_lo, k_hi, k_slope = adhesion_db_constants(form, c_adh, c)
-    z = zrow[0:sy]
-    for a in range(sx):
-        up = f[a - 1, 0:sy] if a > 0 else z
-        dn = f[a + 1, 0:sy] if a + 1 < sx else z
-        _local_row(f[a, 0:sy], up, dn, sum2[(ox + a) % Lx], oy, sy, crow, T[a + h, h:h + sy], out[a, 0:sy], c_bulk,
-                   c_lap, c_area, c_rep, need_y, form, k_lo, k_hi, k_slope, J0v, q_xi)
-
-
-@njit(cache=True, inline="always")
-def _local_row(c0, up, dn, row, oy, sy, crow, tr, mr, c_bulk, c_lap, c_area, c_rep, need_y, form, k_lo, k_hi,
-               k_slope, J0v, q_xi):
-    """One row of :func:`_local_rows`: the row c0 with a zero on either side into ``crow`` (whose
-    entry 0 stays 0) and P2 into its second row, from the lattice row ``row`` before and after its
-    periodic wrap; then every column in one vectorised loop over slices (``tr`` read only with
-    ``need_y``)."""
-    Ly = row.shape[0]
-    n1 = min(sy, Ly - oy)
-    cr, p2 = crow[0], crow[1]
-    lo, ca, pa = row[oy:oy + n1], cr[1:n1 + 1], p2[0:n1]
-    for b in range(n1):
-        q = c0[b]
-        ca[b] = q
-        pa[b] = lo[b] - q * q
-    hi, c1, cb, pb = row[0:sy - n1], c0[n1:sy], cr[n1 + 1:sy + 1], p2[n1:sy]
-    for b in range(sy - n1):
-        q = c1[b]
-        cb[b] = q
-        pb[b] = hi[b] - q * q
-    cr[sy + 1] = 0.0
-    cm, cp, pp = cr[0:sy], cr[2:sy + 2], p2[0:sy]
-    if need_y:
-        for b in range(sy):
-            mr[b] = _local_site(c0[b], up[b], dn[b], cm[b], cp[b], pp[b], tr[b], c_bulk, c_lap, c_area, c_rep,
-                                True, form, k_lo, k_hi, k_slope, J0v, q_xi)
-    else:
-        for b in range(sy):
-            mr[b] = _local_site(c0[b], up[b], dn[b], cm[b], cp[b], pp[b], 0.0, c_bulk, c_lap, c_area, c_rep,
-                                False, form, k_lo, k_hi, k_slope, J0v, q_xi)
+            need_y = _interactions(i, phi, origin, shape, pe, params, work.u, work.sum2, pd, P2, Y, T)
+            _mu_or_rhs(i, shape, params, work.area[i], pd, P2, T, out[i], need_y, True, J0v, inv_xi)
 
 
 @njit(cache=True, parallel=True)
