@@ -120,15 +120,19 @@ def compile_stage_kernels(cfg) -> None:
 
 
 def _compile_parent_share(cfg) -> None:
-    """The other half: the neighbour search, the box moves and the health checks, on a 2 x 2 tissue,
-    without taking a step (a step needs the child's kernels) and without the energy terms (the
-    child's too: the run loads them from the cache, or compiles them if the child failed)."""
+    """The other half: the neighbour search, the box moves, the health checks and the step's chunks
+    and edge -> pair index, on a 2 x 2 tissue, without taking a step (a step needs the child's
+    kernels) and without the energy terms (the child's too: the run loads them from the cache, or
+    compiles them if the child failed)."""
     from ..errors import SimulationError
     from .simulation import Simulation
     sim = Simulation(tiny_config(cfg))
     sim.centres()
     st, state = sim._stepper, sim._state
     st.fit(state.phi.shape[1], state.phi.shape[2])
+    edges = st.edges(state.origin, state.shape)
+    st.chunk_bounds(state, edges)                 # the step's bookkeeping kernels, off the first step
+    st.edge_omega(edges, state.pairs, state.omega)
     st.move_boxes(state)
     try:
         st.check_health(state, st.diag)
