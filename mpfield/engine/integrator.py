@@ -56,6 +56,7 @@ class Stepper:
         self._edges_key = None
         self._edges = None
         self.bounds = np.zeros((chunks.N_CHUNK_KINDS, 2), np.int64)   # the step's chunks of cells
+        self.bounds[:, -1] = n                     # one chunk: every cell
         self._index_key = None                     # (edges, pair bytes) of the edge -> pair index
         self._index = None
 
@@ -109,7 +110,9 @@ class Stepper:
         nt = max(1, min(threads, self.work.scratch[0].shape[0], self.n_cells))
         if self.bounds.shape[1] != nt + 1:
             self.bounds = np.zeros((chunks.N_CHUNK_KINDS, nt + 1), np.int64)
-        chunks.step_bounds(st.shape, edges.start, edges.nbr, st.pairs, self.bounds)
+            self.bounds[:, -1] = self.n_cells
+        if nt > 1:                                  # one chunk is every cell: nothing to weigh
+            chunks.step_bounds(st.shape, edges.start, edges.nbr, st.pairs, self.bounds)
         return self.bounds
 
     def active_pins(self, step, alive=None):

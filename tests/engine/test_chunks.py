@@ -142,3 +142,18 @@ def test_more_chunks_than_scratch_is_refused(stepped):
     b[-1] = stp.n_cells
     with pytest.raises(ValueError, match="more chunks of cells than the RHS has scratch"):
         fields.rhs(st.phi, st.origin, st.shape, pe, stp.params, w.arrays, np.zeros_like(st.phi), b)
+
+
+def test_stepper_chunks_for_one_thread_and_after_a_change_of_threads(stepped):
+    """One thread: one chunk of every cell, without weighing; two: the weighted split; one again: every
+    cell once more (the bounds follow the thread count of each step)."""
+    stp, st = stepped
+    n = stp.n_cells
+    edges = stp.edges(st.origin, st.shape)
+    assert stp.chunk_bounds(st, edges, 1).tolist() == [[0, n], [0, n]]
+    if stp.work.scratch[0].shape[0] >= 2:
+        b = chunks.step_bounds
+        want = np.zeros((chunks.N_CHUNK_KINDS, 3), np.int64)
+        b(st.shape, edges.start, edges.nbr, st.pairs, want)
+        assert np.array_equal(stp.chunk_bounds(st, edges, 2), want)
+    assert stp.chunk_bounds(st, edges, 1).tolist() == [[0, n], [0, n]]
